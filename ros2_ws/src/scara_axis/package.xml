@@ -1,0 +1,21 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>scara_axis</name>
+  <version>0.1.0</version>
+  <description>Axis controller: ten-point linear interpolation (1.6 ms), PI position loop on encoder pulses, D/A speed command.</description>
+  <maintainer email="scara-sim@example.com">SCARA simulator team</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>scara_common</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

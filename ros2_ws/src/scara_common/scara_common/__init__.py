@@ -1,0 +1,1 @@
+"""Robot description shared by controllers and plant: parameter file, SI conversion, timebase, kinematics, URDF, topic contract."""

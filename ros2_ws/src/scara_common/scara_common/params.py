@@ -1,0 +1,466 @@
+"""The robot parameter file: load, validate, convert to SI (the only place units change).
+
+The YAML (``config/scara.yaml``) keeps the paper's units (kgf*cm, V/krpm, mH, "1:100",
+pulses/rev, degrees, mm). :func:`load_robot` checks every key and value and returns a
+frozen :class:`RobotParams` in SI units (rad, m, kg, s, A, V, N*m, ohm, H).
+
+Axis order everywhere: A, B, Z, W (index 0..3). Z is prismatic; its "motor angle per
+joint displacement" ratio is in rad/m.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+AXES = ("A", "B", "Z", "W")
+JOINT_NAMES = ("joint_a", "joint_b", "joint_z", "joint_w")
+N_AXES = 4
+
+KGF_CM_TO_NM = 9.80665e-2  # 1 kgf*cm = 9.80665 N * 0.01 m
+RPM_TO_RAD_S = 2.0 * math.pi / 60.0
+V_PER_KRPM_TO_V_S_PER_RAD = 1.0 / (1000.0 * RPM_TO_RAD_S)
+DEG = math.pi / 180.0
+MM = 1e-3
+
+DEFAULT_PATH = Path(__file__).resolve().parent / "config" / "scara.yaml"
+
+
+class ParameterError(ValueError):
+    """A parameter file is invalid. ``str()`` names the file, the key and the reason."""
+
+    def __init__(self, path: str | Path, key: str, reason: str) -> None:
+        self.path = str(path)
+        self.key = key
+        self.reason = reason
+        super().__init__(f"{self.path}: {key}: {reason}")
+
+
+@dataclass(frozen=True)
+class JointParams:
+    """One joint (Table 1). Revolute: rad, rad/s. Prismatic (Z): m, m/s."""
+
+    name: str
+    prismatic: bool
+    lower: float
+    upper: float
+    max_speed: float
+
+
+@dataclass(frozen=True)
+class LinkParams:
+    """One link (Table 2). ``izz_com`` is the inertia about the vertical axis through the CoM."""
+
+    mass_kg: float
+    radius_of_gyration_m: float
+    mass_center_m: float
+    izz_com_kgm2: float
+
+
+@dataclass(frozen=True)
+class MotorParams:
+    """One DC servo motor and its transmission (Table 3 plus assumptions), SI.
+
+    ``gear_ratio`` n_i = theta_m / theta_joint (rad/rad, or rad/m for Z).
+    ``gear_loss_Nms`` is the equivalent viscous transmission loss at the motor shaft.
+    """
+
+    rated_power_W: float
+    rated_speed_rad_s: float
+    rated_torque_Nm: float
+    kt_Nm_per_A: float
+    kb_V_s_per_rad: float
+    resistance_ohm: float
+    inductance_H: float
+    gear_ratio: float
+    mass_kg: float
+    encoder_lines: int
+    counts_per_rev: int
+    inertia_kgm2: float
+    viscous_friction_Nms: float
+    efficiency: float
+    gear_loss_Nms: float
+    rated_current_A: float
+    max_speed_rad_s: float
+
+
+@dataclass(frozen=True)
+class DriveParams:
+    """Converters and power stage shared by the axis controller, servo driver and plant."""
+
+    bus_voltage_V: float
+    pwm_carrier_period_ns: int
+    pwm_pulses_per_period: int
+    pwm_timer_resolution_ns: int
+    dead_time_ns: int
+    storage_time_ns: int
+    speed_command_vmax_V: float
+    da_bits: int
+    speed_ad_bits: int
+    current_adc_bits: int
+    current_adc_full_scale_A: tuple[float, ...]
+    current_limit_A: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class GainsSI:
+    """Control gains in SI, per axis (see docs/gains.md)."""
+
+    position_kp: tuple[float, ...]
+    position_ki: tuple[float, ...]
+    speed_kp: tuple[float, ...]
+    speed_ki: tuple[float, ...]
+    current_kp: tuple[float, ...]
+    current_ki: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Loop periods as integer multiples of the 0.2 ms tick."""
+
+    tick_ns: int
+    current_ticks: int
+    speed_ticks: int
+    position_ticks: int
+    main_ticks: int
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """The whole robot in SI. Build with :func:`load_robot`."""
+
+    source: str
+    joints: tuple[JointParams, ...]
+    links: tuple[LinkParams, ...]
+    motors: tuple[MotorParams, ...]
+    drive: DriveParams
+    gains: GainsSI
+    timing: Timing
+    a1_m: float
+    a2_m: float
+    d2_m: float
+    base_height_m: float
+    gravity_m_s2: float
+    max_payload_kg: float
+    max_compound_speed_m_s: float
+    repeatability_m: float
+    joint_friction: tuple[float, ...]
+    drive_unit_gains: dict[str, tuple[int, ...]] = field(compare=False)
+
+    def motor_array(self, attr: str):
+        """Per-axis numpy array of a :class:`MotorParams` attribute."""
+        import numpy as np
+
+        return np.array([getattr(m, attr) for m in self.motors], dtype=float)
+
+
+# --------------------------------------------------------------------------- checks
+
+_SCHEMA: dict[str, Any] = {
+    "table1_specification": {
+        "joint_limits": {"A_deg": "pair", "B_deg": "pair", "Z_mm": "pair", "W_deg": "pair"},
+        "max_speed": {"A_deg_s": "pos", "B_deg_s": "pos", "Z_mm_s": "pos", "W_deg_s": "pos"},
+        "arm_length_mm": {"first": "pos", "second": "pos"},
+        "max_compound_speed_m_s": "pos",
+        "repeatability_mm": "pos",
+        "max_payload_kg": "nonneg",
+    },
+    "table2_links": {
+        "mass_kg": "pos4",
+        "radius_of_gyration_m": "pos4",
+        "mass_center_m": "nonneg4",
+    },
+    "table3_motors": {
+        "rated_output_W": "pos4",
+        "rated_speed_rpm": "pos4",
+        "rated_torque_kgfcm": "pos4",
+        "torque_constant_kgfcm_per_A": "pos4",
+        "voltage_constant_V_per_krpm": "pos4",
+        "armature_resistance_ohm": "pos4",
+        "armature_inductance_mH": "pos4",
+        "gear_ratio": "ratio4",
+        "weight_kgf": "pos4",
+        "encoder_resolution_ppr": "posint4",
+    },
+    "table4_control": {
+        "sampling_time_ms": {"position": "pos", "speed": "pos", "current": "pos"},
+        "main_period_ms": "pos",
+        "drive_units": {
+            "position_kp": "int4",
+            "position_ki": "int4",
+            "speed_kp": "int4",
+            "speed_ki": "int4",
+        },
+    },
+    "assumed": {
+        "motor_inertia_kgm2": "pos4",
+        "motor_viscous_friction_Nms_per_rad": "nonneg4",
+        "transmission_efficiency": "eff4",
+        "joint_viscous_friction": "nonneg4",
+        "d2_mm": "finite",
+        "base_height_mm": "nonneg",
+        "gravity_m_s2": "nonneg",
+        "encoder_quadrature": "quad",
+        "speed_command_vmax_V": "pos",
+        "da_bits": "bits",
+        "speed_ad_bits": "bits",
+        "max_motor_speed_rpm": "pos4",
+        "bus_voltage_V": "pos",
+        "pwm_carrier_hz": "pos",
+        "pwm_timer_resolution_ns": "posint",
+        "dead_time_us": "nonneg",
+        "storage_time_us": "nonneg",
+        "current_adc_bits": "bits",
+        "current_adc_full_scale_A": "pos4",
+        "current_limit_A": "pos4",
+    },
+    "gains_si": {
+        "position_kp_per_s": "nonneg4",
+        "position_ki_per_s2": "nonneg4",
+        "speed_kp_A_s_per_rad": "nonneg4",
+        "speed_ki_A_per_rad": "nonneg4",
+        "current_kp_V_per_A": "nonneg4",
+        "current_ki_V_per_A_s": "nonneg4",
+    },
+}
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _check_scalar(path: Path, key: str, v: Any, kind: str) -> None:
+    err = lambda reason: ParameterError(path, key, reason)  # noqa: E731
+    if kind in ("posint", "bits", "quad"):
+        if not isinstance(v, int) or isinstance(v, bool):
+            raise err(f"must be an integer, got {v!r}")
+        if kind == "posint" and v <= 0:
+            raise err(f"must be positive, got {v}")
+        if kind == "bits" and not 4 <= v <= 24:
+            raise err(f"converter resolution must be 4..24 bits, got {v}")
+        if kind == "quad" and v not in (1, 2, 4):
+            raise err(f"encoder decoding multiplier must be 1, 2 or 4, got {v}")
+        return
+    if kind == "int":
+        if not isinstance(v, int) or isinstance(v, bool):
+            raise err(f"must be an integer, got {v!r}")
+        return
+    if kind == "ratio":
+        if not isinstance(v, str) or ":" not in v:
+            raise err(f'must be a ratio string like "1:100", got {v!r}')
+        left, _, right = v.partition(":")
+        try:
+            lv, rv = float(left), float(right)
+        except ValueError:
+            raise err(f'must be a ratio string like "1:100", got {v!r}') from None
+        if not (math.isfinite(lv) and math.isfinite(rv)) or lv <= 0 or rv <= 0:
+            raise err(f"ratio terms must be positive and finite, got {v!r}")
+        return
+    if not _is_number(v):
+        raise err(f"must be a number, got {v!r}")
+    if not math.isfinite(float(v)):
+        raise err(f"must be finite, got {v!r}")
+    if kind == "pos" and v <= 0:
+        raise err(f"must be positive, got {v}")
+    if kind == "nonneg" and v < 0:
+        raise err(f"must not be negative, got {v}")
+    if kind == "eff" and not 0 < v <= 1:
+        raise err(f"efficiency must be in (0, 1], got {v}")
+
+
+def _check(path: Path, prefix: str, data: Any, schema: Any) -> None:
+    if isinstance(schema, dict):
+        if not isinstance(data, dict):
+            raise ParameterError(path, prefix or "<top>", f"must be a mapping, got {type(data).__name__}")
+        for k in data:
+            if k not in schema:
+                raise ParameterError(path, f"{prefix}.{k}".lstrip("."), f"unknown key (expected one of {sorted(schema)})")
+        for k, sub in schema.items():
+            key = f"{prefix}.{k}".lstrip(".")
+            if k not in data:
+                raise ParameterError(path, key, "missing")
+            _check(path, key, data[k], sub)
+        return
+    if schema.endswith("4") or schema == "pair":
+        n = 2 if schema == "pair" else N_AXES
+        if not isinstance(data, list) or len(data) != n:
+            what = "[lower, upper]" if schema == "pair" else "a list of 4 values (A, B, Z, W)"
+            raise ParameterError(path, prefix, f"must be {what}, got {data!r}")
+        base = "finite" if schema == "pair" else schema[:-1]
+        for i, v in enumerate(data):
+            _check_scalar(path, f"{prefix}[{i}]", v, base)
+        if schema == "pair" and not data[0] < data[1]:
+            raise ParameterError(path, prefix, f"lower limit must be below upper limit, got {data!r}")
+        return
+    _check_scalar(path, prefix, data, schema)
+
+
+def _ratio(s: str) -> float:
+    left, _, right = s.partition(":")
+    return float(right) / float(left)
+
+
+def _ns(path: Path, key: str, seconds: float, tick_ns: int | None = None) -> int:
+    ns = seconds * 1e9
+    n = round(ns)
+    if abs(ns - n) > 1e-6:
+        raise ParameterError(path, key, f"must be a whole number of nanoseconds, got {ns} ns")
+    if tick_ns is not None and n % tick_ns:
+        raise ParameterError(path, key, f"must be a whole multiple of the {tick_ns / 1e6} ms current period")
+    return n
+
+
+# --------------------------------------------------------------------------- loader
+
+
+def load_robot(path: str | Path | None = None) -> RobotParams:
+    """Load, validate and convert the robot file (default: the paper's SCARA).
+
+    Raises :class:`ParameterError` naming the file, the key and the reason.
+    """
+    path = Path(path) if path is not None else DEFAULT_PATH
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ParameterError(path, "<file>", f"cannot read: {exc.strerror or exc}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark is not None else "<file>"
+        raise ParameterError(path, where, f"not valid YAML: {getattr(exc, 'problem', exc)}") from None
+    _check(path, "", data, _SCHEMA)
+    return _convert(path, data)
+
+
+def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
+    t1, t2, t3, t4 = d["table1_specification"], d["table2_links"], d["table3_motors"], d["table4_control"]
+    asm, g = d["assumed"], d["gains_si"]
+
+    lim, spd = t1["joint_limits"], t1["max_speed"]
+    joints = (
+        JointParams("joint_a", False, lim["A_deg"][0] * DEG, lim["A_deg"][1] * DEG, spd["A_deg_s"] * DEG),
+        JointParams("joint_b", False, lim["B_deg"][0] * DEG, lim["B_deg"][1] * DEG, spd["B_deg_s"] * DEG),
+        JointParams("joint_z", True, lim["Z_mm"][0] * MM, lim["Z_mm"][1] * MM, spd["Z_mm_s"] * MM),
+        JointParams("joint_w", False, lim["W_deg"][0] * DEG, lim["W_deg"][1] * DEG, spd["W_deg_s"] * DEG),
+    )
+
+    links = []
+    for i in range(N_AXES):
+        m, k, c = t2["mass_kg"][i], t2["radius_of_gyration_m"][i], t2["mass_center_m"][i]
+        if i < 2:  # arms: CoM off the joint axis; parallel-axis theorem
+            if k <= c:
+                raise ParameterError(
+                    path, f"table2_links.radius_of_gyration_m[{i}]",
+                    f"must exceed the mass center distance {c} m (inertia about the CoM would be negative)",
+                )
+            izz = m * (k * k - c * c)
+        else:  # Z, W: CoM on the vertical axis
+            izz = m * k * k
+        links.append(LinkParams(float(m), float(k), float(c), float(izz)))
+
+    drive_cur_limit = tuple(float(x) for x in asm["current_limit_A"])
+    motors = []
+    for i in range(N_AXES):
+        rated_speed = t3["rated_speed_rpm"][i] * RPM_TO_RAD_S
+        rated_torque = t3["rated_torque_kgfcm"][i] * KGF_CM_TO_NM
+        kt = t3["torque_constant_kgfcm_per_A"][i] * KGF_CM_TO_NM
+        eta = float(asm["transmission_efficiency"][i])
+        lines = int(t3["encoder_resolution_ppr"][i])
+        motors.append(
+            MotorParams(
+                rated_power_W=float(t3["rated_output_W"][i]),
+                rated_speed_rad_s=rated_speed,
+                rated_torque_Nm=rated_torque,
+                kt_Nm_per_A=kt,
+                kb_V_s_per_rad=t3["voltage_constant_V_per_krpm"][i] * V_PER_KRPM_TO_V_S_PER_RAD,
+                resistance_ohm=float(t3["armature_resistance_ohm"][i]),
+                inductance_H=t3["armature_inductance_mH"][i] * 1e-3,
+                gear_ratio=_ratio(t3["gear_ratio"][i]),
+                mass_kg=float(t3["weight_kgf"][i]),  # kgf of weight -> kg of mass (1 kgf = g0 * 1 kg)
+                encoder_lines=lines,
+                counts_per_rev=lines * int(asm["encoder_quadrature"]),
+                inertia_kgm2=float(asm["motor_inertia_kgm2"][i]),
+                viscous_friction_Nms=float(asm["motor_viscous_friction_Nms_per_rad"][i]),
+                efficiency=eta,
+                gear_loss_Nms=(1.0 - eta) * rated_torque / rated_speed,
+                rated_current_A=rated_torque / kt,
+                max_speed_rad_s=asm["max_motor_speed_rpm"][i] * RPM_TO_RAD_S,
+            )
+        )
+
+    sampling = t4["sampling_time_ms"]
+    tick_ns = _ns(path, "table4_control.sampling_time_ms.current", sampling["current"] * 1e-3)
+    timing = Timing(
+        tick_ns=tick_ns,
+        current_ticks=1,
+        speed_ticks=_ns(path, "table4_control.sampling_time_ms.speed", sampling["speed"] * 1e-3, tick_ns) // tick_ns,
+        position_ticks=_ns(path, "table4_control.sampling_time_ms.position", sampling["position"] * 1e-3, tick_ns)
+        // tick_ns,
+        main_ticks=_ns(path, "table4_control.main_period_ms", t4["main_period_ms"] * 1e-3, tick_ns) // tick_ns,
+    )
+    if timing.main_ticks % timing.position_ticks:
+        raise ParameterError(path, "table4_control.main_period_ms", "must be a whole multiple of the position period")
+
+    res_ns = int(asm["pwm_timer_resolution_ns"])
+    carrier_ns = _ns(path, "assumed.pwm_carrier_hz", 1.0 / asm["pwm_carrier_hz"])
+    if tick_ns % carrier_ns:
+        raise ParameterError(path, "assumed.pwm_carrier_hz", "the current period must hold a whole number of carrier cycles")
+    if carrier_ns % (2 * res_ns):
+        raise ParameterError(path, "assumed.pwm_timer_resolution_ns", "half a carrier cycle must be a whole number of timer steps")
+    dead_ns = _ns(path, "assumed.dead_time_us", asm["dead_time_us"] * 1e-6)
+    storage_ns = _ns(path, "assumed.storage_time_us", asm["storage_time_us"] * 1e-6)
+    for key, v in (("assumed.dead_time_us", dead_ns), ("assumed.storage_time_us", storage_ns)):
+        if v % res_ns:
+            raise ParameterError(path, key, f"must be a whole number of {res_ns} ns timer steps")
+        if 4 * v >= carrier_ns:
+            raise ParameterError(path, key, "must be well below a quarter of the carrier period")
+    drive = DriveParams(
+        bus_voltage_V=float(asm["bus_voltage_V"]),
+        pwm_carrier_period_ns=carrier_ns,
+        pwm_pulses_per_period=tick_ns // carrier_ns,
+        pwm_timer_resolution_ns=res_ns,
+        dead_time_ns=dead_ns,
+        storage_time_ns=storage_ns,
+        speed_command_vmax_V=float(asm["speed_command_vmax_V"]),
+        da_bits=int(asm["da_bits"]),
+        speed_ad_bits=int(asm["speed_ad_bits"]),
+        current_adc_bits=int(asm["current_adc_bits"]),
+        current_adc_full_scale_A=tuple(float(x) for x in asm["current_adc_full_scale_A"]),
+        current_limit_A=drive_cur_limit,
+    )
+    for i in range(N_AXES):
+        if drive.current_limit_A[i] >= drive.current_adc_full_scale_A[i]:
+            raise ParameterError(path, f"assumed.current_limit_A[{i}]", "must be below the current A/D full scale")
+
+    gains = GainsSI(
+        position_kp=tuple(float(x) for x in g["position_kp_per_s"]),
+        position_ki=tuple(float(x) for x in g["position_ki_per_s2"]),
+        speed_kp=tuple(float(x) for x in g["speed_kp_A_s_per_rad"]),
+        speed_ki=tuple(float(x) for x in g["speed_ki_A_per_rad"]),
+        current_kp=tuple(float(x) for x in g["current_kp_V_per_A"]),
+        current_ki=tuple(float(x) for x in g["current_ki_V_per_A_s"]),
+    )
+    return RobotParams(
+        source=str(path),
+        joints=joints,
+        links=tuple(links),
+        motors=tuple(motors),
+        drive=drive,
+        gains=gains,
+        timing=timing,
+        a1_m=t1["arm_length_mm"]["first"] * MM,
+        a2_m=t1["arm_length_mm"]["second"] * MM,
+        d2_m=asm["d2_mm"] * MM,
+        base_height_m=asm["base_height_mm"] * MM,
+        gravity_m_s2=float(asm["gravity_m_s2"]),
+        max_payload_kg=float(t1["max_payload_kg"]),
+        max_compound_speed_m_s=float(t1["max_compound_speed_m_s"]),
+        repeatability_m=t1["repeatability_mm"] * MM,
+        joint_friction=tuple(float(x) for x in asm["joint_viscous_friction"]),
+        drive_unit_gains={k: tuple(int(x) for x in v) for k, v in t4["drive_units"].items()},
+    )

@@ -1,0 +1,22 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>scara_servo</name>
+  <version>0.1.0</version>
+  <description>Servo driver: speed A/D, pulse-count speed, PI speed (1.0 ms) and current (0.2 ms) loops, PWM generator with dead and storage time.</description>
+  <maintainer email="scara-sim@example.com">SCARA simulator team</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>scara_common</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
