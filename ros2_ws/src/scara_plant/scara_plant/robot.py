@@ -18,7 +18,7 @@ from scara_common import kinematics
 from scara_common.params import RobotParams, load_robot
 from scara_common.urdf import robot_urdf
 
-from scara_plant import dynamics
+from scara_plant import actuator, dynamics
 
 ArrayLike = Sequence[float] | np.ndarray
 
@@ -39,6 +39,7 @@ class Robot:
         self._params = params
         self._k0 = dynamics.constants(params, 0.0)
         self._k0.setflags(write=False)
+        self._act = actuator.ActuatorArrays.from_params(params)
 
     @classmethod
     def default(cls) -> Robot:
@@ -53,6 +54,11 @@ class Robot:
     @property
     def params(self) -> RobotParams:
         return self._params
+
+    @property
+    def actuators(self) -> actuator.ActuatorArrays:
+        """Per-axis actuator constants (:class:`scara_plant.actuator.ActuatorArrays`)."""
+        return self._act
 
     def constants(self, payload_kg: float = 0.0) -> np.ndarray:
         """Lumped dynamic constants ``k`` of :func:`scara_plant.dynamics.constants`."""
@@ -104,3 +110,27 @@ class Robot:
     def joint_friction(self, qd: ArrayLike) -> np.ndarray:
         """Link-side viscous joint friction b_j qd_j, (4,) (N m; N for Z), b from ``joint_friction``."""
         return np.asarray(self._params.joint_friction, dtype=float) * _vec("qd", qd)
+
+    # ------------------------------------------------------------------ motor side, Eqs. (12)-(13)
+
+    def effective_inertia(self, q: ArrayLike, payload_kg: float = 0.0) -> np.ndarray:
+        """D_e(q) = diag(J_m) + D(q) / (n_i n_j), (4, 4) at the motor shafts (kg m^2), Eq. (13)."""
+        return actuator.effective_inertia(self._act, _vec("q", q), self.constants(payload_kg))
+
+    def t_d(self, q: ArrayLike, qd: ArrayLike, payload_kg: float = 0.0) -> np.ndarray:
+        """T_d = (H + G) / n, (4,) gravity, Coriolis and centrifugal load at the motor shafts (N m), Eq. (13)."""
+        return actuator.t_d(self._act, _vec("q", q), _vec("qd", qd), self.constants(payload_kg))
+
+    def motor_torque(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike, payload_kg: float = 0.0) -> np.ndarray:
+        """Motor-shaft torque (N m) of a link motion, Eq. (12): J_m thm_dd + F_m thm_d + tau / n.
+
+        F_m lumps all viscous losses: motor, transmission efficiency, joint friction (see
+        :mod:`scara_plant.actuator`). Equals K_t I_a in steady tracking (Eq. 14).
+        """
+        return actuator.motor_torque(self._act, _vec("q", q), _vec("qd", qd), _vec("qdd", qdd),
+                                     self.constants(payload_kg))
+
+    def link_torque(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike, payload_kg: float = 0.0) -> np.ndarray:
+        """Torque/force the transmission delivers to the link: tau (Eq. 7) + joint friction, (4,) (N m; N)."""
+        return actuator.link_torque(self._act, _vec("q", q), _vec("qd", qd), _vec("qdd", qdd),
+                                    self.constants(payload_kg))
