@@ -49,6 +49,7 @@ class JointParams:
     lower: float
     upper: float
     max_speed: float
+    max_accel: float = math.inf  # peak profile acceleration (assumed.max_accel): rad/s^2, Z m/s^2
 
 
 @dataclass(frozen=True)
@@ -150,6 +151,7 @@ class RobotParams:
     repeatability_m: float
     joint_friction: tuple[float, ...]
     drive_unit_gains: dict[str, tuple[int, ...]] = field(compare=False)
+    max_cartesian_accel_m_s2: float = math.inf  # LIN/CIRC tool acceleration limit (assumed)
 
     def motor_array(self, attr: str):
         """Per-axis numpy array of a :class:`MotorParams` attribute."""
@@ -217,6 +219,8 @@ _SCHEMA: dict[str, Any] = {
         "current_adc_bits": "bits",
         "current_adc_full_scale_A": "pos4",
         "current_limit_A": "pos4",
+        "max_accel": {"A_deg_s2": "pos", "B_deg_s2": "pos", "Z_mm_s2": "pos", "W_deg_s2": "pos"},
+        "max_cartesian_accel_m_s2": "pos",
     },
     "gains_si": {
         "position_kp_per_s": "nonneg4",
@@ -341,12 +345,16 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
     t1, t2, t3, t4 = d["table1_specification"], d["table2_links"], d["table3_motors"], d["table4_control"]
     asm, g = d["assumed"], d["gains_si"]
 
-    lim, spd = t1["joint_limits"], t1["max_speed"]
+    lim, spd, acc = t1["joint_limits"], t1["max_speed"], asm["max_accel"]
     joints = (
-        JointParams("joint_a", False, lim["A_deg"][0] * DEG, lim["A_deg"][1] * DEG, spd["A_deg_s"] * DEG),
-        JointParams("joint_b", False, lim["B_deg"][0] * DEG, lim["B_deg"][1] * DEG, spd["B_deg_s"] * DEG),
-        JointParams("joint_z", True, lim["Z_mm"][0] * MM, lim["Z_mm"][1] * MM, spd["Z_mm_s"] * MM),
-        JointParams("joint_w", False, lim["W_deg"][0] * DEG, lim["W_deg"][1] * DEG, spd["W_deg_s"] * DEG),
+        JointParams("joint_a", False, lim["A_deg"][0] * DEG, lim["A_deg"][1] * DEG, spd["A_deg_s"] * DEG,
+                    acc["A_deg_s2"] * DEG),
+        JointParams("joint_b", False, lim["B_deg"][0] * DEG, lim["B_deg"][1] * DEG, spd["B_deg_s"] * DEG,
+                    acc["B_deg_s2"] * DEG),
+        JointParams("joint_z", True, lim["Z_mm"][0] * MM, lim["Z_mm"][1] * MM, spd["Z_mm_s"] * MM,
+                    acc["Z_mm_s2"] * MM),
+        JointParams("joint_w", False, lim["W_deg"][0] * DEG, lim["W_deg"][1] * DEG, spd["W_deg_s"] * DEG,
+                    acc["W_deg_s2"] * DEG),
     )
 
     links = []
@@ -463,4 +471,5 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
         repeatability_m=t1["repeatability_mm"] * MM,
         joint_friction=tuple(float(x) for x in asm["joint_viscous_friction"]),
         drive_unit_gains={k: tuple(int(x) for x in v) for k, v in t4["drive_units"].items()},
+        max_cartesian_accel_m_s2=float(asm["max_cartesian_accel_m_s2"]),
     )

@@ -116,6 +116,23 @@ assumed:
   # Speed-loop current limit: 3 x rated current (rated torque / Kt), the usual
   # peak rating of brushed DC servos: A 16.1 A, B 13.7 A, Z 11.8 A, W 9.7 A.
   current_limit_A: [16.0, 13.5, 11.5, 9.5]
+  # ---- trajectory limits (main controller; "accel: 100" in a job motion) -------------
+  # Peak acceleration of the third-order profile (1.5 V/Ta, docs/jobs.md) per joint.
+  # Rule: half of what the current-limit torque (Kt x current_limit_A) gives at the
+  # worst-case inertia (arm stretched, 4 kg payload, Z lifting against gravity), the rest
+  # is left for friction, coupling and tracking: A 1543 -> 750 deg/s^2 (ramp Ta 0.4 s at
+  # 200 deg/s), B 4066 -> 2000 deg/s^2 (0.19 s), Z 16.1 -> 7.5 m/s^2 (0.10 s).
+  # W could do 78000 deg/s^2 (tiny inertia); it is held to a 0.11 s ramp at 450 deg/s,
+  # about three position-loop time constants (1/Kp = 33 ms), so the loops can follow.
+  max_accel:
+    A_deg_s2: 750.0
+    B_deg_s2: 2000.0
+    Z_mm_s2: 7500.0
+    W_deg_s2: 6000.0
+  # LIN/CIRC: peak tool acceleration along the path (and the centripetal one on a CIRC).
+  # The A axis at its max_accel gives the stretched tool (650 mm) 8.5 m/s^2; 5 m/s^2 keeps
+  # a path's joint accelerations well inside that. Speed limit: max_compound_speed_m_s.
+  max_cartesian_accel_m_s2: 5.0
 
 gains_si:
   # The gains actually used, in SI. Derivation and tuning: docs/gains.md.
