@@ -1,0 +1,191 @@
+"""Compiled twin of :mod:`scara_plant.model`: one numba call integrates a whole 0.2 ms period.
+
+Same maths as the reference (Eq. 22, classical RK4 per fine time interval, V_a constant over
+each), written as scalar code. The 4x4 solve of Eq. (20) exploits the structure of D_e:
+Z (index 2) is decoupled (D_e,3j = 0 for j != 3), the remaining A, B, W block is a symmetric
+positive definite 3x3 solved by an explicit LDL^T factorisation. A locked axis gets an
+identity row/column and a zero right-hand side, exactly as in the reference.
+
+Kernels take the packed actuator array ``P = arr.packed`` (9, 4), rows
+[n, jm, fm, kt, kb, r, l, b_joint, free], and the dynamic constants ``k`` (6,) of
+:func:`scara_plant.dynamics.constants`. Compiled with ``cache=True`` (needs a writable
+NUMBA_CACHE_DIR or package directory).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from scara_common.contract import PwmSchedule
+
+from scara_plant.actuator import ActuatorArrays
+
+__all__ = [
+    "derivative_kernel",
+    "integrate_period",
+    "averaged_period",
+    "schedule_arrays",
+    "integrate_schedule_fast",
+    "integrate_averaged_fast",
+]
+
+_NS = 1e-9
+
+
+@numba.njit(cache=True, fastmath=False)
+def derivative_kernel(y, va, p, k, out):  # pragma: no cover - compiled
+    """dY/dt of Eq. (22) into ``out`` (12,); ``va`` (4,) V, ``p`` packed actuator arrays."""
+    # state and masked motor speeds
+    w0 = y[8] * p[8, 0]
+    w1 = y[9] * p[8, 1]
+    w2 = y[10] * p[8, 2]
+    w3 = y[11] * p[8, 3]
+    # electrical part, Eq. (18)
+    out[0] = (va[0] - p[4, 0] * w0 - p[5, 0] * y[0]) / p[6, 0]
+    out[1] = (va[1] - p[4, 1] * w1 - p[5, 1] * y[1]) / p[6, 1]
+    out[2] = (va[2] - p[4, 2] * w2 - p[5, 2] * y[2]) / p[6, 2]
+    out[3] = (va[3] - p[4, 3] * w3 - p[5, 3] * y[3]) / p[6, 3]
+    out[4] = w0
+    out[5] = w1
+    out[6] = w2
+    out[7] = w3
+    n0 = p[0, 0]
+    n1 = p[0, 1]
+    n2 = p[0, 2]
+    n3 = p[0, 3]
+    # link side: q2 = theta_m2 / n2 enters D and H
+    q1 = y[5] / n1
+    qd0 = w0 / n0
+    qd1 = w1 / n1
+    c2 = math.cos(q1)
+    s2 = math.sin(q1)
+    d11 = k[0] + 2.0 * k[1] * c2
+    d12 = k[2] + k[1] * c2
+    d22 = k[2]
+    i4 = k[3]
+    hs = k[1] * s2
+    h0 = -hs * (2.0 * qd0 * qd1 + qd1 * qd1)
+    h1 = hs * qd0 * qd0
+    g2 = -k[4] * k[5]
+    # right-hand side K_t I - F_m w - T_d
+    r0 = (p[3, 0] * y[0] - p[2, 0] * w0 - h0 / n0) * p[8, 0]
+    r1 = (p[3, 1] * y[1] - p[2, 1] * w1 - h1 / n1) * p[8, 1]
+    r2 = (p[3, 2] * y[2] - p[2, 2] * w2 - g2 / n2) * p[8, 2]
+    r3 = (p[3, 3] * y[3] - p[2, 3] * w3) * p[8, 3]
+    # D_e entries of the A, B, W block (indices 0, 1, 3) and Z
+    f0 = p[8, 0]
+    f1 = p[8, 1]
+    f2 = p[8, 2]
+    f3 = p[8, 3]
+    a = (p[1, 0] + d11 / (n0 * n0)) * f0 + (1.0 - f0)
+    b = d12 / (n0 * n1) * f0 * f1
+    c = i4 / (n0 * n3) * f0 * f3
+    d = (p[1, 1] + d22 / (n1 * n1)) * f1 + (1.0 - f1)
+    e = i4 / (n1 * n3) * f1 * f3
+    f = (p[1, 3] + i4 / (n3 * n3)) * f3 + (1.0 - f3)
+    dz = (p[1, 2] + k[4] / (n2 * n2)) * f2 + (1.0 - f2)
+    # LDL^T of [[a, b, c], [b, d, e], [c, e, f]]
+    l21 = b / a
+    l31 = c / a
+    dd2 = d - l21 * b
+    l32 = (e - l31 * b) / dd2
+    dd3 = f - l31 * c - l32 * l32 * dd2
+    z2 = r1 - l21 * r0
+    z3 = r3 - l31 * r0 - l32 * z2
+    x3 = z3 / dd3
+    x2 = z2 / dd2 - l32 * x3
+    x1 = r0 / a - l21 * x2 - l31 * x3
+    out[8] = x1
+    out[9] = x2
+    out[10] = r2 / dz
+    out[11] = x3
+
+
+@numba.njit(cache=True, fastmath=False)
+def _rk4(y, va, dt, p, k, k1, k2, k3, k4, tmp):  # pragma: no cover - compiled
+    """One classical RK4 step of length dt (s) in place on ``y``; k1..k4, tmp are work arrays (12,)."""
+    derivative_kernel(y, va, p, k, k1)
+    h = 0.5 * dt
+    for i in range(12):
+        tmp[i] = y[i] + h * k1[i]
+    derivative_kernel(tmp, va, p, k, k2)
+    for i in range(12):
+        tmp[i] = y[i] + h * k2[i]
+    derivative_kernel(tmp, va, p, k, k3)
+    for i in range(12):
+        tmp[i] = y[i] + dt * k3[i]
+    derivative_kernel(tmp, va, p, k, k4)
+    s = dt / 6.0
+    for i in range(12):
+        y[i] = y[i] + s * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@numba.njit(cache=True, fastmath=False)
+def integrate_period(y0, starts_ns, states, tick_ns, dcv, p, k):  # pragma: no cover - compiled
+    """Y (12,) at the end of the period: one RK4 step per FTI j, V_a = states[j] * dcv.
+
+    ``starts_ns`` int64 (nfti,) offsets from the tick, ``states`` int (nfti, 4), ``tick_ns`` int.
+    """
+    y = y0.copy()
+    k1 = np.empty(12)
+    k2 = np.empty(12)
+    k3 = np.empty(12)
+    k4 = np.empty(12)
+    tmp = np.empty(12)
+    va = np.empty(4)
+    nfti = starts_ns.shape[0]
+    for j in range(nfti):
+        end = starts_ns[j + 1] if j + 1 < nfti else tick_ns
+        dt = (end - starts_ns[j]) * _NS
+        for i in range(4):
+            va[i] = states[j, i] * dcv
+        _rk4(y, va, dt, p, k, k1, k2, k3, k4, tmp)
+    return y
+
+
+@numba.njit(cache=True, fastmath=False)
+def averaged_period(y0, starts_ns, states, tick_ns, dcv, p, k):  # pragma: no cover - compiled
+    """Averaged mode: one RK4 step over tick_ns at the mean applied voltage (integer-exact weighting)."""
+    y = y0.copy()
+    k1 = np.empty(12)
+    k2 = np.empty(12)
+    k3 = np.empty(12)
+    k4 = np.empty(12)
+    tmp = np.empty(12)
+    va = np.empty(4)
+    nfti = starts_ns.shape[0]
+    for i in range(4):
+        on_ns = 0
+        for j in range(nfti):
+            end = starts_ns[j + 1] if j + 1 < nfti else tick_ns
+            on_ns += states[j, i] * (end - starts_ns[j])
+        va[i] = float(on_ns) * dcv / tick_ns
+    _rk4(y, va, tick_ns * _NS, p, k, k1, k2, k3, k4, tmp)
+    return y
+
+
+def schedule_arrays(schedule: PwmSchedule) -> tuple[np.ndarray, np.ndarray]:
+    """(starts_ns int64 (nfti,), states int64 (nfti, 4)) of a schedule, for the kernels."""
+    starts = np.array(schedule.starts_ns, dtype=np.int64)
+    states = np.array(schedule.states, dtype=np.int64).reshape(len(schedule.starts_ns), 4)
+    return starts, states
+
+
+def integrate_schedule_fast(
+    y: np.ndarray, schedule: PwmSchedule, dcv: float, tick_ns: int, arr: ActuatorArrays, k: np.ndarray
+) -> np.ndarray:
+    """Compiled :func:`scara_plant.model.integrate_schedule` (same arguments, same result to rounding)."""
+    starts, states = schedule_arrays(schedule)
+    return integrate_period(np.asarray(y, dtype=float), starts, states, int(tick_ns), float(dcv), arr.packed,
+                            np.asarray(k, dtype=float))
+
+
+def integrate_averaged_fast(
+    y: np.ndarray, schedule: PwmSchedule, dcv: float, tick_ns: int, arr: ActuatorArrays, k: np.ndarray
+) -> np.ndarray:
+    """Compiled :func:`scara_plant.model.integrate_averaged`."""
+    starts, states = schedule_arrays(schedule)
+    return averaged_period(np.asarray(y, dtype=float), starts, states, int(tick_ns), float(dcv), arr.packed,
+                           np.asarray(k, dtype=float))
