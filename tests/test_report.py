@@ -1,0 +1,130 @@
+"""Run report (scara_sim.report): every plot exists, the HTML is self-contained, the analysis is right."""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scara_common import wire
+from scara_common.contract import PwmSchedule, Setpoint, SpeedCommand
+from scara_common.params import load_robot
+from scara_common.timebase import TICK_NS
+from scara_sim import report
+from scara_sim.bag import BagWriter
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _synthetic_run(run_dir: Path, n_ticks: int = 960) -> dict:
+    """A 0.2 s run bag: axis A follows q = 0.5 t^2 rad with a 1e-4 rad lag, one PWM pulse pattern."""
+    p = load_robot()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    truth = {}
+    with BagWriter(run_dir / "bag") as bw:
+        for k in range(n_ticks + 1):
+            t = k * TICK_NS * 1e-9
+            q_des = (0.5 * t * t, 0.0, 0.01, 0.0)
+            qd_des = (t, 0.0, 0.0, 0.0)
+            if k % 80 == 0:
+                sp = Setpoint(k, (0, 0, 0, 0), 0.0, q_des, qd_des)
+                bw.write(wire.encode_desired(sp))
+            if k % 8 == 0:
+                bw.write(wire.encode_speed_command(SpeedCommand(k, (100, 0, 0, 0), (100 * 10.0 / 2048, 0.0, 0.0, 0.0))))
+            if k % 5 == 0:
+                q = (q_des[0] - 1e-4, 0.0, 0.01, 0.0)
+                bw.write(wire.encode_joint_states(k, q, qd_des, (0.0, 0.0, 0.0, 0.0)))
+                bw.write(wire.encode_motor_states(k, (0.0,) * 4, (100 * t, 0.0, 0.0, 0.0), (0.1, 0.0, -0.05, 0.0)))
+            # motor A +DCV for 50 us of the 200 us period: mean voltage 0.25 DCV
+            bw.write(wire.encode_pwm(PwmSchedule(k, (0, 50_000, 100_000), ((0, 0, 0, 0), (1, 0, 0, 0), (0, 0, 0, 0)),
+                                                 (0.3, 0.0, 0.0, 0.0))))
+    summary = {"final_tcp_error_mm": 0.01, "ticks": n_ticks,
+               "faults": [{"time_s": 0.1, "unit": "servo", "axis": "A", "kind": "current_limit"}]}
+    (run_dir / "summary.json").write_text(json.dumps(summary))
+    truth["t_end"] = n_ticks * TICK_NS * 1e-9
+    truth["params"] = p
+    return truth
+
+
+class _Imgs(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__()
+        self.srcs: list[str] = []
+        self.refs: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "img":
+            self.srcs.append(a.get("src", ""))
+        for key in ("href", "src"):
+            if key in a and tag != "img":
+                self.refs.append(a[key])
+
+
+def _check_html(index: Path) -> list[str]:
+    parser = _Imgs()
+    parser.feed(index.read_text())
+    for src in parser.srcs + parser.refs:
+        if src.startswith("data:"):
+            assert src.startswith("data:image/png;base64,")
+            assert base64.b64decode(src.split(",", 1)[1]).startswith(PNG_MAGIC)
+        else:
+            assert (index.parent / src).is_file(), f"dangling reference {src}"
+    return parser.srcs
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("run")
+    truth = _synthetic_run(run_dir)
+    return run_dir, truth
+
+
+def test_report_has_every_plot_and_self_contained_html(synthetic):
+    run_dir, _ = synthetic
+    index = report.write_report(run_dir)
+    assert index == run_dir / "report" / "index.html"
+    for name in report.PLOTS:
+        png = run_dir / "report" / f"{name}.png"
+        assert png.is_file() and png.stat().st_size > 1000
+        assert png.read_bytes()[:8] == PNG_MAGIC
+    srcs = _check_html(index)
+    assert len(srcs) == len(report.PLOTS)
+    text = index.read_text()
+    assert "current_limit" in text          # fault table
+    assert "final_tcp_error_mm" in text      # summary table
+
+
+def test_loaded_run_values(synthetic):
+    run_dir, truth = synthetic
+    run = report.load_run(run_dir)
+    p = truth["params"]
+    assert len(run.t_joint) == 193 and len(run.t_des) == 13 and len(run.t_pwm) == 961
+    # mean voltage of a 50 us +DCV pulse in a 200 us period
+    assert np.allclose(run.v_mean[:, 0], 0.25 * p.drive.bus_voltage_V)
+    assert np.allclose(run.v_mean[:, 1:], 0.0)
+    # desired q = t^2 / 2 with qd = t: Hermite interpolation is exact for a quadratic
+    q_des, qd_des = report.desired_at(run, run.t_joint)
+    assert np.allclose(q_des[:, 0] - run.q[:, 0], 1e-4, atol=1e-12)
+    assert np.allclose(qd_des[:, 0], run.t_joint, atol=1e-12)
+    # tcp error of a pure A lag of 1e-4 rad at theta2 = 0: |e| = (a1 + a2) * 1e-4 (small angle)
+    err = report.tcp_error_mm(run)
+    r = (p.a1_m + p.a2_m) * 1e3
+    theta = run.q_des[-1, 0]
+    assert math.isclose(np.hypot(*err[-1]), 2 * r * math.sin(0.5e-4), rel_tol=1e-6)
+    assert math.isclose(err[-1, 1], r * (math.sin(theta) - math.sin(theta - 1e-4)), rel_tol=1e-6)
+    assert report.moving_axes(run) == [0]
+
+
+def test_hermite_reproduces_cubic():
+    tk = np.array([0.0, 0.5, 1.3, 2.0])
+    f = lambda t: 2 * t**3 - t**2 + 0.5 * t - 1  # noqa: E731
+    df = lambda t: 6 * t**2 - 2 * t + 0.5  # noqa: E731
+    t = np.linspace(-0.2, 2.4, 57)
+    got = report.hermite(t, tk, f(tk), df(tk))
+    tc = np.clip(t, 0.0, 2.0)
+    assert np.allclose(got, f(tc), atol=1e-12)
