@@ -153,7 +153,8 @@ def test_joint_to_motor_to_counts_hand_values():
 
 
 def test_round_half_away_from_zero():
-    assert [kin.round_half_away(v) for v in (2.5, -2.5, 0.5, -0.5, 1.49, -1.51, 0.0)] == [3, -3, 1, -1, 1, -2, 0]
+    values = (2.5, -2.5, 0.5, -0.5, 1.49, -1.51, 0.0, 0.49999999999999994, -0.49999999999999994)
+    assert [kin.round_half_away(v) for v in values] == [3, -3, 1, -1, 1, -2, 0, 0, 0]
 
 
 def test_counts_to_motor_and_joint():

@@ -14,7 +14,11 @@ import pytest
 from scara_common import kinematics as kin
 from scara_common.urdf import robot_urdf
 from scara_plant.robot import Robot
-from test_dynamics import Body, rnea, rnea_mass_matrix, rpy_matrix
+
+try:
+    from test_dynamics import Body, rnea, rnea_mass_matrix, rpy_matrix
+except ImportError:  # tests/ collected as a package
+    from tests.test_dynamics import Body, rnea, rnea_mass_matrix, rpy_matrix
 
 ROBOT = Robot.default()
 P = ROBOT.params

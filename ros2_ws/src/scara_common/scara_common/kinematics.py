@@ -20,6 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from scara_common.converters import round_half_away  # re-exported: one rounding rule everywhere
 from scara_common.params import JOINT_NAMES, N_AXES, RobotParams
 
 __all__ = [
@@ -168,11 +169,6 @@ def joint_to_motor(params: RobotParams, q: Sequence[float] | np.ndarray) -> np.n
 def motor_to_joint(params: RobotParams, theta_m: Sequence[float] | np.ndarray) -> np.ndarray:
     """Joint vector q_i = theta_m,i / n_i (rad; Z m), shape (4,). Also maps velocities."""
     return _as_q(theta_m) / gear_ratios(params)
-
-
-def round_half_away(x: float) -> int:
-    """Nearest integer, halves rounded away from zero (not Python's banker's rounding)."""
-    return int(math.copysign(math.floor(abs(x) + 0.5), x))
 
 
 def _counts(params: RobotParams, theta_m: np.ndarray, rounding: str) -> tuple[int, ...]:
