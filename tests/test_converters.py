@@ -27,7 +27,9 @@ def pinned():
     """The robot file with the converter values these hand computations assume."""
     p = load_robot()
     rpm = (4000.0, 4000.0, 4000.0, 1500.0)
-    motors = tuple(dataclasses.replace(m, max_speed_rad_s=r * TWO_PI / 60.0) for m, r in zip(p.motors, rpm, strict=True))
+    motors = tuple(
+        dataclasses.replace(m, max_speed_rad_s=r * TWO_PI / 60.0) for m, r in zip(p.motors, rpm, strict=True)
+    )
     drive = dataclasses.replace(
         p.drive, speed_command_vmax_V=10.0, da_bits=12, speed_ad_bits=12, current_adc_bits=12,
         current_adc_full_scale_A=(25.0, 20.0, 20.0, 15.0),
