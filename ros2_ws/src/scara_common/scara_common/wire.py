@@ -92,6 +92,11 @@ __all__ = [
     "encode_diagnostics",
     "decode_diagnostics",
     "status_from_mapping",
+    "encode_node_diagnostics",
+    "NODE_MAIN",
+    "NODE_AXIS",
+    "NODE_SERVO",
+    "NODE_PLANT",
     "encode_robot_description",
     "decode_robot_description",
 ]
@@ -122,6 +127,9 @@ MAX_EXACT_INT = 2**53  # |n| < 2^53 is exact in float64
 MAX_FTI = 17           # 4n + 1 fine time intervals for n = 4 motors (Fig. 5)
 PAYLOAD_NAME = "payload"
 NS_PER_S = 1_000_000_000
+
+# Node names: DiagnosticStatus.name of each unit's /diagnostics (one DiagnosticArray per node)
+NODE_MAIN, NODE_AXIS, NODE_SERVO, NODE_PLANT = "scara_main", "scara_axis", "scara_servo", "scara_plant"
 
 # diagnostic_msgs/DiagnosticStatus levels (byte)
 LEVEL_OK, LEVEL_WARN, LEVEL_ERROR, LEVEL_STALE = 0, 1, 2, 3
@@ -567,6 +575,12 @@ def encode_diagnostics(tick: int, statuses: Sequence[DiagStatus]) -> WireMsg:
             "values": [{"key": str(k), "value": str(v)} for k, v in s.values],
         })
     return WireMsg(TOPIC_DIAGNOSTICS, DIAGNOSTIC_ARRAY, tick * TICK_NS, {"header": _header(tick), "status": out})
+
+
+def encode_node_diagnostics(tick: int, node: str, status: Mapping[str, Any] | None, *, level: int = LEVEL_OK,
+                            message: str = "") -> WireMsg:
+    """/diagnostics of one node: a DiagnosticArray with the single status built from a core's ``status()``."""
+    return encode_diagnostics(tick, [status_from_mapping(node, status, level=level, message=message)])
 
 
 def decode_diagnostics(fields: Mapping[str, Any]) -> tuple[int, tuple[DiagStatus, ...]]:
