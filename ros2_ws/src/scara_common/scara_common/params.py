@@ -413,6 +413,16 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
     )
     if timing.main_ticks % timing.position_ticks:
         raise ParameterError(path, "table4_control.main_period_ms", "must be a whole multiple of the position period")
+    # The multirate schedule (scara_common.timebase) is the paper's; the cores and the
+    # topic contract are built on it, so a robot file may not silently differ.
+    from scara_common import timebase as tb
+
+    fixed = Timing(tb.TICK_NS, tb.CURRENT_TICKS, tb.SPEED_TICKS, tb.POSITION_TICKS, tb.MAIN_TICKS)
+    if timing != fixed:
+        raise ParameterError(
+            path, "table4_control",
+            f"sampling times must be the paper's 0.2/1.0/1.6/16 ms (got {timing}); the schedule is fixed in timebase.py",
+        )
 
     res_ns = int(asm["pwm_timer_resolution_ns"])
     carrier_ns = _ns(path, "assumed.pwm_carrier_hz", 1.0 / asm["pwm_carrier_hz"])
