@@ -73,11 +73,16 @@ def _plain(obj: Any) -> Any:
         return obj.tolist()
     if isinstance(obj, (list, tuple)):
         return [_plain(x) for x in obj]
-    if hasattr(obj, "__dataclass_fields__") and hasattr(obj, "__msgtype__"):
-        return {k: _plain(getattr(obj, k)) for k in obj.__dataclass_fields__ if not k.startswith("__")}
+    if hasattr(obj, "__msgtype__"):  # message: its declared fields only (not constants)
+        return {k: _plain(getattr(obj, k)) for k in _field_names(obj.__msgtype__)}
     if isinstance(obj, np.generic):
         return obj.item()
     return obj
+
+
+@cache
+def _field_names(msgtype: str) -> tuple[str, ...]:
+    return tuple(name for name, _ in typestore().fielddefs[msgtype][1])
 
 
 def from_rosbags(obj: Any) -> dict[str, Any]:

@@ -1,0 +1,182 @@
+"""scara_sim.bag / messages: every topic written, read back with rosbags, types, counts, msgdefs."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from rosbags.interfaces import QosDurability, QosHistory
+from rosbags.rosbag2 import Reader
+from scara_common import wire
+from scara_common.contract import (
+    TOPIC_CLOCK,
+    TOPIC_DIAGNOSTICS,
+    TOPIC_JOINT_STATES,
+    TOPIC_PWM,
+    TOPIC_ROBOT_DESCRIPTION,
+    TOPIC_SENSORS,
+    PwmSchedule,
+    Sensors,
+    Setpoint,
+    SpeedCommand,
+)
+from scara_common.timebase import TICK_NS
+from scara_sim import bag, messages
+
+
+def one_of_each(tick: int) -> list[wire.WireMsg]:
+    """One wire message per topic at ``tick`` (a multiple of 80)."""
+    sp = Setpoint(tick, (10, -20, 30, 2**52), 4.0, (0.1, 0.2, 0.03, -0.4), (1.0, -1.0, 0.5, 0.0))
+    sched = PwmSchedule(tick, (0, 4_050, 55_000, 104_050), ((1, 0, 0, -1), (0, 0, 0, 0), (1, 1, -1, 0), (0,) * 4),
+                        (0.45, 0.1, -0.2, 0.0))
+    return [
+        wire.encode_setpoint(sp), wire.encode_payload(sp), wire.encode_desired(sp),
+        wire.encode_speed_command(SpeedCommand(tick, (100, -2048, 2047, 0), (0.48828125, -10.0, 9.9951171875, 0.0))),
+        wire.encode_pwm(sched),
+        wire.encode_sensors(Sensors(tick, (1, 2, 3, 4), (-5, 6, 7, 2047))),
+        wire.encode_clock(tick),
+        wire.encode_joint_states(tick, [0.1, 0.2, 0.01, 0.3], [1, 2, 3, 4], [5, 6, 7, 8]),
+        wire.encode_motor_states(tick, [10, 20, 30, 40], [1, 2, 3, 4], [0.1, 0.2, 0.3, 0.4]),
+        wire.encode_current_command(tick, [1, 2, 3, 4], [0.5, 0.6, 0.7, 0.8]),
+        wire.encode_node_diagnostics(tick, wire.NODE_PLANT, {"tick": tick, "mode": "switched"}, level=wire.LEVEL_WARN),
+    ]
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory):
+    path = tmp_path_factory.mktemp("bag") / "bag"
+    msgs = [wire.encode_robot_description("<robot name='scara'/>")]
+    for n in range(3):
+        msgs += one_of_each(80 * n)
+    with bag.BagWriter(path, custom_data={"engine": "test"}) as w:
+        for m in msgs:
+            w.write(m)
+    return path, msgs
+
+
+def test_every_topic_reads_back_equal(written):
+    path, msgs = written
+    got = bag.read_bag(path)
+    assert set(got) == set(wire.TOPIC_TYPES)
+    for m in msgs:
+        t, obj = got[m.topic].pop(0)
+        assert t == m.stamp_ns == wire.log_time_ns(m)
+        assert obj.__msgtype__ == m.msgtype
+        assert messages.from_rosbags(obj) == m.fields
+    assert all(not v for v in got.values())
+
+
+def test_types_counts_msgdefs_qos(written):
+    path, msgs = written
+    with Reader(path) as r:
+        assert r.message_count == len(msgs)
+        by_topic = {c.topic: c for c in r.connections}
+        for topic, msgtype in wire.TOPIC_TYPES.items():
+            c = by_topic[topic]
+            assert c.msgtype == msgtype
+            assert c.msgcount == sum(m.topic == topic for m in msgs)
+            assert c.msgdef.data.strip() and c.digest.startswith("RIHS01_")
+        assert "float64[] position" in by_topic[TOPIC_SENSORS].msgdef.data
+        assert "JointTrajectoryPoint" in by_topic[TOPIC_PWM].msgdef.data
+        (q,) = by_topic[TOPIC_ROBOT_DESCRIPTION].ext.offered_qos_profiles
+        assert q.durability == QosDurability.TRANSIENT_LOCAL and q.history == QosHistory.KEEP_LAST and q.depth == 1
+        (q,) = by_topic[TOPIC_SENSORS].ext.offered_qos_profiles
+        assert q.durability == QosDurability.VOLATILE and q.history == QosHistory.KEEP_ALL
+    assert bag.topic_counts(path)[TOPIC_CLOCK] == 3
+    assert list(path.glob("*.mcap")) and bag.STORAGE == "mcap"
+    assert "storage_identifier: mcap" in (path / "metadata.yaml").read_text()
+
+
+def test_direct_cdr_is_byte_identical_to_rosbags(written):
+    _, msgs = written
+    ts = messages.typestore()
+    for m in msgs:
+        assert messages.wire_to_cdr(m) == bytes(ts.serialize_cdr(messages.to_rosbags(m), m.msgtype)), m.topic
+
+
+@pytest.mark.parametrize("n_points", [1, 2, 5, 17])
+def test_direct_cdr_alignment_with_varied_lengths(n_points):
+    ts = messages.typestore()
+    starts = tuple(range(0, 1000 * n_points, 1000))
+    s = PwmSchedule(3, starts, tuple((j % 3 - 1, 0, 1, -1) for j in range(n_points)), (0.1, 0.2, 0.3, 0.4))
+    m = wire.encode_pwm(s)
+    assert messages.wire_to_cdr(m) == bytes(ts.serialize_cdr(messages.to_rosbags(m), m.msgtype))
+    d = wire.encode_diagnostics(0, [wire.DiagStatus("x" * k, values=(("k" * k, "v"),)) for k in range(1, 6)])
+    assert messages.wire_to_cdr(d) == bytes(ts.serialize_cdr(messages.to_rosbags(d), d.msgtype))
+
+
+def test_write_raw_passthrough_and_log_time_from_cdr(tmp_path):
+    ts = messages.typestore()
+    src = one_of_each(160) + [wire.encode_robot_description("<robot/>")]
+    raws = [(m.topic, bytes(ts.serialize_cdr(messages.to_rosbags(m), m.msgtype))) for m in src]
+    for (topic, raw), m in zip(raws, src, strict=True):
+        assert bag.log_time_from_cdr(wire.TOPIC_TYPES[topic], raw) == wire.log_time_ns(m)
+    with bag.BagWriter(tmp_path / "raw") as w:
+        for topic, raw in raws:
+            w.write_raw(topic, None, raw)
+    with Reader(tmp_path / "raw") as r:
+        back = [(c.topic, t, bytes(raw)) for c, t, raw in r.messages()]
+    assert sorted((t, topic, raw) for topic, t, raw in back) == sorted(
+        (wire.log_time_ns(m), topic, raw) for (topic, raw), m in zip(raws, src, strict=True))
+
+
+def test_joint_state_arrays(written):
+    path, _ = written
+    t, pos, vel, eff = bag.joint_state_arrays(path, TOPIC_JOINT_STATES)
+    np.testing.assert_array_equal(t, [0.0, 80 * TICK_NS / 1e9, 160 * TICK_NS / 1e9])
+    assert pos.shape == vel.shape == eff.shape == (3, 4)
+    np.testing.assert_array_equal(pos[1], [0.1, 0.2, 0.01, 0.3])
+    _, spos, svel, seff = bag.joint_state_arrays(path, TOPIC_SENSORS)
+    assert svel.shape == (3, 0) and seff[0].tolist() == [-5, 6, 7, 2047]
+
+
+def test_writer_rejects_unknown_topic_and_type(tmp_path):
+    with bag.BagWriter(tmp_path / "b", {TOPIC_CLOCK: wire.CLOCK}) as w:
+        with pytest.raises(ValueError, match="not declared"):
+            w.write(wire.encode_sensors(Sensors(0, (0,) * 4, (0,) * 4)))
+    with pytest.raises(ValueError, match="unknown message type"):
+        bag.BagWriter(tmp_path / "c", {TOPIC_CLOCK: "nope/msg/Nope"})
+
+
+def test_killed_writer_leaves_recoverable_bag(tmp_path):
+    """A writer that dies without close(): complete chunks are recovered, bag reads again."""
+    script = textwrap.dedent(f"""
+        import os
+        from scara_common import wire
+        from scara_common.contract import Sensors
+        from scara_sim.bag import BagWriter
+        w = BagWriter({str(tmp_path / 'dead')!r})
+        for k in range(12000):
+            w.write(wire.encode_sensors(Sensors(k, (k, 0, 0, 0), (0, 0, 0, 0))))
+        w._writer.storage.bio.flush()
+        os._exit(3)
+    """)
+    rc = subprocess.run([sys.executable, "-c", script], check=False).returncode
+    assert rc == 3
+    with pytest.raises(Exception):  # noqa: B017 - rosbags cannot open it (no metadata, no footer)
+        Reader(tmp_path / "dead").open()
+    counts = bag.recover_bag(tmp_path / "dead", tmp_path / "fixed")
+    n = counts[TOPIC_SENSORS]
+    assert 5000 < n < 12000  # everything but the unfinished last 1 MiB chunk
+    _, pos, _, _ = bag.joint_state_arrays(tmp_path / "fixed", TOPIC_SENSORS)
+    np.testing.assert_array_equal(pos[:, 0], np.arange(n))
+    assert counts[TOPIC_DIAGNOSTICS] == 0
+
+
+def test_memory_flat_chunks_written_while_running(tmp_path):
+    """The file grows during the run (chunks are flushed, not buffered until close)."""
+    w = bag.BagWriter(tmp_path / "grow")
+    mcap = tmp_path / "grow" / "grow.mcap"
+    sizes, pending = [], 0
+    for k in range(20000):
+        w.write(wire.encode_sensors(Sensors(k, (k, 0, 0, 0), (0, 0, 0, 0))))
+        pending = max(pending, w._writer.storage.chunk.bio.tell())
+        if k % 5000 == 4999:
+            w._writer.storage.bio.flush()
+            sizes.append(mcap.stat().st_size)
+    w.close()
+    assert sizes[0] > 0 and all(b > a for a, b in zip(sizes, sizes[1:], strict=False))
+    assert pending < 2**20 + 1024  # at most one 1 MiB chunk in memory
