@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 from scara_common.contract import PwmSchedule
+from scara_common.kinematics import motor_to_counts
 from scara_common.params import load_robot
 from scara_plant.plant import Plant
 
@@ -45,6 +46,15 @@ def test_encoder_counts_floor_including_negative_angles(params):
     # from q0 through the gear ratios: A 0.001 rad * 100, B -0.00125 rad * 80, Z 1 mm * 785.4 rad/m
     s = Plant(params, q0=[0.001, -0.00125, 0.001, 0.0]).sense(0)
     assert s.counts[:3] == (63, -64, math.floor(0.7854 * 2000 / (2 * math.pi)))
+
+
+def test_encoder_counts_agree_with_kinematics(params):
+    rng = np.random.default_rng(2)
+    plant = Plant(params)
+    for _ in range(200):
+        theta = rng.normal(0.0, 10.0 ** rng.uniform(-4, 3), 4)
+        plant.set_state(np.r_[np.zeros(4), theta, np.zeros(4)])
+        assert plant.sense(0).counts == motor_to_counts(params, theta)
 
 
 def test_current_adc_rounds_half_away_and_clamps(params):
@@ -215,3 +225,18 @@ def test_reset_and_determinism_and_fast_equals_reference(params):
             assert np.all(np.abs(first[1] - ref[1]) <= 1e-11 * scale)
             if locked:
                 np.testing.assert_array_equal(first[1][[5, 9]], [p1.actuator.n[1] * -0.3, 0.0])
+
+
+def test_joint_state_fast_equals_reference(params):
+    rng = np.random.default_rng(9)
+    for locked in ((), (2,)):
+        pf = Plant(params, payload_kg=3.0, locked_axes=locked)
+        pr = Plant(params, payload_kg=3.0, locked_axes=locked, implementation="reference")
+        for _ in range(10):
+            y = np.r_[rng.normal(0, 5, 4), rng.normal(0, 30, 4), rng.normal(0, 200, 4)]
+            pf.set_state(y)
+            pr.set_state(y)
+            jf, jr = pf.joint_state(), pr.joint_state()
+            for name in ("q", "qd", "theta_m", "omega_m", "tau_m", "i_A"):
+                np.testing.assert_array_equal(getattr(jf, name), getattr(jr, name))
+            np.testing.assert_allclose(jf.tau_link, jr.tau_link, rtol=1e-10, atol=1e-10)

@@ -32,12 +32,54 @@ __all__ = [
 ]
 
 _NS = 1e-9
+_NM = 14  # length of the constant vector of _mech_constants
 
 
 @numba.njit(cache=True, fastmath=False)
 def derivative_kernel(y, va, p, k, out):  # pragma: no cover - compiled
     """dY/dt of Eq. (22) into ``out`` (12,); ``va`` (4,) V, ``p`` packed actuator arrays."""
-    # state and masked motor speeds
+    m = np.empty(_NM)
+    _mech_constants(p, k, m)
+    _derivative(y, va, p, m, out)
+
+
+@numba.njit(cache=True, fastmath=False)
+def _mech_constants(p, k, m):  # pragma: no cover - compiled
+    """Constant parts of D_e and T_d for one payload and locking, into ``m`` (_NM,).
+
+    D_e of the A, B, W block (indices 0, 1, 3) with c2 = cos(q_B): a = m0 + m1 c2,
+    b = m2 + m3 c2, c = m4, d = m5, e = m6, f = m7; Z (decoupled): m8. A locked axis gets a unit
+    diagonal and zero coupling. m9 unused, m10 = 1/n_A, m11 = 1/n_B, m12 = beta (k[1]),
+    m13 = G_Z / n_Z (N m). H_A = -beta s2 (2 qd_A qd_B + qd_B^2), H_B = beta s2 qd_A^2.
+    """
+    n0 = p[0, 0]
+    n1 = p[0, 1]
+    n2 = p[0, 2]
+    n3 = p[0, 3]
+    f0 = p[8, 0]
+    f1 = p[8, 1]
+    f2 = p[8, 2]
+    f3 = p[8, 3]
+    i4 = k[3]
+    m[0] = (p[1, 0] + k[0] / (n0 * n0)) * f0 + (1.0 - f0)
+    m[1] = 2.0 * k[1] / (n0 * n0) * f0
+    m[2] = k[2] / (n0 * n1) * f0 * f1
+    m[3] = k[1] / (n0 * n1) * f0 * f1
+    m[4] = i4 / (n0 * n3) * f0 * f3
+    m[5] = (p[1, 1] + k[2] / (n1 * n1)) * f1 + (1.0 - f1)
+    m[6] = i4 / (n1 * n3) * f1 * f3
+    m[7] = (p[1, 3] + i4 / (n3 * n3)) * f3 + (1.0 - f3)
+    m[8] = (p[1, 2] + k[4] / (n2 * n2)) * f2 + (1.0 - f2)
+    m[9] = 0.0
+    m[10] = 1.0 / n0
+    m[11] = 1.0 / n1
+    m[12] = k[1]
+    m[13] = -k[4] * k[5] / n2
+
+
+@numba.njit(cache=True, fastmath=False)
+def _derivative(y, va, p, m, out):  # pragma: no cover - compiled
+    """dY/dt of Eq. (22) into ``out`` with the constants ``m`` of :func:`_mech_constants`."""
     w0 = y[8] * p[8, 0]
     w1 = y[9] * p[8, 1]
     w2 = y[10] * p[8, 2]
@@ -51,72 +93,52 @@ def derivative_kernel(y, va, p, k, out):  # pragma: no cover - compiled
     out[5] = w1
     out[6] = w2
     out[7] = w3
-    n0 = p[0, 0]
-    n1 = p[0, 1]
-    n2 = p[0, 2]
-    n3 = p[0, 3]
-    # link side: q2 = theta_m2 / n2 enters D and H
-    q1 = y[5] / n1
-    qd0 = w0 / n0
-    qd1 = w1 / n1
+    # link side: q_B = theta_mB / n_B enters D and H; qd = w / n
+    inv0 = m[10]
+    inv1 = m[11]
+    q1 = y[5] * inv1
+    qd0 = w0 * inv0
+    qd1 = w1 * inv1
     c2 = math.cos(q1)
-    s2 = math.sin(q1)
-    d11 = k[0] + 2.0 * k[1] * c2
-    d12 = k[2] + k[1] * c2
-    d22 = k[2]
-    i4 = k[3]
-    hs = k[1] * s2
-    h0 = -hs * (2.0 * qd0 * qd1 + qd1 * qd1)
-    h1 = hs * qd0 * qd0
-    g2 = -k[4] * k[5]
-    # right-hand side K_t I - F_m w - T_d
-    r0 = (p[3, 0] * y[0] - p[2, 0] * w0 - h0 / n0) * p[8, 0]
-    r1 = (p[3, 1] * y[1] - p[2, 1] * w1 - h1 / n1) * p[8, 1]
-    r2 = (p[3, 2] * y[2] - p[2, 2] * w2 - g2 / n2) * p[8, 2]
+    hs = m[12] * math.sin(q1)
+    # right-hand side K_t I - F_m w - T_d (zero on locked axes)
+    r0 = (p[3, 0] * y[0] - p[2, 0] * w0 + hs * (2.0 * qd0 * qd1 + qd1 * qd1) * inv0) * p[8, 0]
+    r1 = (p[3, 1] * y[1] - p[2, 1] * w1 - hs * qd0 * qd0 * inv1) * p[8, 1]
+    r2 = (p[3, 2] * y[2] - p[2, 2] * w2 - m[13]) * p[8, 2]
     r3 = (p[3, 3] * y[3] - p[2, 3] * w3) * p[8, 3]
-    # D_e entries of the A, B, W block (indices 0, 1, 3) and Z
-    f0 = p[8, 0]
-    f1 = p[8, 1]
-    f2 = p[8, 2]
-    f3 = p[8, 3]
-    a = (p[1, 0] + d11 / (n0 * n0)) * f0 + (1.0 - f0)
-    b = d12 / (n0 * n1) * f0 * f1
-    c = i4 / (n0 * n3) * f0 * f3
-    d = (p[1, 1] + d22 / (n1 * n1)) * f1 + (1.0 - f1)
-    e = i4 / (n1 * n3) * f1 * f3
-    f = (p[1, 3] + i4 / (n3 * n3)) * f3 + (1.0 - f3)
-    dz = (p[1, 2] + k[4] / (n2 * n2)) * f2 + (1.0 - f2)
-    # LDL^T of [[a, b, c], [b, d, e], [c, e, f]]
+    # LDL^T of the A, B, W block [[a, b, c], [b, d, e], [c, e, f]]; Z is decoupled
+    a = m[0] + m[1] * c2
+    b = m[2] + m[3] * c2
+    c = m[4]
     l21 = b / a
     l31 = c / a
-    dd2 = d - l21 * b
-    l32 = (e - l31 * b) / dd2
-    dd3 = f - l31 * c - l32 * l32 * dd2
+    dd2 = m[5] - l21 * b
+    l32 = (m[6] - l31 * b) / dd2
+    dd3 = m[7] - l31 * c - l32 * l32 * dd2
     z2 = r1 - l21 * r0
     z3 = r3 - l31 * r0 - l32 * z2
     x3 = z3 / dd3
     x2 = z2 / dd2 - l32 * x3
-    x1 = r0 / a - l21 * x2 - l31 * x3
-    out[8] = x1
+    out[8] = r0 / a - l21 * x2 - l31 * x3
     out[9] = x2
-    out[10] = r2 / dz
+    out[10] = r2 / m[8]
     out[11] = x3
 
 
 @numba.njit(cache=True, fastmath=False)
-def _rk4(y, va, dt, p, k, k1, k2, k3, k4, tmp):  # pragma: no cover - compiled
+def _rk4(y, va, dt, p, m, k1, k2, k3, k4, tmp):  # pragma: no cover - compiled
     """One classical RK4 step of length dt (s) in place on ``y``; k1..k4, tmp are work arrays (12,)."""
-    derivative_kernel(y, va, p, k, k1)
+    _derivative(y, va, p, m, k1)
     h = 0.5 * dt
     for i in range(12):
         tmp[i] = y[i] + h * k1[i]
-    derivative_kernel(tmp, va, p, k, k2)
+    _derivative(tmp, va, p, m, k2)
     for i in range(12):
         tmp[i] = y[i] + h * k2[i]
-    derivative_kernel(tmp, va, p, k, k3)
+    _derivative(tmp, va, p, m, k3)
     for i in range(12):
         tmp[i] = y[i] + dt * k3[i]
-    derivative_kernel(tmp, va, p, k, k4)
+    _derivative(tmp, va, p, m, k4)
     s = dt / 6.0
     for i in range(12):
         y[i] = y[i] + s * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
@@ -129,11 +151,9 @@ def integrate_period(y0, starts_ns, states, tick_ns, dcv, p, k):  # pragma: no c
     ``starts_ns`` int64 (nfti,) offsets from the tick, ``states`` int (nfti, 4), ``tick_ns`` int.
     """
     y = y0.copy()
-    k1 = np.empty(12)
-    k2 = np.empty(12)
-    k3 = np.empty(12)
-    k4 = np.empty(12)
-    tmp = np.empty(12)
+    work = np.empty((5, 12))
+    m = np.empty(_NM)
+    _mech_constants(p, k, m)
     va = np.empty(4)
     nfti = starts_ns.shape[0]
     for j in range(nfti):
@@ -141,7 +161,7 @@ def integrate_period(y0, starts_ns, states, tick_ns, dcv, p, k):  # pragma: no c
         dt = (end - starts_ns[j]) * _NS
         for i in range(4):
             va[i] = states[j, i] * dcv
-        _rk4(y, va, dt, p, k, k1, k2, k3, k4, tmp)
+        _rk4(y, va, dt, p, m, work[0], work[1], work[2], work[3], work[4])
     return y
 
 
@@ -149,11 +169,9 @@ def integrate_period(y0, starts_ns, states, tick_ns, dcv, p, k):  # pragma: no c
 def averaged_period(y0, starts_ns, states, tick_ns, dcv, p, k):  # pragma: no cover - compiled
     """Averaged mode: one RK4 step over tick_ns at the mean applied voltage (integer-exact weighting)."""
     y = y0.copy()
-    k1 = np.empty(12)
-    k2 = np.empty(12)
-    k3 = np.empty(12)
-    k4 = np.empty(12)
-    tmp = np.empty(12)
+    work = np.empty((5, 12))
+    m = np.empty(_NM)
+    _mech_constants(p, k, m)
     va = np.empty(4)
     nfti = starts_ns.shape[0]
     for i in range(4):
@@ -162,7 +180,7 @@ def averaged_period(y0, starts_ns, states, tick_ns, dcv, p, k):  # pragma: no co
             end = starts_ns[j + 1] if j + 1 < nfti else tick_ns
             on_ns += states[j, i] * (end - starts_ns[j])
         va[i] = float(on_ns) * dcv / tick_ns
-    _rk4(y, va, tick_ns * _NS, p, k, k1, k2, k3, k4, tmp)
+    _rk4(y, va, tick_ns * _NS, p, m, work[0], work[1], work[2], work[3], work[4])
     return y
 
 

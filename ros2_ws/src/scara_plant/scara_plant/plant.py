@@ -22,12 +22,13 @@ Hold rule: the state, and therefore ``sense``/``joint_state``, is Y(t_tick) unti
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from scara_common.contract import PwmSchedule, Sensors
-from scara_common.kinematics import motor_to_counts, round_half_away
+from scara_common.kinematics import TWO_PI, round_half_away
 from scara_common.params import N_AXES, RobotParams
 
 from scara_plant import dynamics, fast, model
@@ -95,6 +96,7 @@ class Plant:
         self._tick_ns = int(params.timing.tick_ns)
         self._adc_half = 1 << (params.drive.current_adc_bits - 1)
         self._adc_fs = tuple(params.drive.current_adc_full_scale_A)
+        self._cpr = tuple(float(m.counts_per_rev) for m in params.motors)
         self._y0 = np.concatenate([np.zeros(N_AXES), self._arr.n * q, np.zeros(N_AXES)])
         self.reset()
 
@@ -145,12 +147,11 @@ class Plant:
     def sense(self, tick: int) -> Sensors:
         """Encoder counts and current A/D codes of Y(t_tick); ``tick`` must be the current tick."""
         self._check_tick(tick, "sense")
-        counts = motor_to_counts(self.params, self._y[4:8])
+        y = self._y.tolist()
+        # floor(theta_m * CPR / 2 pi), the same expression as kinematics.motor_to_counts
+        counts = tuple(math.floor(y[4 + i] * self._cpr[i] / TWO_PI) for i in range(N_AXES))
         half = self._adc_half
-        codes = tuple(
-            max(-half, min(half - 1, round_half_away(float(self._y[i]) / self._adc_fs[i] * half)))
-            for i in range(N_AXES)
-        )
+        codes = tuple(max(-half, min(half - 1, round_half_away(y[i] / self._adc_fs[i] * half))) for i in range(N_AXES))
         return Sensors(tick, counts, codes)
 
     def joint_state(self) -> JointSample:
@@ -162,7 +163,12 @@ class Plant:
         q = theta_m / arr.n
         qd = omega_m / arr.n
         # qdd from Eq. (20): independent of V_a, so any voltage gives the same acceleration
-        qdd = model.derivative(y, np.zeros(N_AXES), arr, self._k)[8:12] / arr.n
+        if self.implementation == "fast":
+            dy = np.empty(model.N_STATE)
+            fast.derivative_kernel(y, np.zeros(N_AXES), arr.packed, self._k, dy)
+        else:
+            dy = model.derivative(y, np.zeros(N_AXES), arr, self._k)
+        qdd = dy[8:12] / arr.n
         return JointSample(
             tick=self.tick,
             q=q,
@@ -181,16 +187,15 @@ class Plant:
         self._check_tick(tick, "advance")
         if schedule.tick != tick:
             raise ValueError(f"schedule is for tick {schedule.tick}, plant is at tick {tick}")
-        self._check_schedule(schedule)
+        starts, states = self._schedule_arrays(schedule)
         if self.implementation == "fast":
-            starts, states = fast.schedule_arrays(schedule)
             kernel = fast.integrate_period if self.mode == "switched" else fast.averaged_period
             y = kernel(self._y, starts, states, self._tick_ns, self._dcv, self._arr.packed, self._k)
         elif self.mode == "switched":
             y = model.integrate_schedule(self._y, schedule, self._dcv, self._tick_ns, self._arr, self._k)
         else:
             y = model.integrate_averaged(self._y, schedule, self._dcv, self._tick_ns, self._arr, self._k)
-        if not np.isfinite(y).all():
+        if not math.isfinite(float(y.sum())):  # a NaN or inf anywhere propagates into the sum
             raise FloatingPointError(f"plant state became non-finite at tick {tick}: {y}")
         self._y = y
         self.tick = tick + 1
@@ -199,20 +204,22 @@ class Plant:
         if tick != self.tick:
             raise ValueError(f"{what}({tick}): the plant is at tick {self.tick}")
 
-    def _check_schedule(self, schedule: PwmSchedule) -> None:
+    def _schedule_arrays(self, schedule: PwmSchedule) -> tuple[np.ndarray, np.ndarray]:
+        """Validated (starts_ns int64 (nfti,), states int64 (nfti, 4)) of a schedule."""
         starts, states = schedule.starts_ns, schedule.states
-        if len(starts) == 0 or starts[0] != 0:
-            raise ValueError(f"schedule {schedule.tick}: starts_ns must begin with 0, got {starts!r}")
-        if len(states) != len(starts):
-            raise ValueError(f"schedule {schedule.tick}: {len(starts)} starts but {len(states)} state rows")
-        prev = -1
-        for s in starts:
-            if not isinstance(s, (int, np.integer)) or s <= prev or s >= self._tick_ns:
-                raise ValueError(
-                    f"schedule {schedule.tick}: starts_ns must be strictly increasing integers in "
-                    f"[0, {self._tick_ns}) ns, got {starts!r}"
-                )
-            prev = s
-        for row in states:
-            if len(row) != N_AXES or any(v not in (-1, 0, 1) for v in row):
-                raise ValueError(f"schedule {schedule.tick}: bridge states must be 4 values in -1, 0, +1, got {row!r}")
+        where = f"schedule of tick {schedule.tick}"
+        if len(starts) == 0 or len(states) != len(starts):
+            raise ValueError(f"{where}: needs one state row per FTI, got {len(starts)} starts, {len(states)} rows")
+        s = np.array(starts)
+        if s.dtype.kind not in "iu" or s[0] != 0 or s[-1] >= self._tick_ns or (s.size > 1 and np.diff(s).min() <= 0):
+            raise ValueError(
+                f"{where}: starts_ns must be strictly increasing integers from 0, below {self._tick_ns} ns, "
+                f"got {starts!r}"
+            )
+        try:
+            st = np.array(states)
+        except ValueError:
+            st = np.empty(0)
+        if st.shape != (s.size, N_AXES) or st.dtype.kind not in "iu" or np.abs(st).max() > 1:
+            raise ValueError(f"{where}: bridge states must be rows of 4 integers in -1, 0, +1, got {states!r}")
+        return s.astype(np.int64, copy=False), st.astype(np.int64, copy=False)
