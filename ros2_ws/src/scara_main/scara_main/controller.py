@@ -1,0 +1,113 @@
+"""MainController: the main controller's play back mode (Section III.1, Fig. 3). ROS-free.
+
+=============== ========================= ============================================================
+port            unit / type               meaning
+=============== ========================= ============================================================
+in  ``tick``    int (0.2 ms ticks)        k, a multiple of ``main_ticks`` (80: every 16 ms)
+out ``counts``  tuple[int] (4,)           S_n = joint_to_counts(theta_d(t_{k+80})), nearest rounding:
+                                          the desired encoder count at the END of the coming 16 ms
+out ``payload`` kg                        plan.payload_at(t_k), held from t_k on
+out ``q_des``   rad, rad, m, rad          theta_d(t_k) (analysis)
+out ``qd_des``  rad/s, rad/s, m/s, rad/s  d theta_d / dt at t_k (analysis)
+=============== ========================= ============================================================
+
+theta_d is the plan of :mod:`scara_main.planner` (third-order velocity profile integrated,
+Eq. 16; IK of Eqs. 2-5 on LIN/CIRC), converted to motor angle by the gear ratio and to
+encoder pulses by the resolution (quadrature included). ``initial_counts`` is S_{-1}, the counts
+of the start position, from which the axis controller interpolates to S_0.
+Stateless apart from the last tick stepped (for :meth:`status`): ``step`` is a pure function of tick.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from scara_common.contract import Setpoint
+from scara_common.kinematics import joint_to_counts
+from scara_common.params import RobotParams
+from scara_common.timebase import tick_s
+
+from scara_main.job import load_job, load_job_params
+from scara_main.planner import Plan
+
+__all__ = ["MainController", "from_job_file"]
+
+
+class MainController:
+    """Setpoints every 16 ms from a :class:`~scara_main.planner.Plan` (see module docstring)."""
+
+    def __init__(self, params: RobotParams, plan: Plan) -> None:
+        if plan.params is not params and plan.params != params:
+            raise ValueError("the plan was built for a different robot")
+        self.params = params
+        self.plan = plan
+        self.period_ticks = params.timing.main_ticks
+        p = self.period_ticks
+        total = plan.duration_ticks + plan.settle_ticks
+        self._end_tick = -(-total // p) * p
+        self.initial_counts: tuple[int, ...] = joint_to_counts(params, plan.q_start, rounding="nearest")
+        self._last_tick: int | None = None
+
+    @property
+    def end_tick(self) -> int:
+        """Last tick of the run: the first multiple of 80 at or after duration + settle."""
+        return self._end_tick
+
+    def reset(self) -> None:
+        """Forget the last tick stepped (the only state)."""
+        self._last_tick = None
+
+    def step(self, tick: int) -> Setpoint:
+        """Setpoint S_n for the 16 ms period starting at ``tick`` (``tick % 80 == 0``, ``tick >= 0``)."""
+        if isinstance(tick, bool) or not isinstance(tick, (int, np.integer)):
+            raise ValueError(f"tick must be an integer, got {tick!r}")
+        tick = int(tick)
+        if tick < 0 or tick % self.period_ticks:
+            raise ValueError(f"the main controller runs at ticks k >= 0 with k % {self.period_ticks} == 0, got {tick}")
+        q_next, _, _ = self.plan.sample(tick_s(tick + self.period_ticks))
+        q_now, qd_now, _ = self.plan.sample(tick_s(tick))
+        self._last_tick = tick
+        return Setpoint(
+            tick=tick,
+            counts=joint_to_counts(self.params, q_next, rounding="nearest"),  # type: ignore[arg-type]
+            payload_kg=self.plan.payload_at(tick_s(tick)),
+            q_des=tuple(float(v) for v in q_now),  # type: ignore[arg-type]
+            qd_des=tuple(float(v) for v in qd_now),  # type: ignore[arg-type]
+        )
+
+    def status(self) -> dict[str, str]:
+        """Key/value strings for /diagnostics (deterministic: a function of the last tick stepped)."""
+        plan = self.plan
+        tick = self._last_tick
+        out = {
+            "mode": "playback",
+            "job": plan.job.name,
+            "motions": str(len(plan.segments)),
+            "end_tick": str(self.end_tick),
+        }
+        if tick is None:
+            out.update(tick="-", motion="-", motion_type="-", phase="idle")
+            return out
+        t = tick_s(tick)
+        i = plan.motion_index_at(t)
+        out.update(
+            tick=str(tick),
+            motion=str(i) if i >= 0 else "-",
+            motion_type=plan.segments[i].kind if i >= 0 else "-",
+            phase=plan.phase_at(t) if tick < self.end_tick else "done",
+            payload_kg=f"{plan.payload_at(t):g}",
+        )
+        return out
+
+
+def from_job_file(path: str | Path, params: RobotParams | None = None) -> tuple[RobotParams, Plan, MainController]:
+    """Load a job file (its own robot file unless ``params`` is given), plan it, build the controller.
+
+    Raises :class:`~scara_main.job.JobError` (or its subclass PlanError) on any problem.
+    """
+    if params is None:
+        params = load_job_params(path)
+    job = load_job(path, params)
+    plan = Plan(params, job)
+    return params, plan, MainController(params, plan)
