@@ -54,8 +54,13 @@ def merge_fti(
             prev = t
             if t < tick_ns:
                 events.append((t, i, s))
+    return _sweep(events, len(edges_per_motor))
+
+
+def _sweep(events: list[tuple[int, int, int]], n: int) -> tuple[tuple[int, ...], tuple[tuple[int, ...], ...]]:
+    """Intervals of validated events ``(t, motor, state)``, all t < tick_ns, any order."""
     events.sort(key=_BY_TIME)   # stable: a motor's own edges at one instant keep their order
-    state = [0] * len(edges_per_motor)
+    state = [0] * n
     starts: list[int] = []
     states: list[tuple[int, ...]] = []
     cur = 0
@@ -135,5 +140,9 @@ class PwmGenerator:
         d = [self.limit(float(x)) for x in duty]
         if len(d) != N_AXES:
             raise ValueError(f"need {N_AXES} duties, got {len(d)}")
-        starts, states = merge_fti([self.per_motor_edges(x) for x in d], self.tick_ns)
+        tick_ns = self.tick_ns
+        events = [
+            (t, i, s) for i in range(N_AXES) for t, s in self.per_motor_edges(d[i]) if t < tick_ns
+        ]
+        starts, states = _sweep(events, N_AXES)
         return PwmSchedule(tick=tick, starts_ns=starts, states=states, duty=tuple(d))  # type: ignore[arg-type]
