@@ -1,4 +1,3 @@
-from glob import glob
 
 from setuptools import find_packages, setup
 
@@ -17,7 +16,10 @@ setup(
     zip_safe=False,
     maintainer="SCARA simulator team",
     maintainer_email="scara-sim@example.com",
-    description="Axis controller: ten-point linear interpolation (1.6 ms), PI position loop on encoder pulses, D/A speed command.",
+    description=(
+        "Axis controller: ten-point linear interpolation (1.6 ms), PI position loop on encoder "
+        "pulses, D/A speed command."
+    ),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

@@ -18,7 +18,10 @@ setup(
     zip_safe=False,
     maintainer="SCARA simulator team",
     maintainer_email="scara-sim@example.com",
-    description="Robot description shared by controllers and plant: parameter file, SI conversion, timebase, kinematics, URDF, topic contract.",
+    description=(
+        "Robot description shared by controllers and plant: parameter file, SI conversion, "
+        "timebase, kinematics, URDF, topic contract."
+    ),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

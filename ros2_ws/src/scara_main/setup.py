@@ -18,7 +18,10 @@ setup(
     zip_safe=False,
     maintainer="SCARA simulator team",
     maintainer_email="scara-sim@example.com",
-    description="Main controller: teach/program/playback of job programs, third-order trajectory generation, inverse kinematics, encoder-pulse setpoints every 16 ms.",
+    description=(
+        "Main controller: teach/program/playback of job programs, third-order trajectory "
+        "generation, inverse kinematics, encoder-pulse setpoints every 16 ms."
+    ),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

@@ -1,4 +1,3 @@
-from glob import glob
 
 from setuptools import find_packages, setup
 
@@ -17,7 +16,10 @@ setup(
     zip_safe=False,
     maintainer="SCARA simulator team",
     maintainer_email="scara-sim@example.com",
-    description="Plant emulator: integrated manipulator + DC motor model (12 states), RK4 over the PWM fine time intervals, encoder and current sensing.",
+    description=(
+        "Plant emulator: integrated manipulator + DC motor model (12 states), RK4 over the PWM fine "
+        "time intervals, encoder and current sensing."
+    ),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

@@ -1,4 +1,3 @@
-from glob import glob
 
 from setuptools import find_packages, setup
 
@@ -17,7 +16,10 @@ setup(
     zip_safe=False,
     maintainer="SCARA simulator team",
     maintainer_email="scara-sim@example.com",
-    description="Servo driver: speed A/D, pulse-count speed, PI speed (1.0 ms) and current (0.2 ms) loops, PWM generator with dead and storage time.",
+    description=(
+        "Servo driver: speed A/D, pulse-count speed, PI speed (1.0 ms) and current (0.2 ms) loops, "
+        "PWM generator with dead and storage time."
+    ),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

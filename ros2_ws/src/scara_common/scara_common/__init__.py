@@ -1,1 +1,3 @@
-"""Robot description shared by controllers and plant: parameter file, SI conversion, timebase, kinematics, URDF, topic contract."""
+"""Robot description shared by controllers and plant: parameter file, SI conversion, timebase,
+kinematics, URDF, topic contract.
+"""

@@ -282,7 +282,8 @@ def _check(path: Path, prefix: str, data: Any, schema: Any) -> None:
             raise ParameterError(path, prefix or "<top>", f"must be a mapping, got {type(data).__name__}")
         for k in data:
             if k not in schema:
-                raise ParameterError(path, f"{prefix}.{k}".lstrip("."), f"unknown key (expected one of {sorted(schema)})")
+                key = f"{prefix}.{k}".lstrip(".")
+                raise ParameterError(path, key, f"unknown key (expected one of {sorted(schema)})")
         for k, sub in schema.items():
             key = f"{prefix}.{k}".lstrip(".")
             if k not in data:
@@ -421,15 +422,20 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
     if timing != fixed:
         raise ParameterError(
             path, "table4_control",
-            f"sampling times must be the paper's 0.2/1.0/1.6/16 ms (got {timing}); the schedule is fixed in timebase.py",
+            f"sampling times must be the paper's 0.2/1.0/1.6/16 ms (got {timing}); "
+            "the schedule is fixed in timebase.py",
         )
 
     res_ns = int(asm["pwm_timer_resolution_ns"])
     carrier_ns = _ns(path, "assumed.pwm_carrier_hz", 1.0 / asm["pwm_carrier_hz"])
     if tick_ns % carrier_ns:
-        raise ParameterError(path, "assumed.pwm_carrier_hz", "the current period must hold a whole number of carrier cycles")
+        raise ParameterError(
+            path, "assumed.pwm_carrier_hz", "the current period must hold a whole number of carrier cycles"
+        )
     if carrier_ns % (2 * res_ns):
-        raise ParameterError(path, "assumed.pwm_timer_resolution_ns", "half a carrier cycle must be a whole number of timer steps")
+        raise ParameterError(
+            path, "assumed.pwm_timer_resolution_ns", "half a carrier cycle must be a whole number of timer steps"
+        )
     dead_ns = _ns(path, "assumed.dead_time_us", asm["dead_time_us"] * 1e-6)
     storage_ns = _ns(path, "assumed.storage_time_us", asm["storage_time_us"] * 1e-6)
     for key, v in (("assumed.dead_time_us", dead_ns), ("assumed.storage_time_us", storage_ns)):

@@ -32,7 +32,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from scara_common.params import RobotParams
 
 N_DYN_CONSTANTS = 6
