@@ -169,23 +169,62 @@ def _write_f64_seq(buf: bytearray, v: Any) -> None:
         buf.extend(struct.pack(f"<{n}d", *v))
 
 
+def _f64_seq_aligned4(buf: bytearray, v: Any) -> None:
+    """float64[] when the buffer is already 4-aligned (no padding before the count)."""
+    n = len(v)
+    buf += _U32.pack(n)
+    if n:
+        if (len(buf) - 4) & 7:
+            buf += b"\0\0\0\0"
+        pack = _PACK_D.get(n)
+        buf += pack(*v) if pack is not None else struct.pack(f"<{n}d", *v)
+
+
 def _write_point(buf: bytearray, p: Any) -> None:
-    """trajectory_msgs/JointTrajectoryPoint (hot: up to 17 per /scara/pwm message)."""
-    _write_f64_seq(buf, p["positions"])
-    _write_f64_seq(buf, p["velocities"])
-    _write_f64_seq(buf, p["accelerations"])
-    _write_f64_seq(buf, p["effort"])
+    """trajectory_msgs/JointTrajectoryPoint (hot: up to 17 per /scara/pwm message).
+
+    Entered 4-aligned (after the points count or the previous point's Duration), and every
+    field ends 4-aligned, so only the doubles can need padding.
+    """
+    _f64_seq_aligned4(buf, p["positions"])
+    _f64_seq_aligned4(buf, p["velocities"])
+    _f64_seq_aligned4(buf, p["accelerations"])
+    _f64_seq_aligned4(buf, p["effort"])
     t = p["time_from_start"]
-    r = (len(buf) - 4) % 4
-    if r:
-        buf.extend(_ZEROS[4 - r])
-    buf.extend(_TIME.pack(t["sec"], t["nanosec"]))
+    buf += _TIME.pack(t["sec"], t["nanosec"])
+
+
+@cache
+def _names_block(names: tuple[str, ...]) -> bytes:
+    """string[] starting 4-aligned, ending 4-aligned (its bytes do not depend on the offset)."""
+    b = bytearray(b"\0\0\0\0")
+    _pad(b, 4)
+    b += _U32.pack(len(names))
+    for s in names:
+        _write_str(b, s)
+    _pad(b, 4)
+    return bytes(b[4:])
+
+
+def _write_joint_state(buf: bytearray, f: Any) -> None:
+    """sensor_msgs/JointState (hot: /scara/sensors every tick)."""
+    _write(buf, "std_msgs/msg/Header", f["header"])
+    _pad(buf, 4)
+    names = f["name"]
+    buf += _names_block(tuple(names))
+    _f64_seq_aligned4(buf, f["position"])
+    _f64_seq_aligned4(buf, f["velocity"])
+    _f64_seq_aligned4(buf, f["effort"])
 
 
 _ZEROS = {k: b"\0" * k for k in range(1, 8)}
 _U32 = struct.Struct("<I")
 _TIME = struct.Struct("<iI")
-_SPECIAL = {"trajectory_msgs/msg/JointTrajectoryPoint": _write_point}
+_PACK_D = {n: struct.Struct(f"<{n}d").pack for n in range(1, 9)}
+_SPECIAL = {
+    "trajectory_msgs/msg/JointTrajectoryPoint": _write_point,
+    "sensor_msgs/msg/JointState": _write_joint_state,
+}
 
 
 def _write(buf: bytearray, msgtype: str, data: Any) -> None:

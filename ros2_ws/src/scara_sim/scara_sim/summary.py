@@ -16,7 +16,7 @@ final_joint_error               per axis, q_target - q_final (deg; Z mm)
 max_following_error_pulses      per axis, max |r_k - counts(k)| over the axis samples (k % 8 == 0):
                                 r_k re-derived from the recorded setpoints with the axis
                                 controller's interpolation rule (docs/architecture.md, step 3),
-                                S_-1 = counts of tick 0
+                                S_-1 = the start position (first desired state) in counts
 peak_motor_torque_nm            per axis, max |K_t I_a| of /scara/motor_states (N m)
 rms_motor_torque_nm             per axis, RMS of K_t I_a over the run (N m)
 rated_motor_torque_nm           per axis, the motor's rated torque (Table 3, N m)
@@ -44,7 +44,7 @@ from scara_common.contract import (
     TOPIC_SETPOINT,
 )
 from scara_common.converters import round_half_away_div
-from scara_common.kinematics import forward_kinematics
+from scara_common.kinematics import forward_kinematics, joint_to_counts
 from scara_common.params import AXES, RobotParams, load_robot
 from scara_common.timebase import INTERP_POINTS, POSITION_TICKS, TICK_NS
 
@@ -71,17 +71,21 @@ def _display_units(values: np.ndarray) -> np.ndarray:
 
 
 def following_error_pulses(sensor_ticks: Sequence[int], sensor_counts: np.ndarray,
-                           setpoints: dict[int, tuple[int, ...]]) -> np.ndarray:
+                           setpoints: dict[int, tuple[int, ...]],
+                           initial_counts: Sequence[int] | None = None) -> np.ndarray:
     """Max |r_k - counts(k)| per axis over the axis ticks (k % 8 == 0) that have a setpoint.
 
     ``sensor_ticks``/``sensor_counts`` (N, 4): the recorded encoder counts at axis ticks;
-    ``setpoints``: tick -> S_n. The first S_{-1} is the counts of the first sample.
+    ``setpoints``: tick -> S_n. ``initial_counts``: S_{-1} (the start position in counts);
+    default: the counts of the first sample.
     """
     idx = {int(k): i for i, k in enumerate(sensor_ticks)}
     if not idx:
         return np.zeros(4)
-    first = min(idx)
-    prev = tuple(int(c) for c in sensor_counts[idx[first]])
+    if initial_counts is None:
+        prev = tuple(int(c) for c in sensor_counts[idx[min(idx)]])
+    else:
+        prev = tuple(int(c) for c in initial_counts)
     worst = [0, 0, 0, 0]
     for n_tick in sorted(setpoints):
         sp = setpoints[n_tick]
@@ -184,7 +188,8 @@ def summarize(
         joint_err = _display_units(q_target - q_final)
     else:
         tcp_mm, joint_err = math.nan, np.full(4, math.nan)
-    fe = following_error_pulses(d["axis_ticks"], d["axis_counts"], d["setpoints"])
+    s_minus_1 = joint_to_counts(params, d["q_des"][0], rounding="nearest") if len(d["q_des"]) else None
+    fe = following_error_pulses(d["axis_ticks"], d["axis_counts"], d["setpoints"], s_minus_1)
     peak_speed = _display_units(np.abs(d["qd"]).max(axis=0)) if len(d["qd"]) else np.full(4, math.nan)
     summary: dict[str, Any] = {
         "engine": engine,
