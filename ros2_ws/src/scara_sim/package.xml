@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>scara_common</exec_depend>
+  <exec_depend>scara_ros</exec_depend>
   <exec_depend>scara_main</exec_depend>
   <exec_depend>scara_axis</exec_depend>
   <exec_depend>scara_servo</exec_depend>

@@ -1,0 +1,120 @@
+"""ROS 2 node of the plant: senses tick k, waits for /scara/pwm k, integrates [t_k, t_k+1).
+
+Start position and end: from the job file (``job``: the plan's start point and the main
+controller's end tick) or given as ``q0`` (rad, rad, m, rad) and ``stop_tick``; an explicit
+``stop_tick`` >= 0 overrides the job's. Publishes ``/robot_description`` (latched), and per
+tick ``/scara/sensors``; every 5 ticks ``/clock``, ``/scara/joint_states``,
+``/scara/motor_states``; every 500 ticks ``/diagnostics``. The samples of ``stop_tick`` are
+published; nothing is integrated after it.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Mapping
+from typing import Any
+
+from rclpy.parameter import Parameter
+from scara_common import wire
+from scara_common.contract import (
+    TOPIC_CLOCK,
+    TOPIC_DIAGNOSTICS,
+    TOPIC_JOINT_STATES,
+    TOPIC_MOTOR_STATES,
+    TOPIC_PAYLOAD,
+    TOPIC_PWM,
+    TOPIC_ROBOT_DESCRIPTION,
+    TOPIC_SENSORS,
+)
+from scara_common.timebase import DIAGNOSTICS_TICKS, JOINT_STATE_TICKS
+from scara_ros.lockstep import Input, Lockstep
+from scara_ros.node_base import ScaraNode, run_node
+from scara_ros.params import NodeParameterError, Param, existing_file, one_of
+
+from scara_plant.plant import MODES, Plant
+from scara_plant.robot import Robot
+
+
+def plant_status(plant: Plant) -> dict[str, str]:
+    """The plant's /diagnostics values: the in-process engine's definition (one source)."""
+    from scara_sim.engine import plant_status as status
+
+    return status(plant)
+
+
+def _q0_check(v: Any) -> str | None:
+    return None if len(v) == 4 else f"must be 4 numbers (rad, rad, m, rad), got {list(v)}"
+
+
+class PlantNode(ScaraNode):
+    def __init__(self) -> None:
+        super().__init__("scara_plant", [
+            Param("job", "", "job file: start position and stop tick of its plan", existing_file),
+            Param("q0", Parameter.Type.DOUBLE_ARRAY, "start joint vector (rad, rad, m, rad) without a job", _q0_check),
+            Param("stop_tick", -1, "last tick (-1: the job's end tick)", lambda v: None if v >= -1 else "must be >= 0"),
+            Param("pwm_mode", "switched", "plant integration of the PWM schedule", one_of(*MODES)),
+            Param("payload_kg", 0.0, "payload until the first /scara/payload (a job gives its own)",
+                  lambda v: None if v >= 0 else "must be >= 0 kg"),
+        ])
+        q0, stop, kg = self.p["q0"], self.p["stop_tick"], self.p["payload_kg"]
+        if self.p["job"]:
+            from scara_main.controller import from_job_file
+            from scara_main.job import JobError
+
+            try:
+                _, plan, main = from_job_file(self.p["job"], self.robot)
+            except JobError as exc:
+                raise NodeParameterError(self.get_name(), "job", str(exc)) from None
+            q0 = q0 if q0 is not None else list(plan.q_start)
+            stop = stop if stop >= 0 else main.end_tick
+            kg = plan.payload_at(0.0)
+        if q0 is None or stop < 0:
+            raise NodeParameterError(self.get_name(), "job", "give a job, or both q0 and stop_tick")
+        self.stop_tick = stop
+        try:
+            self.core = Plant(self.robot, q0=q0, payload_kg=kg, mode=self.p["pwm_mode"])
+        except ValueError as exc:
+            raise NodeParameterError(self.get_name(), "payload_kg/q0", str(exc)) from None
+        p = self.robot.timing.main_ticks
+        self.lock = Lockstep([Input("pwm"), Input("payload", hold=p, when=p)], last=stop - 1)
+        for topic in (TOPIC_SENSORS, TOPIC_CLOCK, TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DIAGNOSTICS,
+                      TOPIC_ROBOT_DESCRIPTION):
+            self.publisher(topic)
+        self.subscribe(TOPIC_PWM, lambda m: self._offer("pwm", wire.decode_pwm(m)))
+        self.subscribe(TOPIC_PAYLOAD, lambda m: self._offer("payload", wire.decode_payload(m)))
+        self.send(wire.encode_robot_description(Robot(self.robot).urdf(kg)))
+        self._sample(0)
+
+    def _offer(self, key: str, rec: Any) -> None:
+        tick = rec.tick if key == "pwm" else rec[0]
+        if self.lock.offer(key, tick, rec):
+            self.lock.pump(self._step)
+
+    def _step(self, k: int, inp: Mapping[str, Any]) -> None:
+        self.tick = k
+        if "payload" in inp:
+            self.core.set_payload(inp["payload"][1])
+        self.core.advance(k, inp["pwm"])
+        self._sample(k + 1)
+
+    def _sample(self, k: int) -> None:
+        self.tick = k
+        core = self.core
+        self.send(wire.encode_sensors(core.sense(k)))
+        if k % JOINT_STATE_TICKS == 0:
+            js = core.joint_state()
+            self.send(wire.encode_clock(k))
+            self.send(wire.encode_joint_states(k, js.q, js.qd, js.tau_link))
+            self.send(wire.encode_motor_states(k, js.theta_m, js.omega_m, js.tau_m))
+        if k % DIAGNOSTICS_TICKS == 0:
+            self.send_diagnostics(k, plant_status(core))
+        if k == self.stop_tick:
+            self.get_logger().info(f"reached stop_tick {k}")
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(PlantNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,73 @@
+"""scara_common.wire messages <-> rclpy message objects, and CDR stamp peeking.
+
+Publishing: :func:`to_msg` fills an rclpy message from ``WireMsg.fields`` (nested dicts and
+lists mirroring the ``.msg`` structure), generically. Subscribing needs no conversion:
+the wire decoders (``wire.decode_sensors`` ...) read attributes of rclpy messages
+directly (``header.stamp.sec``, ``array.array`` fields).
+
+The recorder never deserializes: Fast DDS delivers plain CDR with zeroed padding, byte-equal
+to ``scara_sim.messages.fields_to_cdr`` of the same fields (checked in tests/test_ros_*), and
+``scara_sim.bag.BagWriter.write_raw`` reads the log time from the bytes. (Beware:
+``rclpy.serialization.serialize_message`` leaves padding bytes uninitialised and appends
+trailing bytes; never use it to produce bag payloads.)
+"""
+
+from __future__ import annotations
+
+import importlib
+from functools import cache
+from typing import Any
+
+from scara_common.wire import TOPIC_TYPES, WireMsg
+
+__all__ = ["msg_class", "to_msg", "fill", "topic_class"]
+
+@cache
+def msg_class(msgtype: str) -> type:
+    """rclpy class of ``pkg/msg/Name``."""
+    pkg, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def topic_class(topic: str) -> type:
+    """rclpy class of a contract topic."""
+    return msg_class(TOPIC_TYPES[topic])
+
+
+@cache
+def _layout(cls: type) -> dict[str, tuple[str, type | None]]:
+    """field -> (kind, element class) with kind in msg, seqmsg, octet, plain."""
+    out: dict[str, tuple[str, type | None]] = {}
+    for (name, typ), slot in zip(cls.get_fields_and_field_types().items(), cls.SLOT_TYPES, strict=True):
+        value_type = getattr(slot, "value_type", None)
+        if value_type is not None and hasattr(value_type, "namespaces"):
+            ns = value_type.namespaces
+            out[name] = ("seqmsg", msg_class(f"{ns[0]}/{ns[1]}/{value_type.name}"))
+        elif hasattr(slot, "namespaces"):
+            out[name] = ("msg", None)
+        elif typ == "octet":
+            out[name] = ("octet", None)
+        else:
+            out[name] = ("plain", None)
+    return out
+
+
+def fill(msg: Any, fields: dict[str, Any]) -> Any:
+    """Set ``msg``'s fields from a wire ``fields`` mapping (recursively); returns ``msg``."""
+    layout = _layout(type(msg))
+    for name, v in fields.items():
+        kind, elem = layout[name]
+        if kind == "msg":
+            fill(getattr(msg, name), v)
+        elif kind == "seqmsg":
+            setattr(msg, name, [fill(elem(), x) for x in v])  # type: ignore[misc]
+        elif kind == "octet":
+            setattr(msg, name, bytes([v]) if isinstance(v, int) else v)
+        else:
+            setattr(msg, name, v)
+    return msg
+
+
+def to_msg(w: WireMsg) -> Any:
+    """A new rclpy message of a wire message."""
+    return fill(msg_class(w.msgtype)(), w.fields)
