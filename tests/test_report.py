@@ -128,3 +128,25 @@ def test_hermite_reproduces_cubic():
     got = report.hermite(t, tk, f(tk), df(tk))
     tc = np.clip(t, 0.0, 2.0)
     assert np.allclose(got, f(tc), atol=1e-12)
+
+
+def test_report_of_an_engine_run(tmp_path):
+    """A short in-process run (averaged PWM, 2 deg A move): every plot, HTML self-contained."""
+    from scara_sim.engine import run_inprocess
+
+    job = tmp_path / "short.yaml"
+    job.write_text("job: short\npoints:\n  p0: {joints: [0.0, 30.0, 10.0, 0.0]}\n"
+                   "  p1: {joints: [2.0, 30.0, 10.0, 0.0]}\nstart: p0\n"
+                   "motions:\n  - {type: ptp, to: p1, speed: 100, accel: 100, payload: 1.0}\nsettle: 0.05\n")
+    run_dir = tmp_path / "run"
+    run_inprocess(job, out_dir=run_dir, mode="averaged", progress=False)
+    index = report.write_report(run_dir)
+    for name in report.PLOTS:
+        png = run_dir / "report" / f"{name}.png"
+        assert png.read_bytes()[:8] == PNG_MAGIC and png.stat().st_size > 1000
+    assert len(_check_html(index)) == len(report.PLOTS)
+    run = report.load_run(run_dir)
+    assert report.moving_axes(run) == [0]
+    assert len(run.t_pwm) >= 5 * (len(run.t_joint) - 1)  # one schedule per 0.2 ms tick
+    # the averaged plant applies exactly the schedule's mean voltage; it stays within the bus
+    assert abs(run.v_mean).max() <= run.params.drive.bus_voltage_V
