@@ -342,10 +342,13 @@ class _PathSegment(_Segment):
         worst = float(np.max(per_joint))
         if worst > 1.0 + SPEED_TOL:
             jp = params.joints[int(np.argmax(per_joint))]
+            hint = "move away from the arm's singular (stretched/folded) configurations"
+            if self.path.length > 0.0:  # joint speeds scale with the tool's peak speed
+                v_ok = self.profile.v * self.path.length / worst
+                hint = f"reduce speed to about {100.0 * v_ok / params.max_compound_speed_m_s:.3g} %, or " + hint
             raise err(
                 f"{jp.name} would need {worst:.3g} x its maximum speed {_disp(jp, jp.max_speed)}/s along the path; "
-                f"reduce speed to <= {motion.speed_pct / worst:.3g} % or move away from the arm's singular "
-                f"(stretched/folded) configurations"
+                + hint
             )
         self.q1 = q[-1].copy()
         if np.max(np.abs(self.q1 - np.array(target.q))) > END_TOL:
