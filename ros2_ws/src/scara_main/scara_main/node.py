@@ -16,6 +16,7 @@ from typing import Any
 from scara_common import wire
 from scara_common.contract import TOPIC_DESIRED, TOPIC_DIAGNOSTICS, TOPIC_PAYLOAD, TOPIC_SENSORS, TOPIC_SETPOINT
 from scara_common.timebase import DIAGNOSTICS_TICKS
+from scara_ros.convert import stamp_tick
 from scara_ros.lockstep import Input, Lockstep
 from scara_ros.node_base import ScaraNode, run_node
 from scara_ros.params import NodeParameterError, Param, existing_file
@@ -45,6 +46,8 @@ class MainNode(ScaraNode):
         self._publish(0)
 
     def _on_sensors(self, msg: Any) -> None:
+        if stamp_tick(msg) % self.lock.period:   # only every 80th sample paces the main controller
+            return
         s = wire.decode_sensors(msg)
         if self.lock.offer("sensors", s.tick, s):
             self.lock.pump(self._step)

@@ -18,9 +18,10 @@ import importlib
 from functools import cache
 from typing import Any
 
+from scara_common.timebase import TICK_NS
 from scara_common.wire import TOPIC_TYPES, WireMsg
 
-__all__ = ["msg_class", "to_msg", "fill", "topic_class"]
+__all__ = ["msg_class", "to_msg", "fill", "topic_class", "stamp_tick"]
 
 @cache
 def msg_class(msgtype: str) -> type:
@@ -71,3 +72,9 @@ def fill(msg: Any, fields: dict[str, Any]) -> Any:
 def to_msg(w: WireMsg) -> Any:
     """A new rclpy message of a wire message."""
     return fill(msg_class(w.msgtype)(), w.fields)
+
+
+def stamp_tick(msg: Any) -> int:
+    """Tick of an rclpy message's ``header.stamp`` (cheap pre-check before a full decode)."""
+    st = msg.header.stamp
+    return (st.sec * 1_000_000_000 + st.nanosec) // TICK_NS

@@ -108,6 +108,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     code = 0
     try:
         node = factory()
+        node.get_logger().info("ready")
         loop = WaitSetLoop(node, wake_period_s=getattr(node, "wake_period_s", 1.0))
         loop.spin(lambda: bool(getattr(node, "finished", False)))
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -182,7 +183,9 @@ class ScaraNode(Node):
             ok = others >= need and (not self.p["record"] or RECORDER_NODE in names)
             if ok and pub.get_subscription_count() >= len(infos):
                 return
-            if time.monotonic() > deadline or not self.context.ok():
+            if not self.context.ok():
+                raise ExternalShutdownException()
+            if time.monotonic() > deadline:
                 raise TimeoutError(
                     f"{topic}: subscribers not ready after {self.p['start_timeout_s']} s "
                     f"(need {need} + {'recorder' if self.p['record'] else 'no recorder'}, graph has {names})")

@@ -66,6 +66,8 @@ class RosRunResult:
     message: str = ""
     summary: dict[str, Any] = field(default_factory=dict)
     domain_id: int = -1
+    cpu_s: dict[str, float] = field(default_factory=dict)   # CPU time (user + system) per process
+    pids: dict[str, int] = field(default_factory=dict)
 
 
 def expected_counts(stop_tick: int, end_tick: int, *, main_ticks: int = MAIN_TICKS,
@@ -144,19 +146,39 @@ def start_node(which: str, ros_args: list[str], env: dict[str, str], log: IO[byt
                             start_new_session=True)
 
 
-def stop_processes(procs: dict[str, subprocess.Popen], grace_s: float = GRACE_S) -> dict[str, int]:
-    """SIGINT each live process (by PID), SIGKILL what is left after ``grace_s``; return exit codes."""
+def _reap(p: subprocess.Popen, cpu: dict[int, float]) -> bool:
+    """Non-blocking wait4: True (and returncode, CPU seconds recorded) once ``p`` has exited."""
+    if p.returncode is not None:
+        return True
+    try:
+        pid, status, ru = os.wait4(p.pid, os.WNOHANG)
+    except ChildProcessError:   # reaped elsewhere
+        return p.poll() is not None
+    if pid == 0:
+        return False
+    p.returncode = os.waitstatus_to_exitcode(status)
+    cpu[p.pid] = ru.ru_utime + ru.ru_stime
+    return True
+
+
+def stop_processes(procs: dict[str, subprocess.Popen], grace_s: float = GRACE_S,
+                   cpu: dict[int, float] | None = None) -> dict[str, int]:
+    """SIGINT each live process (by PID), SIGKILL what is left after ``grace_s``; return exit codes.
+
+    ``cpu`` (pid -> CPU seconds, user + system) is filled for the processes reaped here.
+    """
+    cpu = {} if cpu is None else cpu
     for p in procs.values():
-        if p.poll() is None:
+        if not _reap(p, cpu):
             try:
                 p.send_signal(signal.SIGINT)
             except ProcessLookupError:
                 pass
     deadline = time.monotonic() + grace_s
+    while not all(_reap(p, cpu) for p in procs.values()) and time.monotonic() < deadline:
+        time.sleep(0.02)
     for p in procs.values():
-        try:
-            p.wait(timeout=max(0.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
+        if not _reap(p, cpu):
             p.kill()
             p.wait()
     return {name: p.returncode for name, p in procs.items()}
@@ -227,6 +249,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     failed, message, interrupted = None, "", False
     t0 = time.perf_counter()
     last_tick = -1
+    cpu: dict[int, float] = {}
     try:
         def launch(which: str, args: list[str]) -> None:
             f = open(logs / f"{which}.log", "wb")  # noqa: SIM115 (closed in finally)
@@ -245,7 +268,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
             launch(name, node_args[name])
         deadline = time.monotonic() + timeout
         while True:
-            dead = [n for n, p in procs.items() if p.poll() is not None]
+            dead = [n for n, p in procs.items() if _reap(p, cpu)]
             if dead:
                 failed = dead[0]
                 message = f"node {failed} exited with code {procs[failed].returncode} (see {logs / (failed + '.log')})"
@@ -265,9 +288,9 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     finally:
         wall = time.perf_counter() - t0
         rec = procs.pop("recorder", None)
-        codes = stop_processes(procs)
+        codes = stop_processes(procs, cpu=cpu)
         if rec is not None:
-            codes["recorder"] = stop_processes({"recorder": rec}, 2 * GRACE_S)["recorder"]
+            codes["recorder"] = stop_processes({"recorder": rec}, 2 * GRACE_S, cpu=cpu)["recorder"]
             procs["recorder"] = rec
         atexit.unregister(atexit_hook)
         for f in files:
@@ -280,7 +303,9 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     if failed is not None:
         print(f"[run_ros] FAILED: {message}", file=sys.stderr)
     result = RosRunResult(run_dir, bag, 0 if ok else 1, wall, stop, interrupted or not ok, failed, message,
-                          domain_id=lock.id)
+                          domain_id=lock.id,
+                          cpu_s={n: round(cpu[p.pid], 3) for n, p in procs.items() if p.pid in cpu},
+                          pids={n: p.pid for n, p in procs.items()})
     if summarize and (bag / "metadata.yaml").exists():
         from scara_sim.summary import summarize as _summarize
 
