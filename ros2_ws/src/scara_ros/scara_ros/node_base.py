@@ -176,6 +176,7 @@ class ScaraNode(Node):
         pub = self._pubs[topic]
         need = CONTRACT_READERS.get(topic, 0)
         deadline = time.monotonic() + self.p["start_timeout_s"]
+        told = False
         while True:
             infos = self.get_subscriptions_info_by_topic(topic)
             names = [i.node_name for i in infos]
@@ -185,6 +186,9 @@ class ScaraNode(Node):
                 return
             if not self.context.ok():
                 raise ExternalShutdownException()
+            if not told:
+                self.get_logger().info(f"waiting for the subscribers of {topic}")
+                told = True
             if time.monotonic() > deadline:
                 raise TimeoutError(
                     f"{topic}: subscribers not ready after {self.p['start_timeout_s']} s "
