@@ -10,6 +10,12 @@ the encoder count of the plan at the END of its 16 ms period (docs/architecture.
     code  = clamp(round_half_away(w_d / w_max * 2^(bits-1)), -2^(bits-1), 2^(bits-1) - 1)
     volts = code * Vmax / 2^(bits-1)
 
+Protection (docs/faults.md): when |e_k| of an axis exceeds
+``protection.following_error_limit_counts`` on ``protection.following_error_samples`` consecutive
+samples (the lag-monitoring filter time) the controller trips (one ``following_error`` Fault per
+axis over the limit, in ``faults``): from that sample on it outputs code 0 (0 V) on every axis with
+``SpeedCommand.enabled = False``; whoever composes the cores then calls ``ServoDriver.disable``.
+
 so r_k reaches S_n at j = 9 (k = 80 n + 72) and, on a linear piece of the plan, r equals
 theta_d(t_k + 1.6 ms). The rounding is exact integer arithmetic.
 
@@ -31,6 +37,7 @@ from collections.abc import Sequence
 
 from scara_common.contract import Setpoint, SpeedCommand
 from scara_common.converters import SpeedCommandDA, round_half_away_div
+from scara_common.faults import Fault, FaultLatch
 from scara_common.params import AXES, N_AXES, RobotParams
 from scara_common.pi import PI
 
@@ -44,8 +51,10 @@ def _ints(counts: Sequence[int], what: str) -> tuple[int, ...]:
     return c
 
 
-class AxisController:
+class AxisController(FaultLatch):
     """Four-axis position controller: ten interpolated points per setpoint, PI, D/A."""
+
+    UNIT = "axis"
 
     def __init__(self, params: RobotParams, *, start_counts: Sequence[int] | None = None) -> None:
         t = params.timing
@@ -60,6 +69,11 @@ class AxisController:
         self.pi = PI(g.position_kp, g.position_ki, self.period_s, self.w_max)
         self._rad_per_count = tuple(2.0 * math.pi / m.counts_per_rev for m in params.motors)
         self._start_counts = None if start_counts is None else _ints(start_counts, "start_counts")
+        pr = params.protection
+        self.following_error_limit_counts: tuple[int, ...] | None = (
+            None if pr is None else tuple(pr.following_error_limit_counts)
+        )
+        self.following_error_samples = 1 if pr is None else pr.following_error_samples
         self.reset()
 
     def reset(self) -> None:
@@ -73,6 +87,8 @@ class AxisController:
         self._err: tuple[int, ...] = (0,) * N_AXES
         self._w_d = [0.0] * N_AXES
         self._cmd: SpeedCommand | None = None
+        self._over = [0] * N_AXES   # consecutive samples with |e| above the limit
+        self._reset_faults()
 
     # ------------------------------------------------------------------ step
 
@@ -113,10 +129,28 @@ class AxisController:
         j = (tick % self.main_ticks) // self.period_ticks
         self._ref = ref = self.reference(j)
         self._err = err = tuple(r - x for r, x in zip(ref, c, strict=True))
-        rpc = self._rad_per_count
-        self._w_d = w_d = self.pi.step_list([err[i] * rpc[i] for i in range(N_AXES)])
-        codes = self.da.codes(w_d)
-        self._cmd = cmd = SpeedCommand(tick=tick, da_code=codes, volts=self.da.volts(codes))  # type: ignore[arg-type]
+        lim = self.following_error_limit_counts
+        if lim is not None and not self.tripped:
+            run = self._over
+            for i in range(N_AXES):
+                run[i] = run[i] + 1 if abs(err[i]) > lim[i] else 0
+            over = [
+                Fault(tick, "axis", AXES[i], "following_error",
+                      (("following_error_counts", str(err[i])), ("limit_counts", str(lim[i]))))
+                for i in range(N_AXES) if run[i] >= self.following_error_samples
+            ]
+            if over:
+                self._trip(over)
+        if self.tripped:   # safe state: zero speed command, servo to be disabled
+            self._w_d = w_d = [0.0] * N_AXES
+            codes = (0,) * N_AXES
+            cmd = SpeedCommand(tick=tick, da_code=codes, volts=self.da.volts(codes), enabled=False)  # type: ignore[arg-type]
+        else:
+            rpc = self._rad_per_count
+            self._w_d = w_d = self.pi.step_list([err[i] * rpc[i] for i in range(N_AXES)])
+            codes = self.da.codes(w_d)
+            cmd = SpeedCommand(tick=tick, da_code=codes, volts=self.da.volts(codes))  # type: ignore[arg-type]
+        self._cmd = cmd
         self._last_tick = tick
         return cmd
 
@@ -154,4 +188,5 @@ class AxisController:
             "speed_demand_rad_s": ", ".join(f"{w:.6g}" for w in self._w_d),
             "da_code": ", ".join(str(x) for x in codes),
             "da_saturated_axes": ",".join(sat) or "none",
+            **self.fault_status(),
         }

@@ -72,11 +72,16 @@ class PwmSchedule:
 
 @dataclass(frozen=True)
 class SpeedCommand:
-    """Axis controller D/A output at ``tick`` (axis -> servo): code and analog volts."""
+    """Axis controller D/A output at ``tick`` (axis -> servo): code and analog volts.
+
+    ``enabled`` is False once the axis controller has tripped (docs/faults.md): the servo
+    driver must then be disabled (PWM off).
+    """
 
     tick: int
     da_code: tuple[int, int, int, int]
     volts: tuple[float, float, float, float]
+    enabled: bool = True
 
 
 @dataclass(frozen=True)

@@ -131,6 +131,28 @@ class Timing:
 
 
 @dataclass(frozen=True)
+class ProtectionParams:
+    """Drive protections (``protection:`` of the robot file, docs/faults.md), SI, per axis.
+
+    ``following_error_limit_counts``: |r - counts| that trips the axis controller (counts) when it
+    is exceeded on ``following_error_samples`` consecutive position samples (1.6 ms each).
+    ``overcurrent_A``: |sensed current| that trips the servo driver at once (A).
+    ``thermal_time_constant_s``: winding time constant of the I^2t model (s); the servo trips
+    when the modelled equivalent current exceeds the motor's rated current.
+    ``soft_limit_margin``: overtravel beyond the Table 1 range that trips the main controller
+    (rad; Z m). ``*_watchdog_ticks``: missing-input time that disables servo / plant (ticks).
+    """
+
+    following_error_limit_counts: tuple[int, ...]
+    following_error_samples: int
+    overcurrent_A: tuple[float, ...]
+    thermal_time_constant_s: tuple[float, ...]
+    soft_limit_margin: tuple[float, ...]
+    servo_watchdog_ticks: int
+    plant_watchdog_ticks: int
+
+
+@dataclass(frozen=True)
 class RobotParams:
     """The whole robot in SI. Build with :func:`load_robot`."""
 
@@ -152,6 +174,7 @@ class RobotParams:
     joint_friction: tuple[float, ...]
     drive_unit_gains: dict[str, tuple[int, ...]] = field(compare=False)
     max_cartesian_accel_m_s2: float = math.inf  # LIN/CIRC tool acceleration limit (assumed)
+    protection: ProtectionParams | None = None  # drive protections (load_robot always sets them)
 
     def motor_array(self, attr: str):
         """Per-axis numpy array of a :class:`MotorParams` attribute."""
@@ -229,6 +252,14 @@ _SCHEMA: dict[str, Any] = {
         "speed_ki_A_per_rad": "nonneg4",
         "current_kp_V_per_A": "nonneg4",
         "current_ki_V_per_A_s": "nonneg4",
+    },
+    "protection": {
+        "following_error_limit_counts": "posint4",
+        "following_error_filter_ms": "pos",
+        "overcurrent_A": "pos4",
+        "thermal_time_constant_s": "pos4",
+        "soft_limit_margin": {"A_deg": "nonneg", "B_deg": "nonneg", "Z_mm": "nonneg", "W_deg": "nonneg"},
+        "watchdog_ms": {"servo_speed_command": "pos", "plant_pwm": "pos"},
     },
 }
 
@@ -461,6 +492,8 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
         if drive.current_limit_A[i] >= drive.current_adc_full_scale_A[i]:
             raise ParameterError(path, f"assumed.current_limit_A[{i}]", "must be below the current A/D full scale")
 
+    protection = _protection(path, d["protection"], drive, tick_ns)
+
     gains = GainsSI(
         position_kp=tuple(float(x) for x in g["position_kp_per_s"]),
         position_ki=tuple(float(x) for x in g["position_ki_per_s2"]),
@@ -488,4 +521,39 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
         joint_friction=tuple(float(x) for x in asm["joint_viscous_friction"]),
         drive_unit_gains={k: tuple(int(x) for x in v) for k, v in t4["drive_units"].items()},
         max_cartesian_accel_m_s2=float(asm["max_cartesian_accel_m_s2"]),
+        protection=protection,
+    )
+
+
+POSITION_PERIOD_TICKS = 8   # the fixed 1.6 ms position period (timebase.POSITION_TICKS, checked above)
+
+
+def _protection(path: Path, pr: dict[str, Any], drive: DriveParams, tick_ns: int) -> ProtectionParams:
+    """``protection:`` in SI; the overcurrent trip lies between the current limit and the A/D full scale."""
+    oc = tuple(float(x) for x in pr["overcurrent_A"])
+    for i in range(N_AXES):
+        if not drive.current_limit_A[i] < oc[i] < drive.current_adc_full_scale_A[i]:
+            raise ParameterError(
+                path, f"protection.overcurrent_A[{i}]",
+                f"must lie above the current limit {drive.current_limit_A[i]} A and below the current A/D "
+                f"full scale {drive.current_adc_full_scale_A[i]} A, got {oc[i]}",
+            )
+    pos_ns = POSITION_PERIOD_TICKS * tick_ns
+    fe_ns = _ns(path, "protection.following_error_filter_ms", pr["following_error_filter_ms"] * 1e-3)
+    if fe_ns % pos_ns:
+        raise ParameterError(path, "protection.following_error_filter_ms",
+                             f"must be a whole multiple of the {pos_ns / 1e6} ms position period")
+    m, wd = pr["soft_limit_margin"], pr["watchdog_ms"]
+    ticks = {
+        k: _ns(path, f"protection.watchdog_ms.{k}", wd[k] * 1e-3, tick_ns) // tick_ns
+        for k in ("servo_speed_command", "plant_pwm")
+    }
+    return ProtectionParams(
+        following_error_limit_counts=tuple(int(x) for x in pr["following_error_limit_counts"]),
+        following_error_samples=fe_ns // pos_ns,
+        overcurrent_A=oc,
+        thermal_time_constant_s=tuple(float(x) for x in pr["thermal_time_constant_s"]),
+        soft_limit_margin=(m["A_deg"] * DEG, m["B_deg"] * DEG, m["Z_mm"] * MM, m["W_deg"] * DEG),
+        servo_watchdog_ticks=ticks["servo_speed_command"],
+        plant_watchdog_ticks=ticks["plant_pwm"],
     )

@@ -15,7 +15,14 @@ theta_d is the plan of :mod:`scara_main.planner` (third-order velocity profile i
 Eq. 16; IK of Eqs. 2-5 on LIN/CIRC), converted to motor angle by the gear ratio and to
 encoder pulses by the resolution (quadrature included). ``initial_counts`` is S_{-1}, the counts
 of the start position, from which the axis controller interpolates to S_0.
-Stateless apart from the last tick stepped (for :meth:`status`): ``step`` is a pure function of tick.
+Stateless apart from the last tick stepped (for :meth:`status`): ``step`` is a pure function of tick
+until a trip.
+
+Protection (docs/faults.md): soft joint limits (``scara_common.faults.soft_limits``, Table 1 range
+plus ``protection.soft_limit_margin``). ``step`` checks the commanded theta_d(t_{k+80}); the composer
+checks the MEASURED joint position with ``scara_common.faults.check_soft_limits`` and calls
+:meth:`trip`. Tripped, the controller holds its last setpoint (stop): every later ``step`` returns
+its counts with qd_des = 0. Latched until :meth:`reset`.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 from scara_common.contract import Setpoint
+from scara_common.faults import Fault, FaultLatch, check_soft_limits
 from scara_common.kinematics import joint_to_counts
 from scara_common.params import RobotParams
 from scara_common.timebase import tick_s
@@ -34,8 +42,10 @@ from scara_main.planner import Plan
 __all__ = ["MainController", "from_job_file"]
 
 
-class MainController:
+class MainController(FaultLatch):
     """Setpoints every 16 ms from a :class:`~scara_main.planner.Plan` (see module docstring)."""
+
+    UNIT = "main"
 
     def __init__(self, params: RobotParams, plan: Plan) -> None:
         if plan.params is not params and plan.params != params:
@@ -47,7 +57,7 @@ class MainController:
         total = plan.duration_ticks + plan.settle_ticks
         self._end_tick = -(-total // p) * p
         self.initial_counts: tuple[int, ...] = joint_to_counts(params, plan.q_start, rounding="nearest")
-        self._last_tick: int | None = None
+        self.reset()
 
     @property
     def end_tick(self) -> int:
@@ -55,8 +65,29 @@ class MainController:
         return self._end_tick
 
     def reset(self) -> None:
-        """Forget the last tick stepped (the only state)."""
-        self._last_tick = None
+        """Forget the last tick stepped and any trip."""
+        self._last_tick: int | None = None
+        self._held: tuple[tuple[int, ...], tuple[float, ...]] = (
+            self.initial_counts, tuple(float(v) for v in self.plan.q_start))   # last setpoint: counts, q
+        self._reset_faults()
+
+    def trip(self, fault: Fault) -> None:
+        """Stop: hold the last setpoint from the next :meth:`step` on (e.g. a measured soft-limit fault).
+
+        A fault of unit "main" is recorded in ``faults``; one of another unit only as ``disabled_by``.
+        """
+        if fault.unit == self.UNIT:
+            if not self.tripped:
+                self._trip([fault])
+        elif self.disabled_by is None:
+            self.disabled_by = fault
+
+    def check_measured(self, tick: int, q) -> Fault | None:
+        """Soft-limit check of the MEASURED joint position q (rad; Z m); trips on a violation."""
+        fault = check_soft_limits(self.params, q, tick, what="measured")
+        if fault is not None:
+            self.trip(fault)
+        return fault
 
     def step(self, tick: int) -> Setpoint:
         """Setpoint S_n for the 16 ms period starting at ``tick`` (``tick % 80 == 0``, ``tick >= 0``)."""
@@ -65,12 +96,22 @@ class MainController:
         tick = int(tick)
         if tick < 0 or tick % self.period_ticks:
             raise ValueError(f"the main controller runs at ticks k >= 0 with k % {self.period_ticks} == 0, got {tick}")
-        q_next, _, _ = self.plan.sample(tick_s(tick + self.period_ticks))
-        q_now, qd_now, _ = self.plan.sample(tick_s(tick))
         self._last_tick = tick
+        if not self.safe_state:
+            q_next, _, _ = self.plan.sample(tick_s(tick + self.period_ticks))
+            fault = check_soft_limits(self.params, q_next, tick, what="commanded")
+            if fault is not None:
+                self.trip(fault)
+        if self.safe_state:   # hold the last setpoint: stop
+            counts, q_held = self._held
+            return Setpoint(tick=tick, counts=counts, payload_kg=self.plan.payload_at(tick_s(tick)),  # type: ignore[arg-type]
+                            q_des=q_held, qd_des=(0.0,) * 4)  # type: ignore[arg-type]
+        q_now, qd_now, _ = self.plan.sample(tick_s(tick))
+        counts = joint_to_counts(self.params, q_next, rounding="nearest")
+        self._held = (counts, tuple(float(v) for v in q_next))
         return Setpoint(
             tick=tick,
-            counts=joint_to_counts(self.params, q_next, rounding="nearest"),  # type: ignore[arg-type]
+            counts=counts,  # type: ignore[arg-type]
             payload_kg=self.plan.payload_at(tick_s(tick)),
             q_des=tuple(float(v) for v in q_now),  # type: ignore[arg-type]
             qd_des=tuple(float(v) for v in qd_now),  # type: ignore[arg-type]
@@ -88,6 +129,7 @@ class MainController:
         }
         if tick is None:
             out.update(tick="-", motion="-", motion_type="-", phase="idle")
+            out.update(self.fault_status())
             return out
         t = tick_s(tick)
         i = plan.motion_index_at(t)
@@ -98,6 +140,9 @@ class MainController:
             phase=plan.phase_at(t) if tick < self.end_tick else "done",
             payload_kg=f"{plan.payload_at(t):g}",
         )
+        if self.safe_state:
+            out["phase"] = "stopped"
+        out.update(self.fault_status())
         return out
 
 

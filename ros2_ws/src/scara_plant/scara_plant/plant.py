@@ -18,6 +18,10 @@ Current A/D at the tick instant:
 ``code = clamp(round_half_away(I / I_fs * 2^(bits-1)), -2^(bits-1), 2^(bits-1) - 1)``.
 
 Hold rule: the state, and therefore ``sense``/``joint_state``, is Y(t_tick) until ``advance(tick)``.
+
+Protection (docs/faults.md): :meth:`Plant.trip` (the plant node's PWM watchdog) switches the power
+stage off: from then on ``advance`` ignores the schedule (it may be None) and integrates with every
+bridge in freewheel (0 V: the armature is shorted through the low side, dynamic braking).
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scara_common.contract import PwmSchedule, Sensors
+from scara_common.faults import Fault, FaultLatch, pwm_off_schedule
 from scara_common.kinematics import TWO_PI, round_half_away
 from scara_common.params import N_AXES, RobotParams
 
@@ -59,7 +64,7 @@ class JointSample:
     i_A: np.ndarray
 
 
-class Plant:
+class Plant(FaultLatch):
     """SCARA robot with its four DC servo motors, H-bridges and sensors (the emulated hardware).
 
     ``q0`` (4,) initial joint vector (rad; Z m), default joint zero; currents and speeds start at 0.
@@ -68,6 +73,8 @@ class Plant:
     joints (brake/obstacle): their theta_m and w stay constant (w = 0), their current still obeys
     Eq. (8) with zero back emf. Raises ``ValueError`` for any invalid option.
     """
+
+    UNIT = "plant"
 
     def __init__(
         self,
@@ -108,6 +115,30 @@ class Plant:
         self._y = self._y0.copy()
         self._payload = self._payload0
         self._k = self._k0.copy()
+        self._reset_faults()
+
+    def trip(self, fault: Fault) -> None:
+        """Power stage off (PWM watchdog): every later ``advance`` freewheels all bridges.
+
+        A fault of unit "plant" is recorded in ``faults``; one of another unit only as ``disabled_by``.
+        """
+        if fault.unit == self.UNIT:
+            if not self.tripped:
+                self._trip([fault])
+        elif self.disabled_by is None:
+            self.disabled_by = fault
+
+    def status(self) -> dict[str, str]:
+        """Deterministic key/value strings for /diagnostics (state at ``tick``, faults)."""
+        js = self.joint_state()
+        return {
+            "tick": str(self.tick),
+            "mode": self.mode,
+            "payload_kg": f"{self.payload_kg:g}",
+            "q": ", ".join(f"{v:.6g}" for v in js.q),
+            "current_A": ", ".join(f"{v:.6g}" for v in js.i_A),
+            **self.fault_status(),
+        }
 
     @property
     def locked_axes(self) -> tuple[int, ...]:
@@ -182,9 +213,16 @@ class Plant:
 
     # ------------------------------------------------------------------ integration
 
-    def advance(self, tick: int, schedule: PwmSchedule) -> None:
-        """Integrate Y over [t_tick, t_tick+1) with the schedule's bridge states; then tick += 1."""
+    def advance(self, tick: int, schedule: PwmSchedule | None) -> None:
+        """Integrate Y over [t_tick, t_tick+1) with the schedule's bridge states; then tick += 1.
+
+        Once tripped (or disabled) the schedule is ignored (None allowed): all bridges freewheel.
+        """
         self._check_tick(tick, "advance")
+        if self.safe_state:
+            schedule = pwm_off_schedule(tick)
+        elif schedule is None:
+            raise ValueError(f"advance({tick}): a PWM schedule is required unless the plant is tripped")
         if schedule.tick != tick:
             raise ValueError(f"schedule is for tick {schedule.tick}, plant is at tick {tick}")
         starts, states = self._schedule_arrays(schedule)

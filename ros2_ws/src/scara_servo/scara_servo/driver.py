@@ -11,6 +11,19 @@ Runs every 0.2 ms tick k (docs/architecture.md, update order steps 4-5):
   V_d = PI_current(I_d - I), limited to +-DCV with anti-windup; duty = V_d / DCV;
   PWM generator -> PwmSchedule of [t_k, t_k+1).
 
+Protections (docs/faults.md), every tick on the sensed current I (A/D) of each motor:
+
+- overcurrent: |I| > ``protection.overcurrent_A`` trips at once;
+- I^2t: first-order winding model tau dX/dt = I^2 - X (X in A^2, forward Euler over T3),
+  trips when X > I_rated^2 (Table 3 rated current), i.e. when the equivalent current
+  sqrt(X) exceeds the rated current; from X = 0 at a constant I the trip comes after
+  t = -tau ln(1 - (I_rated / I)^2).
+
+A trip (one Fault per motor over its limit, in ``faults``) or :meth:`ServoDriver.disable` puts the
+driver in its safe state: PWM off (every bridge of every motor in freewheel, state 0, from then on;
+the motors brake dynamically through the shorted armature), speed and current loops stopped
+(I_d = V_d = 0, integrators cleared). Latched until :meth:`reset`.
+
 I_d is held between speed samples. The counts of the first speed sample's window are
 ``start_counts`` (constructor) or, if not given, the counts of the first tick stepped.
 
@@ -33,6 +46,7 @@ from collections.abc import Sequence
 import numpy as np
 from scara_common.contract import PwmSchedule, Sensors
 from scara_common.converters import SpeedCommandAD, current_adc
+from scara_common.faults import Fault, FaultLatch, pwm_off_schedule
 from scara_common.params import AXES, N_AXES, RobotParams
 from scara_common.pi import PI
 
@@ -45,10 +59,11 @@ def _fmt(values: Sequence[float]) -> str:
     return ", ".join(f"{v:.6g}" for v in values)
 
 
-class ServoDriver:
+class ServoDriver(FaultLatch):
     """The four-axis servo driver; :meth:`step` is called once per tick, ticks consecutive."""
 
     PERIOD_TICKS = 1
+    UNIT = "servo"
 
     def __init__(self, params: RobotParams, *, start_counts: Sequence[int] | None = None) -> None:
         t = params.timing
@@ -69,6 +84,16 @@ class ServoDriver:
         self._speed_per_count = tuple(2.0 * math.pi / (m.counts_per_rev * self.speed_period_s) for m in params.motors)
         self.speed_lsb_rad_s = np.array(self._speed_per_count)
         self._start_counts = None if start_counts is None else self._check_counts(start_counts, "start_counts")
+        pr = params.protection
+        self.overcurrent_A: tuple[float, ...] | None = None if pr is None else tuple(pr.overcurrent_A)
+        self.thermal_time_constant_s: tuple[float, ...] | None = (
+            None if pr is None else tuple(pr.thermal_time_constant_s)
+        )
+        self.rated_current_A = tuple(m.rated_current_A for m in params.motors)
+        self._i2t_trip = tuple(i * i for i in self.rated_current_A)       # A^2
+        self._i2t_k = (
+            None if pr is None else tuple(self.current_period_s / tau for tau in pr.thermal_time_constant_s)
+        )
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -89,6 +114,53 @@ class ServoDriver:
         self._v_d = [0.0] * N_AXES
         self._duty = [0.0] * N_AXES
         self._schedule: PwmSchedule | None = None
+        self._i2t = [0.0] * N_AXES    # X: low-passed I^2 (A^2)
+        self._reset_faults()
+
+    def disable(self, fault: Fault | None = None) -> None:
+        """Safe state from outside (axis trip, watchdog): PWM off from the next :meth:`step` on.
+
+        A ``fault`` of unit "servo" (e.g. the servo node's watchdog) is recorded in ``faults`` and
+        trips the driver; any other fault (e.g. the axis controller's) is kept as ``disabled_by``.
+        """
+        if fault is not None and fault.unit == self.UNIT:
+            if not self.tripped:
+                self._trip([fault])
+        elif self.disabled_by is None:
+            self.disabled_by = fault if fault is not None else Fault(
+                self._last_tick if self._last_tick is not None else 0, "servo", None, "disabled")
+        self._off()
+
+    def _off(self) -> None:
+        self.speed_pi.reset()
+        self.current_pi.reset()
+        self._i_d = [0.0] * N_AXES
+        self._v_d = [0.0] * N_AXES
+        self._duty = [0.0] * N_AXES
+
+    def _protect(self, tick: int, i_meas: list[float]) -> None:
+        """Overcurrent and I^2t on the sensed currents of this tick; trips (latched)."""
+        oc, k = self.overcurrent_A, self._i2t_k
+        if oc is None or k is None:
+            return
+        x, trip = self._i2t, self._i2t_trip
+        over: list[Fault] = []
+        for i in range(N_AXES):
+            ii = i_meas[i]
+            x[i] += (ii * ii - x[i]) * k[i]
+            if self.tripped:
+                continue
+            if abs(ii) > oc[i]:
+                over.append(Fault(tick, "servo", AXES[i], "overcurrent",
+                                  (("current_A", _fmt([ii])), ("limit_A", _fmt([oc[i]])))))
+            elif x[i] > trip[i]:
+                over.append(Fault(tick, "servo", AXES[i], "i2t",
+                                  (("equivalent_current_A", _fmt([math.sqrt(x[i])])),
+                                   ("rated_current_A", _fmt([self.rated_current_A[i]])),
+                                   ("thermal_time_constant_s", _fmt([self.thermal_time_constant_s[i]])))))
+        if over:
+            self._trip(over)
+            self._off()
 
     @staticmethod
     def _check_counts(counts: Sequence[int], what: str) -> tuple[int, ...]:
@@ -117,6 +189,17 @@ class ServoDriver:
         if self._prev_counts is None:
             self._prev_counts = tuple(counts)
 
+        self._i_meas = i_meas = self.current_adc.values_list(sensors.current_adc)
+        self._protect(tick, i_meas)
+        if self.safe_state:   # PWM off; speed still measured for diagnostics
+            if tick % self.speed_ticks == 0:
+                prev, spc = self._prev_counts, self._speed_per_count
+                self._w_meas = [(counts[i] - prev[i]) * spc[i] for i in range(N_AXES)]
+                self._prev_counts = tuple(counts)
+            self._schedule = sched = pwm_off_schedule(tick)
+            self._last_tick = tick
+            return sched
+
         if tick % self.speed_ticks == 0:
             self._ad_codes = self.ad.codes(self._volts)
             self._w_cmd = w_cmd = self.ad.speed(self._ad_codes)
@@ -125,7 +208,6 @@ class ServoDriver:
             self._prev_counts = tuple(counts)
             self._i_d = self.speed_pi.step_list([w_cmd[i] - w_meas[i] for i in range(N_AXES)])
 
-        self._i_meas = i_meas = self.current_adc.values_list(sensors.current_adc)
         i_d = self._i_d
         self._v_d = v_d = self.current_pi.step_list([i_d[i] - i_meas[i] for i in range(N_AXES)])
         dcv = self.bus_voltage_V
@@ -187,4 +269,11 @@ class ServoDriver:
             "current_limited_axes": ",".join(sat_i) or "none",
             "voltage_limited_axes": ",".join(sat_v) or "none",
             "fine_time_intervals": str(len(self._schedule.starts_ns)) if self._schedule else "0",
+            "i2t_load": _fmt([x / t for x, t in zip(self._i2t, self._i2t_trip, strict=True)]),
+            **self.fault_status(),
         }
+
+    @property
+    def i2t_load(self) -> np.ndarray:
+        """X / I_rated^2 per motor (1.0 = trip level), shape (4,)."""
+        return np.array([x / t for x, t in zip(self._i2t, self._i2t_trip, strict=True)])

@@ -145,3 +145,55 @@ gains_si:
   # Current loop, 0.2 ms: V_d [V] = Kp e_i + Ki int e_i dt; zero cancels L/R, 2000 rad/s.
   current_kp_V_per_A: [1.2, 1.4, 1.8, 0.78]
   current_ki_V_per_A_s: [800.0, 1160.0, 1840.0, 2140.0]
+
+protection:
+  # Drive protections (docs/faults.md). A trip is latched until reset().
+  # ---- axis controller: following-error limit |r - counts| (encoder counts) ----------
+  # P-only position loop (Kp = 30 /s, Table 4 Ki = 0): at constant joint speed the
+  # following error is e = n w_joint / Kp rad of motor, i.e. at maximum speed
+  # A 7407, B 7407, Z 4167, W 1109 counts; measured with the cores on fig7.yaml
+  # (4 kg, full range, full speed): A 7408, B 7408, Z 4161, W 1108 counts.
+  # Limit = 1.5 x that maximum (rounded up to 100 counts): 50 % margin for friction,
+  # payload and supply variation. For reference, the D/A saturates (w_d = w_max) at
+  # A/B 8888, Z 4444, W 1667 counts, so a trip means the loop has been saturated for
+  # a while. In joint units: A 10.1 deg, B 12.6 deg, Z 25 mm, W 23 deg.
+  following_error_limit_counts: [11200, 11200, 6300, 1700]
+  # The error must stay above the limit this long (consecutive 1.6 ms samples) before the
+  # axis trips: a lag-monitoring filter time as drives have it (e.g. "position lag filter
+  # time"), so a single disturbed sample does not stop the robot. 16 ms = 10 samples; a
+  # blocked joint at full speed gains only 0.9 deg of extra lag in that time.
+  following_error_filter_ms: 16.0
+  # ---- servo driver: instantaneous overcurrent on the sensed current (A/D) --------
+  # 1.25 x current_limit_A (rounded to 0.5 A): the current loop never overshoots its
+  # limited command by that much in normal operation (fig7.yaml peaks: A 10.1 A,
+  # B 8.1 A, Z 5.9 A, W 1.0 A); it must stay below the current A/D full scale
+  # [25, 20, 20, 15] A, where the reading clips.
+  overcurrent_A: [20.0, 17.0, 14.5, 12.0]
+  # ---- servo driver: I^2t thermal model per motor ---------------------------------
+  # First-order winding model, tau dX/dt = I^2 - X (X in A^2, the squared equivalent
+  # current); trips when X exceeds rated_current^2 (Table 3 rated torque / Kt:
+  # A 5.37 A, B 4.55 A, Z 3.93 A, W 3.22 A). Winding thermal time constants of
+  # catalogue brushed/ironless DC servos of 60-200 W are 15-45 s (winding to housing;
+  # the housing's own constant, 10-20 min, is ignored: worst case, a warm motor).
+  # A stall at the current limit (about 3 x rated) trips after
+  # t = -tau ln(1 - (I_rated / I)^2) = 0.12 tau: A 4.8 s.
+  thermal_time_constant_s: [40.0, 30.0, 30.0, 20.0]
+  # ---- main controller: soft joint limits -----------------------------------------
+  # The planner keeps every plan inside Table 1's operational range. At run time the
+  # main controller trips when the commanded or the measured position leaves that range
+  # by more than this overtravel margin (the mechanical end stops are assumed further
+  # out). Must exceed one encoder count and the end-of-move overshoot of the loops.
+  soft_limit_margin:
+    A_deg: 1.0
+    B_deg: 1.0
+    Z_mm: 1.0
+    W_deg: 1.0
+  # ---- watchdogs (nodes; scara_common.faults.Watchdog) ------------------------------
+  # servo: the speed command arrives every 1.6 ms; three missed commands (4.8 ms =
+  # 24 ticks) disable the driver (PWM off).
+  # plant (power stage): a PWM schedule arrives every 0.2 ms; with no new schedule for
+  # 1.0 ms (5 periods) the bridges are switched off (freewheel), as a drive's
+  # PWM-timer watchdog does. Both must be whole 0.2 ms ticks.
+  watchdog_ms:
+    servo_speed_command: 4.8
+    plant_pwm: 1.0
