@@ -68,6 +68,7 @@ class RosRunResult:
     domain_id: int = -1
     cpu_s: dict[str, float] = field(default_factory=dict)   # CPU time (user + system) per process
     pids: dict[str, int] = field(default_factory=dict)
+    last_tick: int = -1                   # last /clock tick the recorder reported
 
 
 def expected_counts(stop_tick: int, end_tick: int, *, main_ticks: int = MAIN_TICKS,
@@ -305,7 +306,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     result = RosRunResult(run_dir, bag, 0 if ok else 1, wall, stop, interrupted or not ok, failed, message,
                           domain_id=lock.id,
                           cpu_s={n: round(cpu[p.pid], 3) for n, p in procs.items() if p.pid in cpu},
-                          pids={n: p.pid for n, p in procs.items()})
+                          pids={n: p.pid for n, p in procs.items()}, last_tick=last_tick)
     if summarize and (bag / "metadata.yaml").exists():
         from scara_sim.summary import summarize as _summarize
 
