@@ -25,6 +25,7 @@ every recorded message is its header stamp; ``/clock``: its clock value;
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -67,6 +68,8 @@ __all__ = [
     "LEVEL_WARN",
     "LEVEL_ERROR",
     "LEVEL_STALE",
+    "BRIDGE_ROWS",
+    "canonical_row",
     "log_time_ns",
     "stamp_fields",
     "stamp_ns_of",
@@ -134,6 +137,27 @@ NODE_MAIN, NODE_AXIS, NODE_SERVO, NODE_PLANT = "scara_main", "scara_axis", "scar
 # diagnostic_msgs/DiagnosticStatus levels (byte)
 LEVEL_OK, LEVEL_WARN, LEVEL_ERROR, LEVEL_STALE = 0, 1, 2, 3
 
+#: The 81 valid bridge-state rows (4 motors, each -1, 0, +1) as canonical tuple objects.
+#: A producer that returns these very objects (scara_servo.pwm) lets consumers validate a row
+#: by identity (``BRIDGE_ROWS.get(row) is row``) instead of element by element; any other
+#: row (lists, numpy, bools, equal but distinct tuples) takes the full check.
+BRIDGE_ROWS: dict[tuple[int, ...], tuple[int, ...]] = {
+    r: r for r in (tuple(x) for x in itertools.product((-1, 0, 1), repeat=4))
+}
+_ROW_FLOATS: dict[int, list[float]] = {id(r): [float(b) for b in r] for r in BRIDGE_ROWS}
+
+
+def _is_canonical(row: Any) -> bool:
+    try:
+        return BRIDGE_ROWS.get(row) is row
+    except TypeError:   # unhashable: not a canonical row
+        return False
+
+
+def canonical_row(row: Sequence[int]) -> tuple[int, ...]:
+    """The canonical :data:`BRIDGE_ROWS` object equal to ``row`` (KeyError if it is not a valid row)."""
+    return BRIDGE_ROWS[tuple(row)]
+
 
 @dataclass(frozen=True)
 class WireMsg:
@@ -170,6 +194,9 @@ def stamp_fields(ns: int) -> dict[str, int]:
 
 
 def _header(tick: int) -> dict[str, Any]:
+    if tick.__class__ is int and tick >= 0:   # fast path of _tick + stamp_fields
+        sec, nanosec = divmod(tick * TICK_NS, NS_PER_S)
+        return {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": ""}
     return {"stamp": stamp_fields(_tick(tick) * TICK_NS), "frame_id": ""}
 
 
@@ -227,6 +254,17 @@ def _float_to_int(x: Any, what: str) -> int:
     if abs(x) >= MAX_EXACT_INT:
         raise ValueError(f"{what}: |{x}| >= 2^53 is not an exact integer in float64")
     return int(x)
+
+
+def _ints_to_floats(values: Iterable[Any], what: str) -> list[float]:
+    """``[_int_to_float(v, f"{what}[{i}]") ...]``; the message is only built for a bad value."""
+    out = []
+    for v in values:
+        if v.__class__ is int and -MAX_EXACT_INT < v < MAX_EXACT_INT:
+            out.append(float(v))
+        else:
+            out.append(_int_to_float(v, f"{what}[{len(out)}]"))
+    return out
 
 
 def _floats(values: Iterable[Any], what: str, n: int | None = None) -> list[float]:
@@ -289,7 +327,7 @@ def log_time_ns(msg: WireMsg) -> int:
 
 def encode_setpoint(sp: Setpoint) -> WireMsg:
     """/scara/position_setpoint: ``position[i]`` = target encoder count S_n (integer)."""
-    pos = [_int_to_float(c, f"{TOPIC_SETPOINT}.position[{i}]") for i, c in enumerate(sp.counts)]
+    pos = _ints_to_floats(sp.counts, f"{TOPIC_SETPOINT}.position")
     if len(pos) != 4:
         raise ValueError(f"{TOPIC_SETPOINT}: expected 4 counts, got {len(pos)}")
     return _joint_state(TOPIC_SETPOINT, sp.tick, JOINT_NAMES, pos)
@@ -353,7 +391,7 @@ def decode_desired(fields: Mapping[str, Any]) -> tuple[int, tuple[float, ...], t
 
 def encode_speed_command(cmd: SpeedCommand) -> WireMsg:
     """/scara/speed_command: ``position[i]`` D/A code (integer), ``velocity[i]`` volts."""
-    codes = [_int_to_float(c, f"{TOPIC_SPEED_COMMAND}.position[{i}]") for i, c in enumerate(cmd.da_code)]
+    codes = _ints_to_floats(cmd.da_code, f"{TOPIC_SPEED_COMMAND}.position")
     if len(codes) != 4:
         raise ValueError(f"{TOPIC_SPEED_COMMAND}: expected 4 codes, got {len(codes)}")
     return _joint_state(TOPIC_SPEED_COMMAND, cmd.tick, JOINT_NAMES, codes,
@@ -384,14 +422,18 @@ def encode_pwm(s: PwmSchedule) -> WireMsg:
     _check_schedule(s.starts_ns, s.states, TOPIC_PWM)
     duty = _floats(s.duty, f"{TOPIC_PWM}.points[0].effort", 4)
     points = []
-    for j, (start, states) in enumerate(zip(s.starts_ns, s.states, strict=True)):
+    rowf = _ROW_FLOATS
+    for start, states in zip(s.starts_ns, s.states, strict=True):
+        fl = rowf.get(id(states)) if _is_canonical(states) else None
         points.append({
-            "positions": [float(int(b)) for b in states],
+            "positions": list(fl) if fl is not None else [float(int(b)) for b in states],
             "velocities": [],
             "accelerations": [],
-            "effort": duty if j == 0 else [],
-            "time_from_start": stamp_fields(int(start)),
+            "effort": [],
+            "time_from_start": {"sec": 0, "nanosec": start} if start.__class__ is int and 0 <= start < NS_PER_S
+            else stamp_fields(int(start)),
         })
+    points[0]["effort"] = duty
     fields = {"header": _header(tick), "joint_names": list(JOINT_NAMES), "points": points}
     return WireMsg(TOPIC_PWM, JOINT_TRAJECTORY, tick * TICK_NS, fields)
 
@@ -403,6 +445,14 @@ def _check_schedule(starts: Sequence[int], states: Sequence[Sequence[int]], topi
         raise ValueError(f"{topic}: {len(starts)} interval starts but {len(states)} state rows")
     if starts[0] != 0:
         raise ValueError(f"{topic}: points[0].time_from_start must be 0, got {starts[0]} ns")
+    prev = 0
+    for t in starts[1:]:   # fast path: the same checks without building messages
+        if not prev < t < TICK_NS:
+            break
+        prev = t
+    else:
+        if all(_is_canonical(row) for row in states):  # canonical rows are valid by construction
+            return
     for j in range(1, len(starts)):
         if not starts[j - 1] < starts[j] < TICK_NS:
             raise ValueError(f"{topic}: points[{j}].time_from_start {starts[j]} ns must increase and stay "
@@ -457,8 +507,8 @@ def decode_current_command(fields: Mapping[str, Any]) -> tuple[int, tuple[float,
 
 def encode_sensors(rec: Sensors) -> WireMsg:
     """/scara/sensors: ``position`` encoder counts, ``effort`` current A/D codes (integers)."""
-    counts = [_int_to_float(c, f"{TOPIC_SENSORS}.position[{i}]") for i, c in enumerate(rec.counts)]
-    codes = [_int_to_float(c, f"{TOPIC_SENSORS}.effort[{i}]") for i, c in enumerate(rec.current_adc)]
+    counts = _ints_to_floats(rec.counts, f"{TOPIC_SENSORS}.position")
+    codes = _ints_to_floats(rec.current_adc, f"{TOPIC_SENSORS}.effort")
     if len(counts) != 4 or len(codes) != 4:
         raise ValueError(f"{TOPIC_SENSORS}: expected 4 counts and 4 current codes")
     return _joint_state(TOPIC_SENSORS, rec.tick, JOINT_NAMES, counts, (), codes)

@@ -19,6 +19,7 @@ import math
 import numba
 import numpy as np
 from scara_common.contract import PwmSchedule
+from scara_common.wire import BRIDGE_ROWS
 
 from scara_plant.actuator import ActuatorArrays
 
@@ -29,6 +30,10 @@ __all__ = [
     "schedule_arrays",
     "integrate_schedule_fast",
     "integrate_averaged_fast",
+    "ROW_TABLE",
+    "ROW_CODE",
+    "integrate_period_coded",
+    "averaged_period_coded",
 ]
 
 _NS = 1e-9
@@ -179,6 +184,55 @@ def averaged_period(y0, starts_ns, states, tick_ns, dcv, p, k):  # pragma: no co
         for j in range(nfti):
             end = starts_ns[j + 1] if j + 1 < nfti else tick_ns
             on_ns += states[j, i] * (end - starts_ns[j])
+        va[i] = float(on_ns) * dcv / tick_ns
+    _rk4(y, va, tick_ns * _NS, p, m, work[0], work[1], work[2], work[3], work[4])
+    return y
+
+
+#: (81, 4) int64: the bridge-state rows of scara_common.wire.BRIDGE_ROWS in their order;
+#: ``ROW_CODE[id(row)]`` is the index of a canonical row object (the coded kernels' input).
+ROW_TABLE = np.array(list(BRIDGE_ROWS), dtype=np.int64)
+ROW_TABLE.setflags(write=False)
+ROW_CODE = {id(r): j for j, r in enumerate(BRIDGE_ROWS)}
+
+
+@numba.njit(cache=True, fastmath=False)
+def integrate_period_coded(y0, sc, tick_ns, dcv, p, k, table):  # pragma: no cover - compiled
+    """:func:`integrate_period` with the schedule coded in one int64 array ``sc`` (2 nfti,):
+    ``sc[:nfti]`` the FTI starts (ns), ``sc[nfti:]`` row indices into ``table`` (ROW_TABLE).
+
+    Same operations in the same order, so bit-identical to :func:`integrate_period`.
+    """
+    y = y0.copy()
+    work = np.empty((5, 12))
+    m = np.empty(_NM)
+    _mech_constants(p, k, m)
+    va = np.empty(4)
+    nfti = sc.shape[0] // 2
+    for j in range(nfti):
+        end = sc[j + 1] if j + 1 < nfti else tick_ns
+        dt = (end - sc[j]) * _NS
+        row = sc[nfti + j]
+        for i in range(4):
+            va[i] = table[row, i] * dcv
+        _rk4(y, va, dt, p, m, work[0], work[1], work[2], work[3], work[4])
+    return y
+
+
+@numba.njit(cache=True, fastmath=False)
+def averaged_period_coded(y0, sc, tick_ns, dcv, p, k, table):  # pragma: no cover - compiled
+    """:func:`averaged_period` with the coded schedule of :func:`integrate_period_coded`."""
+    y = y0.copy()
+    work = np.empty((5, 12))
+    m = np.empty(_NM)
+    _mech_constants(p, k, m)
+    va = np.empty(4)
+    nfti = sc.shape[0] // 2
+    for i in range(4):
+        on_ns = 0
+        for j in range(nfti):
+            end = sc[j + 1] if j + 1 < nfti else tick_ns
+            on_ns += table[sc[nfti + j], i] * (end - sc[j])
         va[i] = float(on_ns) * dcv / tick_ns
     _rk4(y, va, tick_ns * _NS, p, m, work[0], work[1], work[2], work[3], work[4])
     return y

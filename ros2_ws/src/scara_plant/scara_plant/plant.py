@@ -225,14 +225,19 @@ class Plant(FaultLatch):
             raise ValueError(f"advance({tick}): a PWM schedule is required unless the plant is tripped")
         if schedule.tick != tick:
             raise ValueError(f"schedule is for tick {schedule.tick}, plant is at tick {tick}")
-        starts, states = self._schedule_arrays(schedule)
-        if self.implementation == "fast":
-            kernel = fast.integrate_period if self.mode == "switched" else fast.averaged_period
-            y = kernel(self._y, starts, states, self._tick_ns, self._dcv, self._arr.packed, self._k)
-        elif self.mode == "switched":
-            y = model.integrate_schedule(self._y, schedule, self._dcv, self._tick_ns, self._arr, self._k)
+        coded = self._coded(schedule) if self.implementation == "fast" else None
+        if coded is not None:   # the generator's own canonical schedule: validated by construction
+            kernel = fast.integrate_period_coded if self.mode == "switched" else fast.averaged_period_coded
+            y = kernel(self._y, coded, self._tick_ns, self._dcv, self._arr.packed, self._k, fast.ROW_TABLE)
         else:
-            y = model.integrate_averaged(self._y, schedule, self._dcv, self._tick_ns, self._arr, self._k)
+            starts, states = self._schedule_arrays(schedule)
+            if self.implementation == "fast":
+                kernel = fast.integrate_period if self.mode == "switched" else fast.averaged_period
+                y = kernel(self._y, starts, states, self._tick_ns, self._dcv, self._arr.packed, self._k)
+            elif self.mode == "switched":
+                y = model.integrate_schedule(self._y, schedule, self._dcv, self._tick_ns, self._arr, self._k)
+            else:
+                y = model.integrate_averaged(self._y, schedule, self._dcv, self._tick_ns, self._arr, self._k)
         if not math.isfinite(float(y.sum())):  # a NaN or inf anywhere propagates into the sum
             raise FloatingPointError(f"plant state became non-finite at tick {tick}: {y}")
         self._y = y
@@ -241,6 +246,28 @@ class Plant(FaultLatch):
     def _check_tick(self, tick: int, what: str) -> None:
         if tick != self.tick:
             raise ValueError(f"{what}({tick}): the plant is at tick {self.tick}")
+
+    def _coded(self, schedule: PwmSchedule) -> np.ndarray | None:
+        """Fast path of :meth:`_schedule_arrays`: the schedule coded for the kernels
+        (``fast.integrate_period_coded``) when its starts are Python ints, strictly increasing from 0
+        below the period, and every row is a canonical object of ``scara_common.wire.BRIDGE_ROWS``
+        (as scara_servo.pwm produces); None otherwise (then the full check runs)."""
+        starts, states = schedule.starts_ns, schedule.states
+        n = len(starts)
+        if n == 0 or len(states) != n or starts[0] != 0:
+            return None
+        prev = -1
+        for t in starts:
+            if t.__class__ is not int or t <= prev:
+                return None
+            prev = t
+        if prev >= self._tick_ns:
+            return None
+        code = fast.ROW_CODE   # keyed by id() of the immortal canonical rows: no other live object has one
+        codes = [code.get(id(r), -1) for r in states]
+        if -1 in codes:
+            return None
+        return np.array([*starts, *codes], dtype=np.int64)
 
     def _schedule_arrays(self, schedule: PwmSchedule) -> tuple[np.ndarray, np.ndarray]:
         """Validated (starts_ns int64 (nfti,), states int64 (nfti, 4)) of a schedule."""

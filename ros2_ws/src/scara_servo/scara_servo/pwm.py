@@ -24,6 +24,7 @@ import numpy as np
 from scara_common.contract import PwmSchedule
 from scara_common.converters import round_half_away
 from scara_common.params import N_AXES, RobotParams
+from scara_common.wire import BRIDGE_ROWS
 
 __all__ = ["PwmGenerator", "PwmSchedule", "merge_fti"]
 
@@ -57,22 +58,30 @@ def merge_fti(
     return _sweep(events, len(edges_per_motor))
 
 
-def _sweep(events: list[tuple[int, int, int]], n: int) -> tuple[tuple[int, ...], tuple[tuple[int, ...], ...]]:
-    """Intervals of validated events ``(t, motor, state)``, all t < tick_ns, any order."""
+def _sweep(events: list[tuple[int, int, int]], n: int, rows: dict[tuple[int, ...], tuple[int, ...]] | None = None,
+           ) -> tuple[tuple[int, ...], tuple[tuple[int, ...], ...]]:
+    """Intervals of validated events ``(t, motor, state)``, all t < tick_ns, any order.
+
+    ``rows``: map of state rows to canonical objects (scara_common.wire.BRIDGE_ROWS) for events
+    whose states are Python ints (the generator's own), so consumers can validate by identity.
+    """
     events.sort(key=_BY_TIME)   # stable: a motor's own edges at one instant keep their order
     state = [0] * n
     starts: list[int] = []
     states: list[tuple[int, ...]] = []
     cur = 0
+    rows = {} if rows is None else rows
     for t, i, s in events:
         if t != cur:
             st = tuple(state)
+            st = rows.get(st, st)   # the canonical row object (scara_common.wire.BRIDGE_ROWS)
             if not states or states[-1] != st:
                 starts.append(cur)
                 states.append(st)
             cur = t
         state[i] = s
     st = tuple(state)
+    st = rows.get(st, st)
     if not states or states[-1] != st:
         starts.append(cur)
         states.append(st)
@@ -137,12 +146,35 @@ class PwmGenerator:
 
     def schedule(self, tick: int, duty: Sequence[float] | np.ndarray) -> PwmSchedule:
         """Switching command of [t_tick, t_tick+1) for the four motors' duties."""
-        d = [self.limit(float(x)) for x in duty]
+        m = self.duty_max
+        d = []
+        for x in duty:   # self.limit, inlined
+            x = float(x)
+            d.append(m if x > m else -m if x < -m else x)
         if len(d) != N_AXES:
             raise ValueError(f"need {N_AXES} duties, got {len(d)}")
-        tick_ns = self.tick_ns
-        events = [
-            (t, i, s) for i in range(N_AXES) for t, s in self.per_motor_edges(d[i]) if t < tick_ns
-        ]
-        starts, states = _sweep(events, N_AXES)
+        tick_ns, h_scale, h_max, res = self.tick_ns, self._h_scale, self._h_max, self.res_ns
+        dead, storage, centres = self.dead_ns, self.storage_ns, self._centres
+        events: list[tuple[int, int, int]] = []
+        append = events.append
+        for i in range(N_AXES):   # self.per_motor_edges(d[i]) filtered to t < tick_ns, inlined
+            x = d[i]
+            if not math.isfinite(x):
+                raise ValueError(f"duty must be finite, got {x}")
+            if x == 0.0:
+                continue
+            sgn = 1 if x > 0 else -1
+            h = round_half_away((-x if x < 0 else x) * h_scale)
+            if h > h_max:
+                h = h_max
+            w = h * res
+            on_d, off_d = dead - w, storage + w
+            if off_d <= on_d:
+                continue
+            for c in centres:
+                if c + on_d < tick_ns:
+                    append((c + on_d, i, sgn))
+                if c + off_d < tick_ns:
+                    append((c + off_d, i, 0))
+        starts, states = _sweep(events, N_AXES, BRIDGE_ROWS)
         return PwmSchedule(tick=tick, starts_ns=starts, states=states, duty=tuple(d))  # type: ignore[arg-type]

@@ -217,12 +217,62 @@ def _write_joint_state(buf: bytearray, f: Any) -> None:
     _f64_seq_aligned4(buf, f["effort"])
 
 
+def _write_header(buf: bytearray, h: Any) -> None:
+    """std_msgs/Header: builtin Time (int32 sec, uint32 nanosec) and the frame_id string."""
+    _pad(buf, 4)
+    st = h["stamp"]
+    buf += _TIME.pack(st["sec"], st["nanosec"])
+    fid = h["frame_id"]
+    if fid == "":
+        buf += b"\x01\0\0\0\0"   # length 1 (the NUL), NUL
+    else:
+        _write_str(buf, fid)
+
+
+def _standard_point(p: Any) -> bool:
+    """A /scara/pwm point after the first: 4 positions, no velocities, accelerations or effort."""
+    return len(p["positions"]) == 4 and not p["velocities"] and not p["accelerations"] and not p["effort"]
+
+
+def _write_joint_trajectory(buf: bytearray, f: Any) -> None:
+    """trajectory_msgs/JointTrajectory (hot: /scara/pwm every tick, up to 17 points).
+
+    A point entered at offset 4 (mod 8) with 4 positions and empty other arrays is the fixed
+    56-byte layout ``<I4dIIIiI`` (no padding anywhere) and leaves the offset at 4 (mod 8), so a
+    run of such points is packed by one precompiled struct; any other point takes
+    :func:`_write_point`.
+    """
+    _write_header(buf, f["header"])
+    _pad(buf, 4)
+    buf += _names_block(tuple(f["joint_names"]))
+    points = f["points"]
+    buf += _U32.pack(len(points))
+    n = len(points)
+    j = 0
+    while j < n:
+        if (len(buf) - 4) & 7 == 4 and all(_standard_point(p) for p in points[j:]):
+            vals: list[Any] = []
+            ext = vals.extend
+            for p in points[j:]:
+                t = p["time_from_start"]
+                ext((4, *p["positions"], 0, 0, 0, t["sec"], t["nanosec"]))
+            pack = _PACK_POINTS.get(n - j)
+            buf += pack(*vals) if pack is not None else struct.pack("<" + _POINT_FMT * (n - j), *vals)
+            return
+        _write_point(buf, points[j])
+        j += 1
+
+
 _ZEROS = {k: b"\0" * k for k in range(1, 8)}
 _U32 = struct.Struct("<I")
 _TIME = struct.Struct("<iI")
 _PACK_D = {n: struct.Struct(f"<{n}d").pack for n in range(1, 9)}
+_POINT_FMT = "I4dIIIiI"
+_PACK_POINTS = {n: struct.Struct("<" + _POINT_FMT * n).pack for n in range(1, 18)}
 _SPECIAL = {
+    "std_msgs/msg/Header": _write_header,
     "trajectory_msgs/msg/JointTrajectoryPoint": _write_point,
+    "trajectory_msgs/msg/JointTrajectory": _write_joint_trajectory,
     "sensor_msgs/msg/JointState": _write_joint_state,
 }
 
