@@ -142,8 +142,10 @@ def _run_child(job: Path, out: Path, mode: str, end_tick: int | None) -> dict[st
 def _child_main(job: str, out: str, mode: str, end_tick: int) -> int:
     from scara_sim.engine import run_inprocess
 
-    r = run_inprocess(job, out_dir=out, mode=mode, progress=False, end_tick=None if end_tick < 0 else end_tick,
-                      report_summary=False)
+    # load the numba kernels first (~0.3 s each from the cache) so the timed run is steady state
+    run_inprocess(job, out_dir=Path(out) / "warm", mode=mode, progress=False, end_tick=10, report_summary=False)
+    r = run_inprocess(job, out_dir=Path(out) / "run", mode=mode, progress=False,
+                      end_tick=None if end_tick < 0 else end_tick, report_summary=False)
     print(json.dumps({"sim_s": r.last_tick * TICK_S, "wall_s": r.wall_time_s, "ticks": r.last_tick}))
     return 0
 
@@ -369,8 +371,9 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True) -> dict[str, 
     end = 400 if quick else None
     with tempfile.TemporaryDirectory(prefix="scara_bench_") as tmpd:
         tmp = Path(tmpd)
-        # warm the numba cache so the first measurement does not include a compile
-        _inprocess_rtf(DEFAULT_JOB, tmp / "warm", "switched", 20)
+        # load the numba kernels of both modes first: the first call of each costs ~0.3 s (cache load)
+        _inprocess_rtf(DEFAULT_JOB, tmp / "warm_s", "switched", 20)
+        _inprocess_rtf(DEFAULT_JOB, tmp / "warm_a", "averaged", 20)
         for mode in ("switched", "averaged"):
             r = _inprocess_rtf(DEFAULT_JOB, tmp / f"inproc_{mode}", mode, end)
             res[f"inprocess_{mode}_rtf"] = r["rtf"]
