@@ -18,7 +18,7 @@ from scara_axis.controller import AxisController
 from scara_common import wire
 from scara_common.contract import Setpoint
 from scara_common.faults import Fault, Watchdog, check_soft_limits, faults_from_status, pwm_off_schedule, soft_limits
-from scara_common.kinematics import joint_to_counts
+from scara_common.kinematics import counts_to_joint, joint_to_counts
 from scara_common.params import load_robot
 from scara_common.pi import PI
 from scara_common.timebase import tick_s
@@ -66,7 +66,7 @@ class Rig:
         for k in range(self.k, end_tick):
             sensors = plant.sense(k)                                   # 1. plant sense
             if k % 80 == 0:                                            # 2. main (+ measured soft limits)
-                main.check_measured(k, plant.joint_state().q)
+                main.check_measured(k, counts_to_joint(self.params, sensors.counts))
                 sp = self.setpoints[k] = main.step(k)
                 plant.set_payload(sp.payload_kg)
             volts = None
@@ -74,7 +74,7 @@ class Rig:
                 cmd = self.commands[k] = axis.step(k, sensors.counts, sp if k % 80 == 0 else None)
                 volts = cmd.volts
                 if not cmd.enabled and not servo.safe_state:
-                    servo.disable(axis.faults[-1])
+                    servo.disable()
             sched = servo.step(k, sensors, volts)                      # 4-5. servo
             self.schedules.append(sched)
             self.currents.append(plant.joint_state().i_A)
@@ -153,7 +153,7 @@ def test_blocked_joint_trips_following_error_and_pwm_off(params, tmp_path):
             assert cmd.da_code == (0, 0, 0, 0) and cmd.volts == (0.0, 0.0, 0.0, 0.0) and not cmd.enabled
         else:
             assert cmd.enabled
-    assert rig.servo.disabled_by == f and not rig.servo.faults
+    assert rig.servo.disabled_by == Fault(f.tick, "servo", None, "disabled") and not rig.servo.faults
     for s in rig.schedules[f.tick + 1:]:
         assert s.states == OFF_STATES and s.duty == (0.0,) * 4
     _freewheeling(rig)

@@ -313,7 +313,8 @@ def _check(path: Path, prefix: str, data: Any, schema: Any) -> None:
             raise ParameterError(path, prefix or "<top>", f"must be a mapping, got {type(data).__name__}")
         for k in data:
             if k not in schema:
-                key = f"{prefix}.{k}".lstrip(".")
+                name = str(k) if str(k).strip() else repr(k)
+                key = f"{prefix}.{name}" if prefix else name
                 raise ParameterError(path, key, f"unknown key (expected one of {sorted(schema)})")
         for k, sub in schema.items():
             key = f"{prefix}.{k}".lstrip(".")
@@ -342,6 +343,8 @@ def _ratio(s: str) -> float:
 
 def _ns(path: Path, key: str, seconds: float, tick_ns: int | None = None) -> int:
     ns = seconds * 1e9
+    if not 1.0 <= ns <= 1e18:   # keeps a zero tick out of the divisions below, and ints finite
+        raise ParameterError(path, key, f"must be between 1 ns and 1e9 s, got {ns} ns")
     n = round(ns)
     if abs(ns - n) > 1e-6:
         raise ParameterError(path, key, f"must be a whole number of nanoseconds, got {ns} ns")

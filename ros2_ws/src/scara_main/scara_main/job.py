@@ -38,6 +38,7 @@ __all__ = [
     "ELBOWS",
     "MOTION_TYPES",
     "DEFAULT_SETTLE_S",
+    "MAX_TIME_S",
     "load_job",
     "load_job_params",
     "make_point",
@@ -49,6 +50,9 @@ MM = 1e-3
 ELBOWS = {"right": +1, "left": -1}   # right: theta2 >= 0 (elbow +1), left: theta2 <= 0
 MOTION_TYPES = ("ptp", "lin", "circ")
 DEFAULT_SETTLE_S = 0.3
+# Longest dwell, settle or single motion (s): ten minutes of simulated time (3 M ticks). Longer is
+# a typo (e.g. speed: 1e-7), and the planner checks every motion on its 1.6 ms grid.
+MAX_TIME_S = 600.0
 ELBOW_TOL_RAD = 1e-9   # |theta2| below this: arm stretched/folded, either elbow
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_.-]*$")
 
@@ -261,7 +265,7 @@ def make_point(params: RobotParams, name: str, spec: Any, tree: _Tree | None = N
     else:
         x, y, z, phi = _vector4(tree, where + ("xyz",), spec["xyz"], "[x mm, y mm, z mm, phi deg]")
         elbow_name = spec.get("elbow", "right")
-        if elbow_name not in ELBOWS:
+        if not isinstance(elbow_name, str) or elbow_name not in ELBOWS:
             raise tree.err(where + ("elbow",), f"must be 'right' or 'left', got {elbow_name!r}")
         try:
             q = inverse_kinematics(params, x * MM, y * MM, z * MM, phi * DEG, elbow=ELBOWS[elbow_name])
@@ -355,8 +359,8 @@ def load_job(path: str | Path, params: RobotParams | None = None) -> Job:
     settle = DEFAULT_SETTLE_S
     if d.get("settle") is not None:
         settle = _number(tree, ("settle",), d["settle"])
-        if settle < 0.0:
-            raise tree.err(("settle",), f"must be >= 0 s, got {settle}")
+        if not 0.0 <= settle <= MAX_TIME_S:
+            raise tree.err(("settle",), f"must be >= 0 s and <= {MAX_TIME_S:g} s, got {settle}")
     return Job(
         name=name,
         path=str(path),
@@ -417,6 +421,6 @@ def _motion(tree: _Tree, params: RobotParams, points: Mapping[str, Point], i: in
     dwell = 0.0
     if "dwell" in m:
         dwell = _number(tree, where + ("dwell",), m["dwell"])
-        if dwell < 0.0:
-            raise tree.err(where + ("dwell",), f"must be >= 0 s, got {dwell}")
+        if not 0.0 <= dwell <= MAX_TIME_S:
+            raise tree.err(where + ("dwell",), f"must be >= 0 s and <= {MAX_TIME_S:g} s, got {dwell}")
     return Motion(i, mtype, to, via, speed, accel, payload, dwell, tree.line(where))

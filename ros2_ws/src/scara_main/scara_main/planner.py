@@ -35,7 +35,7 @@ from scara_common.kinematics import REACH_TOL, forward_kinematics
 from scara_common.params import RobotParams
 from scara_common.timebase import TICK_NS
 
-from scara_main.job import ELBOW_TOL_RAD, Job, JobError, Motion, Point
+from scara_main.job import ELBOW_TOL_RAD, MAX_TIME_S, Job, JobError, Motion, Point
 from scara_main.profile import ThirdOrderProfile
 
 __all__ = ["PlanError", "Plan", "TICK_S"]
@@ -46,10 +46,17 @@ SPEED_TOL = 1e-9        # relative slack on speed limits (rounding)
 LIMIT_TOL = 1e-9        # rad or m slack on joint ranges (as scara_common.kinematics)
 END_TOL = 1e-7          # rad or m: LIN/CIRC end joints vs the taught joints
 SINGULAR_SIN = 1e-9     # |sin theta2| below this: stretched/folded arm, Jacobian singular
+# Joint moves, path lengths (m) and tool rotations (rad) at or below this are not timed (far below
+# one encoder count): the profile over a vanishing distance is numerically degenerate.
+MIN_MOVE = 1e-9
 
 
 class PlanError(JobError):
     """A motion cannot be planned; the field names the motion (index, type, points)."""
+
+
+class _TooLong(ValueError):
+    """A motion's profile lasts longer than MAX_TIME_S (raised before it is sampled)."""
 
 
 def _ticks(seconds: float) -> int:
@@ -86,6 +93,8 @@ class _Segment:
         return float(_tick_s(self.move_ticks))
 
     def _timed(self, profile: ThirdOrderProfile) -> None:
+        if not profile.duration_s <= MAX_TIME_S:
+            raise _TooLong(f"would take {profile.duration_s:.3g} s, longer than {MAX_TIME_S:g} s; raise speed/accel")
         self.move_ticks = _ticks(profile.duration_s)
         self.profile = profile.stretched(self.move_s) if profile.distance > 0.0 else profile
 
@@ -118,7 +127,7 @@ class _PtpSegment(_Segment):
         self.dq = self.q1 - self.q0
         vmax = np.array([j.max_speed for j in params.joints]) * motion.speed_pct / 100.0
         amax = np.array([j.max_accel for j in params.joints]) * motion.accel_pct / 100.0
-        moving = np.abs(self.dq) > 0.0
+        moving = np.abs(self.dq) > MIN_MOVE
         if moving.any():
             adq = np.abs(self.dq[moving])
             v_s = float(np.min(vmax[moving] / adq))
@@ -218,12 +227,12 @@ class _PathSegment(_Segment):
         sp, ac = motion.speed_pct / 100.0, motion.accel_pct / 100.0
         length = self.path.length
         w = params.joints[3]
-        if length > 0.0:
+        if length > MIN_MOVE:
             v_lim.append(sp * params.max_compound_speed_m_s / length)
             a_lim.append(ac * params.max_cartesian_accel_m_s2 / length)
             if math.isfinite(self.path.radius):  # centripetal v^2 / R <= a_max
                 v_lim.append(math.sqrt(ac * params.max_cartesian_accel_m_s2 * self.path.radius) / length)
-        if self.dphi != 0.0:
+        if abs(self.dphi) > MIN_MOVE:
             v_lim.append(sp * w.max_speed / abs(self.dphi))
             a_lim.append(ac * w.max_accel / abs(self.dphi))
         self._tau_ref = np.array([0.0])
@@ -390,11 +399,14 @@ class Plan:
         tick = 0
         for m in job.motions:
             target = job.points[m.to]
-            if m.type == "ptp":
-                seg: _Segment = _PtpSegment(params, m, tick, q, target)
-            else:
-                via = job.points[m.via] if m.via else None
-                seg = _PathSegment(params, job, m, tick, q, target, via)
+            try:
+                if m.type == "ptp":
+                    seg: _Segment = _PtpSegment(params, m, tick, q, target)
+                else:
+                    via = job.points[m.via] if m.via else None
+                    seg = _PathSegment(params, job, m, tick, q, target, via)
+            except _TooLong as exc:
+                raise PlanError(job.path, m.line, m.label, str(exc)) from None
             self.segments.append(seg)
             tick += seg.move_ticks + seg.dwell_ticks
             q = seg.q1

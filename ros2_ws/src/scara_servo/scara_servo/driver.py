@@ -121,14 +121,16 @@ class ServoDriver(FaultLatch):
         """Safe state from outside (axis trip, watchdog): PWM off from the next :meth:`step` on.
 
         A ``fault`` of unit "servo" (e.g. the servo node's watchdog) is recorded in ``faults`` and
-        trips the driver; any other fault (e.g. the axis controller's) is kept as ``disabled_by``.
+        trips the driver; any other fault is kept as ``disabled_by``; without one (the axis
+        controller's ``SpeedCommand.enabled`` went False) ``disabled_by`` is a "disabled" record
+        stamped with the next tick.
         """
         if fault is not None and fault.unit == self.UNIT:
             if not self.tripped:
                 self._trip([fault])
         elif self.disabled_by is None:
-            self.disabled_by = fault if fault is not None else Fault(
-                self._last_tick if self._last_tick is not None else 0, "servo", None, "disabled")
+            self.disabled_by = fault if fault is not None else Fault(   # from the next tick on
+                self._last_tick + 1 if self._last_tick is not None else 0, "servo", None, "disabled")
         self._off()
 
     def _off(self) -> None:
