@@ -341,10 +341,10 @@ def _ratio(s: str) -> float:
     return float(right) / float(left)
 
 
-def _ns(path: Path, key: str, seconds: float, tick_ns: int | None = None) -> int:
+def _ns(path: Path, key: str, seconds: float, tick_ns: int | None = None, *, allow_zero: bool = False) -> int:
     ns = seconds * 1e9
-    if not 1.0 <= ns <= 1e18:   # keeps a zero tick out of the divisions below, and ints finite
-        raise ParameterError(path, key, f"must be between 1 ns and 1e9 s, got {ns} ns")
+    if not (0.0 if allow_zero else 1.0) <= ns <= 1e18:   # no zero period in the divisions below; finite ints
+        raise ParameterError(path, key, f"must be between {0 if allow_zero else 1} ns and 1e9 s, got {ns} ns")
     n = round(ns)
     if abs(ns - n) > 1e-6:
         raise ParameterError(path, key, f"must be a whole number of nanoseconds, got {ns} ns")
@@ -470,8 +470,8 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
         raise ParameterError(
             path, "assumed.pwm_timer_resolution_ns", "half a carrier cycle must be a whole number of timer steps"
         )
-    dead_ns = _ns(path, "assumed.dead_time_us", asm["dead_time_us"] * 1e-6)
-    storage_ns = _ns(path, "assumed.storage_time_us", asm["storage_time_us"] * 1e-6)
+    dead_ns = _ns(path, "assumed.dead_time_us", asm["dead_time_us"] * 1e-6, allow_zero=True)
+    storage_ns = _ns(path, "assumed.storage_time_us", asm["storage_time_us"] * 1e-6, allow_zero=True)
     for key, v in (("assumed.dead_time_us", dead_ns), ("assumed.storage_time_us", storage_ns)):
         if v % res_ns:
             raise ParameterError(path, key, f"must be a whole number of {res_ns} ns timer steps")

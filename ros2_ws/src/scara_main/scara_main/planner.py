@@ -64,6 +64,14 @@ def _ticks(seconds: float) -> int:
     return max(0, math.ceil(seconds / TICK_S - 1e-9))
 
 
+def _profile(v_s: float, a_s: float) -> ThirdOrderProfile:
+    """Normalised profile over s in [0, 1]; a speed or acceleration that underflows to 0 is _TooLong."""
+    if not (v_s > 0.0 and a_s > 0.0):
+        raise _TooLong(f"speed {v_s:.3g} /s or acceleration {a_s:.3g} /s^2 of the path parameter vanishes; "
+                       "raise speed/accel")
+    return ThirdOrderProfile.from_limits(1.0, v_s, a_s)
+
+
 def _tick_s(tick: int | np.ndarray) -> float | np.ndarray:
     return tick * TICK_NS * 1e-9
 
@@ -132,7 +140,7 @@ class _PtpSegment(_Segment):
             adq = np.abs(self.dq[moving])
             v_s = float(np.min(vmax[moving] / adq))
             a_s = float(np.min(amax[moving] / adq))
-            self._timed(ThirdOrderProfile.from_limits(1.0, v_s, a_s))
+            self._timed(_profile(v_s, a_s))
 
     def _move(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         s, sd, sdd, _ = self.profile.evaluate(tau)
@@ -238,7 +246,7 @@ class _PathSegment(_Segment):
         self._tau_ref = np.array([0.0])
         self._t1_ref = np.array([self.q0[0]])
         if v_lim:
-            self._timed(ThirdOrderProfile.from_limits(1.0, min(v_lim), min(a_lim)))
+            self._timed(_profile(min(v_lim), min(a_lim)))
         self._check(job, motion, target, err)
 
     # -------------------------------------------------------------- kinematics along the path
