@@ -108,13 +108,15 @@ def _reported(core, fault: Fault) -> None:
 
 
 def _freewheeling(rig: Rig) -> None:
-    """After PWM off: A, B, W currents have decayed; Z (no brake) sinks under gravity at the speed
-    where the dynamic-braking current -Kb w / R carries the weight (Z positive is down)."""
+    """After PWM off every armature is shorted: its current is the dynamic-braking current
+    -Kb w / R (quasi-static; it lags w by L/R = 0.4-1.6 ms, hence the 15 % while a joint still
+    coasts down). Z (no brake) sinks under gravity at the speed where that current carries the
+    weight (Z positive is down)."""
     js = rig.plant.joint_state()
-    assert np.abs(js.i_A[[0, 1, 3]]).max() < 2e-3
-    mz = rig.params.motors[2]
-    assert js.qd[2] > 0.0
-    assert js.i_A[2] == pytest.approx(-mz.kb_V_s_per_rad * js.omega_m[2] / mz.resistance_ohm, rel=0.02)
+    for i, m in enumerate(rig.params.motors):
+        brake = -m.kb_V_s_per_rad * js.omega_m[i] / m.resistance_ohm
+        assert abs(js.i_A[i] - brake) <= 0.15 * abs(brake) + 1e-4, i
+    assert js.qd[2] > 0.0 and js.i_A[2] < 0.0
 
 
 # --------------------------------------------------------------------------- following error
