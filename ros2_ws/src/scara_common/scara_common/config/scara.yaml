@@ -137,9 +137,17 @@ assumed:
 gains_si:
   # The gains actually used, in SI. Derivation and tuning: docs/gains.md.
   # Position loop (Eq. 17), 1.6 ms: w_d [rad/s motor] = Kp e + Ki int e dt, e in rad motor.
-  position_kp_per_s: [30.0, 30.0, 30.0, 30.0]
+  # Kp = 60 /s, tuned with the simulator (docs/gains.md, "Tuning with the simulator"): the largest
+  # gain with a position-loop phase margin >= 60 deg at every axis's worst inertia (A stretched,
+  # 4 kg: 61 deg, gain margin 13 dB); a 100-count setpoint step overshoots <= 5 % there (130 /s,
+  # Table 4's drive-unit reading: 28 %). One value for all axes, so LIN/CIRC paths lag equally on
+  # every joint. Halves the following error of 30 /s: w / Kp = 3705 counts (A, B) at Table 1 speed.
+  position_kp_per_s: [60.0, 60.0, 60.0, 60.0]
   position_ki_per_s2: [0.0, 0.0, 0.0, 0.0]        # Table 4: Ki = 0 (P-only)
   # Speed loop, 1.0 ms: I_d [A] = Kp e_w + Ki int e_w dt, e_w in rad/s motor.
+  # Kept as designed (200 rad/s at J_design, Ki/Kp = 50 /s): phase margin >= 54 deg, gain margin
+  # >= 11 dB over the D_e range; the sweep gave no better point (lower Ki settles slower, higher Kp
+  # costs speed-loop margin on the folded arm and current ripple from pulse counting).
   speed_kp_A_s_per_rad: [0.84, 0.48, 0.17, 0.10]
   speed_ki_A_per_rad: [42.0, 24.0, 8.5, 5.2]
   # Current loop, 0.2 ms: V_d [V] = Kp e_i + Ki int e_i dt; zero cancels L/R, 2000 rad/s.
