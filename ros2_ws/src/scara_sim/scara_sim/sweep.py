@@ -352,8 +352,8 @@ def columns(spec: SweepSpec) -> list[str]:
 def _cell(v: Any) -> str:
     if isinstance(v, (list, tuple, dict)):
         return json.dumps(v)
-    if isinstance(v, float):
-        return repr(v)
+    if isinstance(v, float):  # np.float64 too: write the plain float, not "np.float64(...)"
+        return repr(float(v))
     return str(v)
 
 

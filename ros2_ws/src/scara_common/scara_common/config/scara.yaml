@@ -123,7 +123,7 @@ assumed:
   # is left for friction, coupling and tracking: A 1543 -> 750 deg/s^2 (ramp Ta 0.4 s at
   # 200 deg/s), B 4066 -> 2000 deg/s^2 (0.19 s), Z 16.1 -> 7.5 m/s^2 (0.10 s).
   # W could do 78000 deg/s^2 (tiny inertia); it is held to a 0.11 s ramp at 450 deg/s,
-  # about three position-loop time constants (1/Kp = 33 ms), so the loops can follow.
+  # several position-loop time constants (1/Kp = 17 ms at Kp = 60 /s), so the loops follow.
   max_accel:
     A_deg_s2: 750.0
     B_deg_s2: 2000.0
@@ -157,15 +157,15 @@ gains_si:
 protection:
   # Drive protections (docs/faults.md). A trip is latched until reset().
   # ---- axis controller: following-error limit |r - counts| (encoder counts) ----------
-  # P-only position loop (Kp = 30 /s, Table 4 Ki = 0): at constant joint speed the
+  # P-only position loop (Kp = 60 /s, Table 4 Ki = 0): at constant joint speed the
   # following error is e = n w_joint / Kp rad of motor, i.e. at maximum speed
-  # A 7407, B 7407, Z 4167, W 1109 counts; measured with the cores on fig7.yaml
-  # (4 kg, full range, full speed): A 7408, B 7408, Z 4161, W 1108 counts.
+  # A 3704, B 3704, Z 2083, W 554 counts; measured with the cores on fig7.yaml
+  # (4 kg, full range, full speed): A 3705, B 3705, Z 2083, W 555 counts.
   # Limit = 1.5 x that maximum (rounded up to 100 counts): 50 % margin for friction,
   # payload and supply variation. For reference, the D/A saturates (w_d = w_max) at
-  # A/B 8888, Z 4444, W 1667 counts, so a trip means the loop has been saturated for
-  # a while. In joint units: A 10.1 deg, B 12.6 deg, Z 25 mm, W 23 deg.
-  following_error_limit_counts: [11200, 11200, 6300, 1700]
+  # A/B 4444, Z 2222, W 833 counts, so a trip means the loop has been saturated for
+  # a while. In joint units: A 5.0 deg, B 6.3 deg, Z 12.7 mm, W 12.2 deg.
+  following_error_limit_counts: [5600, 5600, 3200, 900]
   # The error must stay above the limit this long (consecutive 1.6 ms samples) before the
   # axis trips: a lag-monitoring filter time as drives have it (e.g. "position lag filter
   # time"), so a single disturbed sample does not stop the robot. 16 ms = 10 samples; a
