@@ -195,3 +195,24 @@ def test_catalog_entries_are_consistent_and_paper_motors_reproduce_the_robot(tmp
         catalog.set_dotted(raw, "gains_si.speed_kp_A_s_per_rad[4]", 1.0)
     with pytest.raises(ValueError):
         catalog.set_dotted(raw, "gains_si..x", 1.0)
+
+
+def test_motor_swap_scales_the_protection_thresholds(tmp_path):
+    """A new motor moves the overcurrent trip with its current limit (the file's 20/16 = 1.25 ratio,
+    0.5 A grid) and the following-error limit with its encoder resolution; the file validates."""
+    cat = catalog.load_catalog()
+    base = catalog.load_raw()
+    oc0, lim0 = base["protection"]["overcurrent_A"], base["assumed"]["current_limit_A"]
+    fe0, ppr0 = base["protection"]["following_error_limit_counts"], base["table3_motors"]["encoder_resolution_ppr"]
+    p = catalog.write_robot_file(tmp_path / "r.yaml", motors={"A": "alt_400W", "W": "alt_30W"}, catalog=cat)
+    for i, name in ((0, "alt_400W"), (3, "alt_30W")):
+        m = cat[name]
+        lim = m.assumed["current_limit_A"]
+        want = round(oc0[i] / lim0[i] * lim * 2) / 2
+        if not want < m.assumed["current_adc_full_scale_A"]:
+            want = (lim + m.assumed["current_adc_full_scale_A"]) / 2
+        assert p.protection.overcurrent_A[i] == pytest.approx(want)
+        assert p.protection.following_error_limit_counts[i] == math.ceil(
+            fe0[i] * m.table3["encoder_resolution_ppr"] / ppr0[i])
+    assert p.protection.overcurrent_A[1:3] == tuple(oc0[1:3])          # untouched axes keep theirs
+    assert p.protection.thermal_time_constant_s == tuple(base["protection"]["thermal_time_constant_s"])

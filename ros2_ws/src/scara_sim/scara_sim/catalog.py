@@ -11,6 +11,7 @@ swept robot is checked by the same loader, units and error messages as the defau
 from __future__ import annotations
 
 import copy
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -150,12 +151,38 @@ def set_dotted(raw: dict[str, Any], key: str, value: Any) -> None:
 
 
 def apply_motor(raw: dict[str, Any], axis: int | str, motor: MotorEntry) -> None:
-    """Replace axis ``axis``'s Table 3 and motor/drive ``assumed`` entries by ``motor`` (in place)."""
+    """Replace axis ``axis``'s Table 3 and motor/drive ``assumed`` entries by ``motor`` (in place).
+
+    The axis's protection thresholds (``protection:``, docs/faults.md) follow the new drive
+    values with the ratios of the file being edited, so the swapped robot still validates:
+
+    - ``overcurrent_A[i]`` keeps its ratio to ``current_limit_A[i]`` (1.25 in scara.yaml),
+      rounded to 0.5 A; if that reaches the new current A/D full scale, the midpoint of the
+      new current limit and full scale is used instead;
+    - ``following_error_limit_counts[i]`` scales with the encoder resolution (the normal
+      following error n w / Kp is fixed in motor radians, so in counts it goes with CPR),
+      rounded up to whole counts;
+    - ``thermal_time_constant_s[i]`` stays (the catalog has no winding time constant); the
+      I^2t trip level follows by itself (rated current = new rated torque / new K_t).
+    """
     i = axis_index(axis)
+    asm, t3 = raw["assumed"], raw["table3_motors"]
+    old_limit = float(asm["current_limit_A"][i])
+    old_ppr = float(t3["encoder_resolution_ppr"][i])
     for k, v in motor.table3.items():
-        raw["table3_motors"][k][i] = int(v) if k == "encoder_resolution_ppr" else float(v)
+        t3[k][i] = int(v) if k == "encoder_resolution_ppr" else float(v)
     for k, v in motor.assumed.items():
-        raw["assumed"][k][i] = float(v)
+        asm[k][i] = float(v)
+    prot = raw.get("protection")
+    if not isinstance(prot, dict):
+        return
+    limit, fs = float(asm["current_limit_A"][i]), float(asm["current_adc_full_scale_A"][i])
+    if "overcurrent_A" in prot:
+        oc = round(float(prot["overcurrent_A"][i]) / old_limit * limit * 2.0) / 2.0
+        prot["overcurrent_A"][i] = oc if limit < oc < fs else (limit + fs) / 2.0
+    if "following_error_limit_counts" in prot:
+        fe = float(prot["following_error_limit_counts"][i]) * float(t3["encoder_resolution_ppr"][i]) / old_ppr
+        prot["following_error_limit_counts"][i] = int(math.ceil(fe - 1e-9))
 
 
 def write_robot_file(

@@ -11,6 +11,11 @@
 # Drive values travel with the motor because they are sized to it: the speed-loop current
 # limit is 3 x rated current (the usual peak rating of brushed DC servos) and the current
 # A/D full scale sits above that limit (the loader requires limit < full scale).
+# The axis's protection thresholds follow (scara_sim.catalog.apply_motor): the overcurrent
+# trip keeps its ratio to the current limit in the edited file (1.25 x, rounded to 0.5 A;
+# the midpoint of limit and A/D full scale if that would reach the full scale), the
+# following-error limit in counts scales with the encoder resolution, the I^2t time
+# constant stays (its trip level, the rated current, follows from the motor's torque/K_t).
 #
 # Consistency of every entry (checked by tests/test_sweep.py): K_t [N m/A] = K_b [V s/rad]
 # within 1 %, rated torque = rated output / rated speed within 3 %, mechanical time
