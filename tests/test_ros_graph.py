@@ -7,13 +7,17 @@ wait is bounded (timeout_s), and the fixture kills leftovers by PID even if a te
 from __future__ import annotations
 
 import os
+import re
 import signal
 from pathlib import Path
 
 import pytest
 from rosbags.rosbag2 import Reader
 from scara_common import contract as c
+from scara_common import wire
+from scara_common.params import DEFAULT_PATH, load_robot
 from scara_common.timebase import TICK_NS
+from scara_sim import messages
 from scara_sim.engine import run_inprocess
 from scara_sim.launcher import expected_counts, run_ros
 
@@ -124,3 +128,75 @@ def test_a_dying_node_is_named_and_the_bag_stays_readable(tmp_path):
             if _alive(pid):
                 os.kill(pid, signal.SIGKILL)
     assert not [n for n, pid in r.pids.items() if _alive(pid)]
+
+
+# ---------------------------------------------------------------- a protection trip, both engines
+
+FE_LIMIT = 300    # counts: far below the normal lag of this move (A, B trip while accelerating)
+
+
+@pytest.fixture(scope="module")
+def fault_runs(tmp_path_factory):
+    """ros_short on a robot file whose A/B following-error limit is tiny: in-process and ROS."""
+    d = tmp_path_factory.mktemp("fault")
+    text = DEFAULT_PATH.read_text()
+    robot = d / "robot_fe.yaml"
+    robot.write_text(re.sub(r"following_error_limit_counts: \[\s*\d+,\s*\d+,",
+                            f"following_error_limit_counts: [{FE_LIMIT}, {FE_LIMIT},", text, count=1))
+    params = load_robot(robot)
+    assert params.protection.following_error_limit_counts[:2] == (FE_LIMIT, FE_LIMIT)
+    ref = run_inprocess(JOB, params=params, out_dir=d / "inproc", progress=False, end_tick=STOP, robot_file=robot)
+    r = run_ros(JOB, robot, d / "ros", progress=False, stop_tick=STOP, timeout_s=90)
+    try:
+        yield ref, r
+    finally:
+        for pid in r.pids.values():
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
+def test_fault_run_is_identical_in_both_engines(fault_runs):
+    ref, r = fault_runs
+    assert r.returncode == 0, r.message
+    a, b = _by_topic(_raw(ref.bag)), _by_topic(_raw(r.bag))
+    assert sorted(a) == sorted(b)
+    for topic in a:
+        assert a[topic] == b[topic], topic
+    fa, fb = ref.summary["faults"], r.summary["faults"]
+    assert fa and fa == fb and ref.summary["tripped"] and r.summary["tripped"]
+
+
+def test_fault_trips_the_axis_disables_the_servo_and_is_reported_at_once(fault_runs):
+    ref, _ = fault_runs
+    faults = ref.summary["faults"]
+    first = faults[0]
+    assert (first["unit"], first["kind"]) == ("axis", "following_error") and first["axis"] in ("A", "B")
+    assert int(first["values"]["limit_counts"]) == FE_LIMIT
+    assert int(first["values"]["following_error_counts"]) > FE_LIMIT
+    k_trip = first["tick"]
+    assert k_trip % 8 == 0 and 0 < k_trip < STOP
+    ts = messages.typestore()
+    raw = _raw(ref.bag)
+    # speed command: enabled (effort 1) before the trip, disabled with code 0 from the trip on
+    for t, data in raw[c.TOPIC_SPEED_COMMAND]:
+        m = wire.decode_speed_command(messages.from_rosbags(ts.deserialize_cdr(data, wire.JOINT_STATE)))
+        if m.tick < k_trip:
+            assert m.enabled
+        else:
+            assert not m.enabled and m.da_code == (0, 0, 0, 0), m.tick
+    # PWM off (one interval, every bridge freewheeling) from the trip tick on
+    for t, data in raw[c.TOPIC_PWM]:
+        s = wire.decode_pwm(messages.from_rosbags(ts.deserialize_cdr(data, wire.JOINT_TRAJECTORY)))
+        if s.tick >= k_trip:
+            assert s.states == ((0, 0, 0, 0),), s.tick
+    # diagnostics of the trip tick (off the 500-tick grid): axis tripped, servo disabled, level ERROR
+    at_trip = {}
+    for t, data in raw[c.TOPIC_DIAGNOSTICS]:
+        tick, statuses = wire.decode_diagnostics(messages.from_rosbags(ts.deserialize_cdr(data, wire.DIAGNOSTIC_ARRAY)))
+        if tick == k_trip:
+            for st in statuses:
+                at_trip[st.name] = st
+    assert set(at_trip) == {wire.NODE_AXIS, wire.NODE_SERVO}
+    assert all(st.level == wire.LEVEL_ERROR for st in at_trip.values())
+    assert dict(at_trip[wire.NODE_SERVO].values)["state"] == "disabled"
+    assert len(raw[c.TOPIC_DIAGNOSTICS]) == expected_counts(STOP, 1280)[c.TOPIC_DIAGNOSTICS] + 2

@@ -143,6 +143,21 @@ def test_speed_command_round_trip(tick, codes, volts):
     assert wire.decode_speed_command(m.fields) == cmd
 
 
+
+def test_speed_command_carries_the_drive_enable_in_effort():
+    """docs/faults.md: effort[i] = 1.0 enabled, 0.0 tripped; empty effort (old bags) = enabled."""
+    on = wire.encode_speed_command(SpeedCommand(8, (1, 2, 3, 4), (0.1, 0.2, 0.3, 0.4)))
+    off = wire.encode_speed_command(SpeedCommand(16, (0,) * 4, (0.0,) * 4, enabled=False))
+    assert on.fields["effort"] == [1.0] * 4 and off.fields["effort"] == [0.0] * 4
+    assert wire.decode_speed_command(on.fields).enabled and not wire.decode_speed_command(off.fields).enabled
+    old = dict(on.fields, effort=[])
+    assert wire.decode_speed_command(old).enabled
+    mixed = dict(on.fields, effort=[1.0, 0.0, 1.0, 1.0])
+    assert not wire.decode_speed_command(mixed).enabled
+    with pytest.raises(ValueError, match="enable"):
+        wire.decode_speed_command(dict(on.fields, effort=[1.0, 0.5, 1.0, 1.0]))
+
+
 @st.composite
 def schedules(draw):
     n = draw(st.integers(1, wire.MAX_FTI))

@@ -2,7 +2,8 @@
 
 Tick k (k % 8 == 0) runs when ``/scara/sensors`` k and the ``/scara/position_setpoint``
 stamped 80*floor(k/80) have arrived (docs/interfaces.md). Outputs: ``/scara/speed_command``
-k, ``/diagnostics`` at its samples with k % lcm(8, 500) == 0 (every 0.2 s).
+k (``effort`` = drive enable: 0 once the following-error protection tripped, docs/faults.md),
+``/diagnostics`` at its samples with k % lcm(8, 500) == 0 (every 0.2 s) and on the sample of a trip.
 
 S_-1, the reference the first setpoint is interpolated from, is the plan's start position:
 from ``job`` (``MainController.initial_counts``) if given, else the counts of tick 0.
@@ -58,7 +59,7 @@ class AxisNode(ScaraNode):
         self.tick = k
         sp = inp["setpoint"] if k % self.robot.timing.main_ticks == 0 else None
         self.send(wire.encode_speed_command(self.core.step(k, inp["sensors"].counts, sp)))
-        if k % self.diag_ticks == 0:
+        if self.fault_appeared(self.core) or k % self.diag_ticks == 0:
             self.send_diagnostics(k, self.core.status())
 
 

@@ -390,21 +390,34 @@ def decode_desired(fields: Mapping[str, Any]) -> tuple[int, tuple[float, ...], t
 
 
 def encode_speed_command(cmd: SpeedCommand) -> WireMsg:
-    """/scara/speed_command: ``position[i]`` D/A code (integer), ``velocity[i]`` volts."""
+    """/scara/speed_command: ``position[i]`` D/A code (integer), ``velocity[i]`` volts,
+    ``effort[i]`` the drive enable (1.0 enabled, 0.0 once the axis controller tripped; docs/faults.md)."""
     codes = _ints_to_floats(cmd.da_code, f"{TOPIC_SPEED_COMMAND}.position")
     if len(codes) != 4:
         raise ValueError(f"{TOPIC_SPEED_COMMAND}: expected 4 codes, got {len(codes)}")
+    enable = 1.0 if cmd.enabled else 0.0
     return _joint_state(TOPIC_SPEED_COMMAND, cmd.tick, JOINT_NAMES, codes,
-                        _si4(cmd.volts, f"{TOPIC_SPEED_COMMAND}.velocity"))
+                        _si4(cmd.volts, f"{TOPIC_SPEED_COMMAND}.velocity"), [enable] * 4)
 
 
 def decode_speed_command(fields: Mapping[str, Any]) -> SpeedCommand:
-    """SpeedCommand from /scara/speed_command fields (codes checked integral)."""
+    """SpeedCommand from /scara/speed_command fields (codes checked integral).
+
+    ``enabled``: every ``effort[i]`` is 1.0 (each must be 0.0 or 1.0); an empty ``effort``
+    (bags from before the enable flag) means enabled.
+    """
     _check_names(fields, TOPIC_SPEED_COMMAND)
     tick = _tick_of_header(fields, TOPIC_SPEED_COMMAND)
     codes = _ints_from(_get(fields, "position"), f"{TOPIC_SPEED_COMMAND}.position", 4)
     volts = tuple(_floats(_get(fields, "velocity"), f"{TOPIC_SPEED_COMMAND}.velocity", 4))
-    return SpeedCommand(tick, codes, volts)  # type: ignore[arg-type]
+    effort = _get(fields, "effort")
+    enabled = True
+    if len(effort):
+        flags = _floats(effort, f"{TOPIC_SPEED_COMMAND}.effort", 4)
+        if any(e not in (0.0, 1.0) for e in flags):
+            raise ValueError(f"{TOPIC_SPEED_COMMAND}.effort: drive enable flags must be 0.0 or 1.0, got {flags}")
+        enabled = all(e == 1.0 for e in flags)
+    return SpeedCommand(tick, codes, volts, enabled)  # type: ignore[arg-type]
 
 
 # --------------------------------------------------------------------------- servo driver

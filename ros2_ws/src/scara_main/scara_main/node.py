@@ -2,8 +2,10 @@
 
 Publishes setpoint 0 (with ``/scara/payload`` and ``/scara/desired_joint_states``) at
 start-up and setpoint n+1 when ``/scara/sensors`` of tick 80n arrives, up to ``stop_tick``
-(default: the plan's end tick) (docs/interfaces.md): never on the critical path. ``/diagnostics`` at its samples k
-with k % DIAG_TICKS == 0.
+(default: the plan's end tick) (docs/interfaces.md): never on the critical path. Before setpoint
+n+1 the measured position of sensors 80n is checked against the soft limits
+(``check_measured``, docs/faults.md). ``/diagnostics`` at its samples k with
+k % lcm(80, 500) == 0 and on the sample at which a fault appeared.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from typing import Any
 
 from scara_common import wire
 from scara_common.contract import TOPIC_DESIRED, TOPIC_DIAGNOSTICS, TOPIC_PAYLOAD, TOPIC_SENSORS, TOPIC_SETPOINT
+from scara_common.kinematics import counts_to_joint
 from scara_common.timebase import DIAGNOSTICS_TICKS
 from scara_ros.convert import stamp_tick
 from scara_ros.lockstep import Input, Lockstep
@@ -53,6 +56,8 @@ class MainNode(ScaraNode):
             self.lock.pump(self._step)
 
     def _step(self, k: int, inp: Mapping[str, Any]) -> None:
+        if not self.core.safe_state:
+            self.core.check_measured(k, counts_to_joint(self.robot, inp["sensors"].counts))
         self._publish(k + self.robot.timing.main_ticks)
 
     def _publish(self, k: int) -> None:
@@ -61,7 +66,7 @@ class MainNode(ScaraNode):
         self.send(wire.encode_setpoint(sp))
         self.send(wire.encode_payload(sp))
         self.send(wire.encode_desired(sp))
-        if k % self.diag_ticks == 0:
+        if self.fault_appeared(self.core) or k % self.diag_ticks == 0:
             self.send_diagnostics(k, self.core.status())
 
 

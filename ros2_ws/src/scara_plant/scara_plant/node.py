@@ -4,8 +4,12 @@ Start position and end: from the job file (``job``: the plan's start point and t
 controller's end tick) or given as ``q0`` (rad, rad, m, rad) and ``stop_tick``; an explicit
 ``stop_tick`` >= 0 overrides the job's. Publishes ``/robot_description`` (latched), and per
 tick ``/scara/sensors``; every 5 ticks ``/clock``, ``/scara/joint_states``,
-``/scara/motor_states``; every 500 ticks ``/diagnostics``. The samples of ``stop_tick`` are
-published; nothing is integrated after it.
+``/scara/motor_states``; every 500 ticks (and on the tick a fault appeared) ``/diagnostics``.
+The samples of ``stop_tick`` are published; nothing is integrated after it.
+
+PWM watchdog (docs/faults.md): kicked by every ``/scara/pwm``, checked at every step. The node
+is strict lockstep (it never advances without the schedule of the tick), so it cannot expire
+here; a free-running driver would trip the core (``Plant.trip``: bridges freewheel) with it.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from scara_common.contract import (
     TOPIC_ROBOT_DESCRIPTION,
     TOPIC_SENSORS,
 )
+from scara_common.faults import Watchdog
 from scara_common.timebase import DIAGNOSTICS_TICKS, JOINT_STATE_TICKS
 from scara_ros.lockstep import Input, Lockstep
 from scara_ros.node_base import ScaraNode, run_node
@@ -75,6 +80,7 @@ class PlantNode(ScaraNode):
             self.core = Plant(self.robot, q0=q0, payload_kg=kg, mode=self.p["pwm_mode"])
         except ValueError as exc:
             raise NodeParameterError(self.get_name(), "payload_kg/q0", str(exc)) from None
+        self.watchdog = Watchdog(self.robot.protection.plant_watchdog_ticks, "plant", what="pwm")
         p = self.robot.timing.main_ticks
         self.lock = Lockstep([Input("pwm"), Input("payload", hold=p, when=p)], last=stop - 1)
         for topic in (TOPIC_SENSORS, TOPIC_CLOCK, TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DIAGNOSTICS,
@@ -87,6 +93,8 @@ class PlantNode(ScaraNode):
 
     def _offer(self, key: str, rec: Any) -> None:
         tick = rec.tick if key == "pwm" else rec[0]
+        if key == "pwm":
+            self.watchdog.kick(tick)
         if self.lock.offer(key, tick, rec):
             self.lock.pump(self._step)
 
@@ -94,7 +102,10 @@ class PlantNode(ScaraNode):
         self.tick = k
         if "payload" in inp:
             self.core.set_payload(inp["payload"][1])
-        self.core.advance(k, inp["pwm"])
+        f = self.watchdog.check(k)
+        if f is not None:
+            self.core.trip(f)
+        self.core.advance(k, None if self.core.tripped else inp["pwm"])
         self._sample(k + 1)
 
     def _sample(self, k: int) -> None:
@@ -106,7 +117,7 @@ class PlantNode(ScaraNode):
             self.send(wire.encode_clock(k))
             self.send(wire.encode_joint_states(k, js.q, js.qd, js.tau_link))
             self.send(wire.encode_motor_states(k, js.theta_m, js.omega_m, js.tau_m))
-        if k % DIAGNOSTICS_TICKS == 0:
+        if self.fault_appeared(core) or k % DIAGNOSTICS_TICKS == 0:
             self.send_diagnostics(k, plant_status(core))
         if k == self.stop_tick:
             self.get_logger().info(f"reached stop_tick {k}")

@@ -161,6 +161,7 @@ class ScaraNode(Node):
         self._pubs: dict[str, Any] = {}
         self._gated: set[str] = set()
         self.tick = 0      # the tick being computed (for fault reports)
+        self._fault_mark = (0, False)
 
     def publisher(self, topic: str) -> None:
         """Create the publisher of a contract topic (latched for /robot_description)."""
@@ -207,6 +208,15 @@ class ScaraNode(Node):
         """/diagnostics: this node's status at ``tick``."""
         st = wire.status_from_mapping(self.get_name(), status, level=level, message=message)
         self.send(wire.encode_diagnostics(tick, [st]))
+
+    def fault_appeared(self, core: Any) -> bool:
+        """True once after each step on which ``core`` recorded a fault or was disabled from outside
+        (docs/faults.md: /diagnostics also on that tick; the in-process engine's ``fault_mark`` rule)."""
+        mark = (len(core.faults), core.disabled_by is not None)
+        if mark != self._fault_mark:
+            self._fault_mark = mark
+            return True
+        return False
 
     def fault(self, tick: int, exc: BaseException) -> None:
         """Report a fault on /diagnostics (level ERROR), best effort, before the node dies."""

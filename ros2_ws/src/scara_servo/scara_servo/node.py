@@ -2,7 +2,14 @@
 
 Tick k runs when ``/scara/sensors`` k has arrived and, if k % 5 == 0, the
 ``/scara/speed_command`` stamped 8*floor(k/8) (docs/interfaces.md). Outputs:
-``/scara/pwm`` k, ``/scara/current_command`` (k % 5 == 0), ``/diagnostics`` (k % 500 == 0).
+``/scara/pwm`` k, ``/scara/current_command`` (k % 5 == 0), ``/diagnostics`` (k % 500 == 0, and
+on the tick a fault appeared).
+
+Faults (docs/faults.md): the speed command of every axis tick (k % 8 == 0) is also needed at
+that tick for its drive-enable flag: ``enabled`` False disables the driver (PWM off) before it
+steps tick k, as in the in-process engine. A speed-command watchdog (``protection.watchdog_ms``)
+is kicked by every command and checked every tick; in strict lockstep it cannot expire (a
+missing command blocks the node), it matters for a driver allowed to run on without one.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ from scara_common.contract import (
     TOPIC_SENSORS,
     TOPIC_SPEED_COMMAND,
 )
+from scara_common.faults import Watchdog
 from scara_common.timebase import DIAGNOSTICS_TICKS
 from scara_ros.lockstep import Input, Lockstep
 from scara_ros.node_base import ScaraNode, run_node
@@ -31,24 +39,38 @@ class ServoNode(ScaraNode):
         super().__init__("scara_servo", [])
         t = self.robot.timing
         self.core = ServoDriver(self.robot)
-        self.lock = Lockstep([Input("sensors"), Input("speed", hold=t.position_ticks, when=t.speed_ticks)])
+        self.watchdog = Watchdog(self.robot.protection.servo_watchdog_ticks, "servo", what="speed command")
+        self.lock = Lockstep([Input("sensors"), Input("speed", hold=t.position_ticks, when=t.speed_ticks),
+                              Input("enable", hold=t.position_ticks, when=t.position_ticks)])
         for topic in (TOPIC_PWM, TOPIC_CURRENT_COMMAND, TOPIC_DIAGNOSTICS):
             self.publisher(topic)
         self.subscribe(TOPIC_SENSORS, lambda m: self._offer("sensors", wire.decode_sensors(m)))
-        self.subscribe(TOPIC_SPEED_COMMAND, lambda m: self._offer("speed", wire.decode_speed_command(m)))
+        self.subscribe(TOPIC_SPEED_COMMAND, self._on_speed)
 
-    def _offer(self, key: str, rec: Any) -> None:
-        if self.lock.offer(key, rec.tick, rec):
+    def _on_speed(self, msg: Any) -> None:
+        cmd = wire.decode_speed_command(msg)
+        self.watchdog.kick(cmd.tick)
+        used = self.lock.offer("enable", cmd.tick, cmd)
+        self._offer("speed", cmd, pump=used)
+
+    def _offer(self, key: str, rec: Any, *, pump: bool = False) -> None:
+        if self.lock.offer(key, rec.tick, rec) or pump:
             self.lock.pump(self._step)
 
     def _step(self, k: int, inp: Mapping[str, Any]) -> None:
         self.tick = k
         cmd = inp.get("speed")
         core = self.core
+        en = inp.get("enable")
+        if en is not None and not en.enabled and not core.safe_state:
+            core.disable()          # the axis controller tripped: PWM off from this tick
+        f = self.watchdog.check(k)
+        if f is not None:
+            core.disable(f)
         self.send(wire.encode_pwm(core.step(k, inp["sensors"], None if cmd is None else cmd.volts)))
         if k % self.robot.timing.speed_ticks == 0:
             self.send(wire.encode_current_command(k, core.speed_rad_s, core.current_command_A))
-        if k % DIAGNOSTICS_TICKS == 0:
+        if self.fault_appeared(core) or k % DIAGNOSTICS_TICKS == 0:
             self.send_diagnostics(k, core.status())
 
 

@@ -2,13 +2,17 @@
 
     scripts/simulate [JOB.yaml] [--engine ros|inprocess] [--out DIR] [--pwm switched|averaged]
                      [--robot FILE] [--no-report] [--external-plant] [--no-progress]
+                     [--stall-timeout S]
 
 Default job: the shipped Fig. 8 job (scara_main/jobs/fig8.yaml). Default out:
 ``runs/<job>-<engine>-<UTC timestamp>``. Default engine: ``ros`` when
 ``scara_sim.launcher.run_ros`` exists, else ``inprocess``. The robot file and the job are
 validated (and the job planned) before anything starts: on error the CLI prints
 ``error: <file>: <line/key>: <reason>``, exits 2 and leaves no run directory.
-Exit status: 0 complete, 1 run failed or interrupted, 2 bad input.
+Exit status: 0 complete (also when a protection tripped: summary.json lists the faults),
+1 run failed (a node died, the lockstep stalled, timeout), 2 bad input, 128 + signal number
+when SIGINT (130) or SIGTERM (143) stopped the run: the bag is closed, summary.json says
+``interrupted: true``, no report is written.
 """
 
 from __future__ import annotations
@@ -89,6 +93,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-report", action="store_true", help="skip the HTML/PNG report")
     ap.add_argument("--external-plant", action="store_true", help="ROS engine: a driver stands in for the plant")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    ap.add_argument("--stall-timeout", type=float, default=None, metavar="S",
+                    help="ROS engine: wall seconds without a recorded message that count as a stalled lockstep "
+                         "(default 5)")
     return ap
 
 
@@ -120,6 +127,8 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.external_plant and engine != "ros":
         return _fail("--external-plant: only with --engine ros")
+    if args.stall_timeout is not None and not args.stall_timeout > 0:
+        return _fail(f"--stall-timeout: must be > 0 s, got {args.stall_timeout}")
     run_ros = None
     if engine == "ros":
         run_ros = _optional("scara_sim.launcher", "run_ros")
@@ -136,19 +145,27 @@ def main(argv: list[str] | None = None) -> int:
 
     progress = not args.no_progress
     if engine == "ros":
+        extra = {} if args.stall_timeout is None else {"stall_timeout_s": args.stall_timeout}
         res = run_ros(job, args.robot, out, pwm_mode=args.pwm, external_plant=args.external_plant,
-                      progress=progress)
+                      progress=progress, **extra)
         summary, ok, interrupted = res.summary, res.returncode == 0, res.interrupted
-        if res.returncode != 0:
-            print(f"error: ROS run failed: {res.failed_node or ''} {res.message}".rstrip(), file=sys.stderr)
+        stop_signal = res.stop_signal
+        if res.failed_node is not None or (res.returncode != 0 and stop_signal is None):
+            print(f"error: ROS run failed: node {res.failed_node or '-'}: {res.message}", file=sys.stderr)
     else:
         from scara_sim.engine import run_inprocess
 
         res = run_inprocess(job, params=params, out_dir=out, mode=args.pwm, progress=progress,
                             robot_file=args.robot)
         summary, ok, interrupted = res.summary, True, res.interrupted
+        stop_signal = res.stop_signal
+    if stop_signal is not None:
+        import signal as _signal
 
-    if not args.no_report and (out / "bag" / "metadata.yaml").exists():
+        print(f"interrupted by {_signal.Signals(stop_signal).name}: bag closed, summary.json marked interrupted",
+              file=sys.stderr)
+
+    if stop_signal is None and not args.no_report and (out / "bag" / "metadata.yaml").exists():
         write_report = _optional("scara_sim.report", "write_report")
         if callable(write_report):
             try:
@@ -161,6 +178,8 @@ def main(argv: list[str] | None = None) -> int:
     if summary:
         print(format_summary(summary))
     print(f"run: {out}", file=sys.stderr)
+    if stop_signal is not None and not (ok and not interrupted):
+        return 128 + int(stop_signal)
     return 0 if ok and not interrupted else 1
 
 

@@ -16,7 +16,14 @@ Schedule (docs/architecture.md, "Update order"), ticks k = 0 .. end_tick inclusi
 
 /diagnostics: each unit publishes one DiagnosticArray with its ``status()`` right after its own
 step at the ticks of its grid that are multiples of 500: servo and plant every 500 ticks,
-axis every lcm(8, 500) = 1000, main every lcm(80, 500) = 2000 ticks.
+axis every lcm(8, 500) = 1000, main every lcm(80, 500) = 2000 ticks, and also at the tick of
+its own step on which a fault appeared (``faults`` grew or ``disabled_by`` was set).
+
+Faults (docs/faults.md, "Integration"): at main tick k > 0 the measured position of the
+previous main tick, counts_to_joint(sensors(k - 80)), is checked against the soft limits
+(``MainController.check_measured``) before ``main.step(k)`` (the ROS main node is one period
+ahead: it checks sensors 80n, then computes setpoint 80(n+1)); an axis command with
+``enabled`` False disables the servo before its step of the same tick (PWM off).
 
 Every block runs at end_tick, so each topic has exactly floor(end_tick / P) + 1 messages
 (``scara_sim.launcher.expected_counts`` of the ROS graph gives the same numbers).
@@ -34,6 +41,7 @@ from typing import Any
 
 from scara_axis.controller import AxisController
 from scara_common import wire
+from scara_common.kinematics import counts_to_joint
 from scara_common.params import RobotParams
 from scara_common.timebase import DIAGNOSTICS_TICKS, JOINT_STATE_TICKS, MAIN_TICKS, POSITION_TICKS, TICK_NS
 from scara_main.controller import MainController, from_job_file
@@ -46,7 +54,7 @@ from scara_sim.bag import BagWriter
 from scara_sim.progress import Progress
 from scara_sim.summary import summarize
 
-__all__ = ["RunResult", "Cores", "build_cores", "plant_status", "run_cores", "run_inprocess", "ENGINE"]
+__all__ = ["RunResult", "Cores", "build_cores", "plant_status", "fault_mark", "run_cores", "run_inprocess", "ENGINE"]
 
 ENGINE = "inprocess"
 BAG_DIR = "bag"
@@ -63,6 +71,7 @@ class RunResult:
     wall_time_s: float
     interrupted: bool
     summary: dict[str, Any]
+    stop_signal: int | None = None    # SIGINT / SIGTERM that stopped the run, if any
 
 
 @dataclass
@@ -110,6 +119,11 @@ def plant_status(plant: Plant) -> dict[str, str]:
     }
 
 
+def fault_mark(core: Any) -> tuple[int, bool]:
+    """What makes a unit publish /diagnostics off its grid: (number of faults, disabled from outside)."""
+    return len(core.faults), core.disabled_by is not None
+
+
 def run_cores(cores: Cores, write: Callable[[wire.WireMsg], None], *, end_tick: int | None = None,
               progress: Progress | None = None, stop: Callable[[], bool] = lambda: False) -> int:
     """Run ticks 0..end_tick (default: the plan's end) in the architecture's order; returns the last tick run.
@@ -118,11 +132,22 @@ def run_cores(cores: Cores, write: Callable[[wire.WireMsg], None], *, end_tick: 
     80 ticks; when true the run ends after the current tick (interrupted).
     """
     main, axis, servo, plant = cores.main, cores.axis, cores.servo, cores.plant
+    params = cores.params
     end = main.end_tick if end_tick is None else int(end_tick)
     enc_sensors, enc_pwm = wire.encode_sensors, wire.encode_pwm
     setpoint = None
+    main_counts = None        # encoder counts of the previous main tick (measured soft-limit check)
+    marks = {u: fault_mark(core) for u, core in (("main", main), ("axis", axis), ("servo", servo), ("plant", plant))}
+
+    def changed(unit: str, core: Any) -> bool:
+        m = fault_mark(core)
+        if m != marks[unit]:
+            marks[unit] = m
+            return True
+        return False
+
     k = 0
-    write(wire.encode_robot_description(Robot(cores.params).urdf(cores.plan.payload_at(0.0))))
+    write(wire.encode_robot_description(Robot(params).urdf(cores.plan.payload_at(0.0))))
     while True:
         # 1. plant sense
         sensors = plant.sense(k)
@@ -133,30 +158,36 @@ def run_cores(cores: Cores, write: Callable[[wire.WireMsg], None], *, end_tick: 
             write(wire.encode_motor_states(k, js.theta_m, js.omega_m, js.tau_m))
             write(wire.encode_clock(k))
         diag = k % DIAGNOSTICS_TICKS == 0
-        # 2. main controller
+        # 2. main controller (measured soft limits of the previous main sample first)
         if k % MAIN_TICKS == 0:
+            if main_counts is not None and not main.safe_state:
+                main.check_measured(k - MAIN_TICKS, counts_to_joint(params, main_counts))
+            main_counts = sensors.counts
             setpoint = main.step(k)
             write(wire.encode_setpoint(setpoint))
             write(wire.encode_payload(setpoint))
             write(wire.encode_desired(setpoint))
             plant.set_payload(setpoint.payload_kg)
-        if diag and k % MAIN_TICKS == 0:
-            write(wire.encode_node_diagnostics(k, wire.NODE_MAIN, main.status()))
-        # 3. axis controller
+            if changed("main", main) or diag:
+                write(wire.encode_node_diagnostics(k, wire.NODE_MAIN, main.status()))
+        # 3. axis controller; a tripped axis disables the servo from this tick on
         volts = None
         if k % POSITION_TICKS == 0:
             cmd = axis.step(k, sensors.counts, setpoint if k % MAIN_TICKS == 0 else None)
             write(wire.encode_speed_command(cmd))
             volts = cmd.volts
-        if diag and k % POSITION_TICKS == 0:
-            write(wire.encode_node_diagnostics(k, wire.NODE_AXIS, axis.status()))
+            if not cmd.enabled and not servo.safe_state:
+                servo.disable()
+            if changed("axis", axis) or diag:
+                write(wire.encode_node_diagnostics(k, wire.NODE_AXIS, axis.status()))
         # 4-5. servo driver
         sched = servo.step(k, sensors, volts)
         if k % servo.speed_ticks == 0:
             write(wire.encode_current_command(k, servo.speed_rad_s, servo.current_command_A))
         write(enc_pwm(sched))
-        if diag:
+        if changed("servo", servo) or diag:
             write(wire.encode_node_diagnostics(k, wire.NODE_SERVO, servo.status()))
+        if changed("plant", plant) or diag:
             write(wire.encode_node_diagnostics(k, wire.NODE_PLANT, plant_status(plant)))
         if k >= end:
             break
@@ -200,10 +231,11 @@ def run_inprocess(job: Any, *, params: RobotParams | None = None, out_dir: str |
     cores = build_cores(prm, plan, mode=mode, implementation=implementation)
     end = cores.main.end_tick if end_tick is None else int(end_tick)
     bar = Progress(end * TICK_NS * 1e-9, label="inprocess", enabled=progress)
-    stop_flag = {"stop": False}
+    stop_flag: dict[str, Any] = {"stop": False, "signal": None}
 
     def on_signal(signum: int, frame: Any) -> None:  # noqa: ARG001
         stop_flag["stop"] = True
+        stop_flag["signal"] = stop_flag["signal"] or signum
 
     previous = {}
     try:
@@ -224,4 +256,4 @@ def run_inprocess(job: Any, *, params: RobotParams | None = None, out_dir: str |
     interrupted = last < end
     summary = summarize(out, ENGINE, job_path, wall, params=prm, robot_file=robot_file or prm.source,
                         pwm_mode=mode, interrupted=interrupted) if report_summary else {}
-    return RunResult(out, bag_path, end, last, wall, interrupted, summary)
+    return RunResult(out, bag_path, end, last, wall, interrupted, summary, stop_signal=stop_flag["signal"])

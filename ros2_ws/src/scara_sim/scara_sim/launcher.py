@@ -5,8 +5,15 @@ nodes (each in its own process group, log in ``out_dir/logs/``), shows progress 
 simulated time from the recorder's progress file, and ends when the recorder holds every
 expected message (:func:`expected_counts`, from the multirate schedule). Then it stops every
 process by PID (SIGINT, SIGKILL after a grace period) and writes ``summary.json``
-(:func:`scara_sim.summary.summarize`, engine "ros"). If a node dies, the run stops within
-5 s naming it. No process is left behind (``try/finally`` plus ``atexit``).
+(:func:`scara_sim.summary.summarize`, engine "ros"). No process is left behind
+(``try/finally`` plus ``atexit``).
+
+Failures (docs/ros.md, "Failures"): a node that exits stops the run within one poll plus the
+stop grace, named in ``failed_node``/``message``; if it is the recorder, the bag is rebuilt
+from its complete chunks (:func:`scara_sim.bag.recover_bag`). A stalled lockstep (no message
+recorded for ``stall_timeout_s`` once the plant has started) names the node the graph waits for
+(:func:`stalled_node`, or a process found stopped). SIGINT/SIGTERM to the launcher stop the
+run the same way (``stop_signal``); summary.json then says ``interrupted: true``.
 """
 
 from __future__ import annotations
@@ -39,13 +46,16 @@ from scara_common.timebase import (
 
 from scara_sim.progress import Progress
 
-__all__ = ["RosRunResult", "RosRunError", "run_ros", "expected_counts", "DomainLock", "stop_processes", "NODES"]
+__all__ = ["RosRunResult", "RosRunError", "run_ros", "expected_counts", "stalled_node", "DomainLock", "stop_processes",
+           "NODES", "STALL_TIMEOUT_S"]
 
 NODES = ("main", "axis", "servo", "plant")
 MODULES = {"main": "scara_main.node", "axis": "scara_axis.node", "servo": "scara_servo.node",
            "plant": "scara_plant.node", "recorder": "scara_sim.recorder_node"}
-GRACE_S = 3.0
+GRACE_S = 1.5          # SIGINT -> SIGKILL grace per stop stage (nodes, then the recorder)
 POLL_S = 0.05
+STALL_TIMEOUT_S = 5.0  # wall seconds without a recorded message (after the first /clock) = stalled
+QUIET_S = 0.3          # all expected messages in: wait this long without new ones (fault diagnostics)
 
 
 class RosRunError(RuntimeError):
@@ -69,6 +79,9 @@ class RosRunResult:
     cpu_s: dict[str, float] = field(default_factory=dict)   # CPU time (user + system) per process
     pids: dict[str, int] = field(default_factory=dict)
     last_tick: int = -1                   # last /clock tick the recorder reported
+    stop_signal: int | None = None        # SIGINT / SIGTERM that stopped the run
+    recovered: bool = False               # the bag was rebuilt with recover_bag (recorder died)
+    stop_latency_s: float = math.nan      # wall time from detecting a failure to every process gone
 
 
 def expected_counts(stop_tick: int, end_tick: int, *, main_ticks: int = MAIN_TICKS,
@@ -104,6 +117,46 @@ def expected_counts(stop_tick: int, end_tick: int, *, main_ticks: int = MAIN_TIC
             + (n_main - 1) * main_ticks // main_diag + 1,
         })
     return out
+
+
+def stalled_node(last: dict[str, int], *, main_ticks: int = MAIN_TICKS, position_ticks: int = POSITION_TICKS,
+                 speed_ticks: int = SPEED_TICKS) -> tuple[str, str]:
+    """(node, reason): which node a stalled lockstep waits for, from the highest recorded tick per topic.
+
+    Follows the lockstep rules of docs/interfaces.md back from the plant (the tick source): the
+    plant at the last sensor tick k needs /scara/pwm k (and /scara/payload k when k % 80 == 0);
+    the servo at tick j needs the speed command 8 floor(j/8) when j % 5 == 0 or j % 8 == 0; the
+    axis at tick i needs setpoint 80 floor(i/80). The first node whose inputs are all in but whose
+    output is missing is the stalled one.
+    """
+    def at(topic: str) -> int:
+        return int(last.get(topic, -1))
+
+    ks, kp = at(c.TOPIC_SENSORS), at(c.TOPIC_PWM)
+    payload_needed = ks >= 0 and ks % main_ticks == 0
+    if ks < 0:
+        return "plant", "no /scara/sensors recorded"
+    if kp >= ks and (not payload_needed or at(c.TOPIC_PAYLOAD) >= ks):
+        return "plant", f"has /scara/pwm {ks} but published no /scara/sensors {ks + 1}"
+    if payload_needed and at(c.TOPIC_PAYLOAD) < ks:
+        return "main", f"the plant waits for /scara/payload {ks}"
+    j = kp + 1
+    need = j - j % position_ticks if (j % speed_ticks == 0 or j % position_ticks == 0) else None
+    if need is None or at(c.TOPIC_SPEED_COMMAND) >= need:
+        return "servo", f"has /scara/sensors {j} but published no /scara/pwm {j}"
+    sp = need - need % main_ticks
+    if at(c.TOPIC_SETPOINT) >= sp:
+        return "axis", f"has /scara/sensors {need} and setpoint {sp} but published no /scara/speed_command {need}"
+    return "main", f"the axis waits for /scara/position_setpoint {sp}"
+
+
+def _proc_state(pid: int) -> str:
+    """One-letter process state from /proc (``T`` stopped, ``t`` traced), "" if unknown."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return ""
+    return stat[stat.rfind(")") + 2:][:1]
 
 
 class DomainLock:
@@ -172,6 +225,7 @@ def stop_processes(procs: dict[str, subprocess.Popen], grace_s: float = GRACE_S,
     for p in procs.values():
         if not _reap(p, cpu):
             try:
+                p.send_signal(signal.SIGCONT)   # a stopped (stalled) process must run to handle SIGINT
                 p.send_signal(signal.SIGINT)
             except ProcessLookupError:
                 pass
@@ -198,15 +252,47 @@ def _read_progress(path: Path) -> dict[str, Any] | None:
         return None
 
 
+def _exit_text(code: int | None) -> str:
+    if code is not None and code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exited with code {code}"
+
+
+def _recover(bag: Path) -> bool:
+    """Rebuild ``bag`` from its complete chunks (its writer died); the unclosed one is removed."""
+    from scara_sim.bag import recover_bag
+
+    if not bag.exists() or (bag / "metadata.yaml").exists():
+        return False
+    broken = bag.with_name(bag.name + ".unclosed")
+    bag.rename(broken)
+    try:
+        recover_bag(broken, bag)
+    except Exception as exc:  # noqa: BLE001 - keep the raw file for a manual `mcap recover`
+        print(f"[run_ros] bag recovery failed: {exc}; the unclosed bag is {broken}", file=sys.stderr)
+        return False
+    for f in broken.iterdir():
+        f.unlink()
+    broken.rmdir()
+    return True
+
+
 def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | Path, pwm_mode: str = "switched",
             external_plant: bool = False, progress: bool = True, timeout_s: float | None = None, *,
-            stop_tick: int | None = None, domain_id: int | None = None, summarize: bool = True) -> RosRunResult:
+            stop_tick: int | None = None, domain_id: int | None = None, summarize: bool = True,
+            stall_timeout_s: float = STALL_TIMEOUT_S, handle_signals: bool = True) -> RosRunResult:
     """Run ``job_path`` on the ROS graph into ``out_dir`` (``bag/``, ``logs/``, ``summary.json``).
 
     ``timeout_s`` (wall): default 60 s + 20x the simulated length. ``stop_tick``: end earlier
     than the plan (tests). ``external_plant``: start everything but the plant and wait for a
-    driver on the contract topics (docs/ros.md). Returns :class:`RosRunResult`; never raises
-    for a node failure (``returncode`` 1, ``failed_node``).
+    driver on the contract topics (docs/ros.md). ``stall_timeout_s``: wall time without a new
+    recorded message, once the plant has published its first /clock, after which the lockstep
+    counts as stalled. ``handle_signals`` (main thread only): SIGINT/SIGTERM stop the run cleanly
+    (``stop_signal``). Returns :class:`RosRunResult`; never raises for a node failure
+    (``returncode`` 1, ``failed_node``).
     """
     from scara_main.controller import from_job_file
     from scara_main.job import load_job_params
@@ -220,6 +306,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     expected = expected_counts(stop, end_tick, main_ticks=t.main_ticks, position_ticks=t.position_ticks,
                                speed_ticks=t.speed_ticks, external_plant=external_plant)
     timeout = 60.0 + 20.0 * tick_s(stop) if timeout_s is None else float(timeout_s)
+    if not stall_timeout_s > 0:
+        raise ValueError(f"stall_timeout_s must be > 0, got {stall_timeout_s}")
 
     run_dir = Path(out_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -247,10 +335,28 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
         "plant": common + _p("job", job_path.resolve()) + _p("pwm_mode", pwm_mode) + _p("stop_tick", stop),
     }
     bar = Progress(tick_s(stop), label="ros", enabled=progress)
-    failed, message, interrupted = None, "", False
+    failed, message, interrupted, kind = None, "", False, ""
     t0 = time.perf_counter()
+    t_fail = math.nan
     last_tick = -1
     cpu: dict[int, float] = {}
+    got_signal: dict[str, int | None] = {"sig": None}
+
+    def on_signal(signum: int, frame: Any) -> None:  # noqa: ARG001
+        got_signal["sig"] = got_signal["sig"] or signum
+
+    previous: dict[int, Any] = {}
+    if handle_signals:
+        try:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                previous[sig] = signal.signal(sig, on_signal)
+        except ValueError:   # not the main thread
+            previous = {}
+
+    def dead_node() -> str | None:
+        dead = [n for n, p in procs.items() if _reap(p, cpu)]
+        return dead[0] if dead else None
+
     try:
         def launch(which: str, args: list[str]) -> None:
             f = open(logs / f"{which}.log", "wb")  # noqa: SIM115 (closed in finally)
@@ -259,58 +365,99 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
 
         launch("recorder", _p("out", bag.resolve()) + _p("progress_file", progress_file.resolve()))
         deadline = time.monotonic() + 30.0
-        while _read_progress(progress_file) is None:
+        while _read_progress(progress_file) is None and got_signal["sig"] is None:
             if procs["recorder"].poll() is not None or time.monotonic() > deadline:
                 raise RosRunError("the recorder did not start (see logs/recorder.log)")
             time.sleep(POLL_S)
-        for name in NODES:
-            if name == "plant" and external_plant:
-                continue
-            launch(name, node_args[name])
+        if got_signal["sig"] is None:
+            for name in NODES:
+                if name == "plant" and external_plant:
+                    continue
+                launch(name, node_args[name])
         deadline = time.monotonic() + timeout
+        total, t_change, t_done = -1, time.monotonic(), None
         while True:
-            dead = [n for n, p in procs.items() if _reap(p, cpu)]
-            if dead:
-                failed = dead[0]
-                message = f"node {failed} exited with code {procs[failed].returncode} (see {logs / (failed + '.log')})"
+            now = time.monotonic()
+            if got_signal["sig"] is not None:
+                interrupted, kind = True, "interrupted"
+                message = f"interrupted by {signal.Signals(got_signal['sig']).name}"
+                break
+            dead = dead_node()
+            if dead is not None:
+                t_fail = time.perf_counter()
+                failed, kind = dead, "node_exited"
+                message = (f"node {dead} {_exit_text(procs[dead].returncode)} during the run "
+                           f"(see {logs / (dead + '.log')})")
                 break
             prog = _read_progress(progress_file)
             if prog is not None:
                 last_tick = max(last_tick, int(prog.get("clock_tick", -1)))
                 bar.update(tick_s(max(last_tick, 0)))
                 counts = prog.get("counts", {})
-                if all(counts.get(k, 0) >= n for k, n in expected.items()):
+                n = sum(counts.values())
+                if n != total:
+                    total, t_change = n, now
+                if all(counts.get(k, 0) >= v for k, v in expected.items()):
+                    t_done = now if t_done is None or t_change > t_done else t_done
+                    if now - t_done >= QUIET_S:   # every expected message in, and nothing more coming
+                        break
+                elif last_tick >= 0 and now - t_change > stall_timeout_s:
+                    t_fail = time.perf_counter()
+                    stopped = [name for name, p in procs.items() if _proc_state(p.pid) in ("T", "t")]
+                    if stopped:
+                        failed, why = stopped[0], "its process is stopped (SIGSTOP)"
+                    else:
+                        failed, why = stalled_node(prog.get("last", {}), main_ticks=t.main_ticks,
+                                                   position_ticks=t.position_ticks, speed_ticks=t.speed_ticks)
+                    kind = "stalled"
+                    message = (f"lockstep stalled: no message for {stall_timeout_s:g} s at simulated tick "
+                               f"{last_tick}; waiting for node {failed}: {why}")
                     break
-            if time.monotonic() > deadline:
-                interrupted = True
+            if now > deadline:
+                interrupted, kind = True, "timeout"
                 message = f"timeout after {timeout:.0f} s at simulated tick {last_tick}"
                 break
             time.sleep(POLL_S)
     finally:
-        wall = time.perf_counter() - t0
         rec = procs.pop("recorder", None)
         codes = stop_processes(procs, cpu=cpu)
         if rec is not None:
-            codes["recorder"] = stop_processes({"recorder": rec}, 2 * GRACE_S, cpu=cpu)["recorder"]
+            codes["recorder"] = stop_processes({"recorder": rec}, GRACE_S, cpu=cpu)["recorder"]
             procs["recorder"] = rec
+        wall = time.perf_counter() - t0
+        stop_latency = time.perf_counter() - t_fail
         atexit.unregister(atexit_hook)
         for f in files:
             f.close()
         lock.release()
         bar.close(tick_s(max(last_tick, 0)))
-    if failed is None and codes.get("recorder", 0) != 0:
-        failed, message = "recorder", f"recorder exited with code {codes['recorder']}"
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if failed is None and not interrupted and codes.get("recorder", 0) != 0:
+        failed, kind = "recorder", "node_exited"
+        message = f"recorder {_exit_text(codes['recorder'])} while closing the bag"
+    recovered = _recover(bag)
+    if recovered:
+        message += "; bag recovered from its complete chunks (scara_sim.bag.recover_bag)"
     ok = failed is None and not interrupted
     if failed is not None:
         print(f"[run_ros] FAILED: {message}", file=sys.stderr)
-    result = RosRunResult(run_dir, bag, 0 if ok else 1, wall, stop, interrupted or not ok, failed, message,
+    elif interrupted:
+        print(f"[run_ros] {message}", file=sys.stderr)
+    result = RosRunResult(run_dir, bag, 0 if ok else 1, wall, stop, not ok, failed, message,
                           domain_id=lock.id,
                           cpu_s={n: round(cpu[p.pid], 3) for n, p in procs.items() if p.pid in cpu},
-                          pids={n: p.pid for n, p in procs.items()}, last_tick=last_tick)
+                          pids={n: p.pid for n, p in procs.items()}, last_tick=last_tick,
+                          stop_signal=got_signal["sig"], recovered=recovered, stop_latency_s=stop_latency)
     if summarize and (bag / "metadata.yaml").exists():
         from scara_sim.summary import summarize as _summarize
 
-        faults = [] if failed is None else [{"node": failed, "message": message}]
+        faults = []
+        if failed is not None or kind == "timeout":
+            tick = max(last_tick, 0)
+            faults = [{"tick": tick, "time_s": tick_s(tick), "unit": failed or "launcher", "axis": None,
+                       "kind": kind, "values": {}, "message": message}]
+        extra = {"failure": {"node": failed, "kind": kind, "message": message}} if kind else None
         result.summary = _summarize(run_dir, "ros", job_path, wall, params=params, robot_file=robot_path,
-                                    pwm_mode=pwm_mode, interrupted=result.interrupted, faults=faults)
+                                    pwm_mode=pwm_mode, interrupted=result.interrupted, faults=faults, extra=extra)
     return result

@@ -12,7 +12,9 @@ received (its CDR always ends on a 4-byte boundary, so the bytes are already equ
 
 Parameters: ``out`` (bag directory, must not exist), ``topics`` (default: every topic of
 docs/interfaces.md), ``progress_file`` (JSON written atomically every ``progress_every``
-/clock messages and at close: ``{"clock_tick", "counts", "closed"}``; read by the launcher).
+/clock messages, after 0.1 s without messages and at close: ``{"clock_tick", "counts", "last",
+"closed"}``, ``last`` = the highest tick recorded per topic; read by the launcher, which
+tells from it which node a stalled lockstep waits for).
 """
 
 from __future__ import annotations
@@ -58,6 +60,7 @@ class RecorderNode(Node):
         topics = {t: TOPIC_TYPES[t] for t in self.p["topics"]}
         self.bag = BagWriter(self.p["out"], topics)
         self.clock_tick = -1
+        self.last: dict[str, int] = {}
         self._n_clock = 0
         for topic, msgtype in topics.items():
             qos = LATCHED if topic == TOPIC_ROBOT_DESCRIPTION else CONTROL
@@ -67,6 +70,7 @@ class RecorderNode(Node):
 
     def _writer(self, topic: str, msgtype: str) -> Any:
         write = self.bag.write_raw
+        last = self.last
 
         canonical = msgtype in (STRING, DIAGNOSTIC_ARRAY)
 
@@ -75,6 +79,9 @@ class RecorderNode(Node):
                 data = messages.fields_to_cdr(msgtype, messages.from_rosbags(messages.deserialize(data, msgtype)))
             stamp = log_time_from_cdr(msgtype, data)
             write(topic, stamp, data)
+            tick = stamp // TICK_NS
+            if tick > last.get(topic, -1):
+                last[topic] = tick
             if topic == TOPIC_CLOCK:
                 self.clock_tick = stamp // TICK_NS
                 self._n_clock += 1
@@ -94,7 +101,8 @@ class RecorderNode(Node):
             return
         tmp = f"{path}.tmp"
         with open(tmp, "w") as f:
-            json.dump({"clock_tick": self.clock_tick, "counts": self.bag.counts, "closed": closed}, f)
+            json.dump({"clock_tick": self.clock_tick, "counts": self.bag.counts, "last": self.last,
+                       "closed": closed}, f)
         os.replace(tmp, path)
 
     def close(self) -> None:

@@ -21,7 +21,12 @@ peak_motor_torque_nm            per axis, max |K_t I_a| of /scara/motor_states (
 rms_motor_torque_nm             per axis, RMS of K_t I_a over the run (N m)
 rated_motor_torque_nm           per axis, the motor's rated torque (Table 3, N m)
 peak_joint_speed                per axis, max |qd| of /scara/joint_states (deg/s; Z mm/s)
-faults                          list (empty until fault handling lands)
+faults                          list of fault objects {tick, time_s, unit, axis, kind, values{},
+                                message}: the ``fault[i].*`` entries of the LAST /diagnostics status
+                                of each node (each status carries all of its node's faults,
+                                docs/faults.md), nodes in the order main, axis, servo, plant,
+                                sorted by tick (stable); then graph failures given by the caller
+tripped                         bool: a protection tripped (``faults`` from the bag not empty)
 message_counts                  topic -> number of messages in the bag
 =============================== ===================================================================
 """
@@ -38,21 +43,24 @@ import numpy as np
 from rosbags.rosbag2 import Reader
 from scara_common.contract import (
     TOPIC_DESIRED,
+    TOPIC_DIAGNOSTICS,
     TOPIC_JOINT_STATES,
     TOPIC_MOTOR_STATES,
     TOPIC_SENSORS,
     TOPIC_SETPOINT,
 )
 from scara_common.converters import round_half_away_div
+from scara_common.faults import faults_from_status
 from scara_common.kinematics import forward_kinematics, joint_to_counts
 from scara_common.params import AXES, RobotParams, load_robot
 from scara_common.timebase import INTERP_POINTS, POSITION_TICKS, TICK_NS
 
 from scara_sim import messages
 
-__all__ = ["summarize", "per_axis", "following_error_pulses", "SUMMARY_FILE"]
+__all__ = ["summarize", "per_axis", "following_error_pulses", "faults_from_diagnostics", "SUMMARY_FILE", "NODE_ORDER"]
 
 SUMMARY_FILE = "summary.json"
+NODE_ORDER = ("scara_main", "scara_axis", "scara_servo", "scara_plant")
 _RAD_TO_DEG = 180.0 / math.pi
 
 
@@ -102,6 +110,16 @@ def following_error_pulses(sensor_ticks: Sequence[int], sensor_counts: np.ndarra
     return np.array(worst)
 
 
+def faults_from_diagnostics(last_status: dict[str, tuple[int, list[tuple[str, str]]]]) -> list[dict[str, Any]]:
+    """summary ``faults`` from the last /diagnostics status of each node ({name: (log ns, key/values)})."""
+    faults = []
+    for name in (*NODE_ORDER, *sorted(set(last_status) - set(NODE_ORDER))):
+        if name in last_status:
+            faults.extend(faults_from_status(last_status[name][1]))
+    faults.sort(key=lambda f: f.tick)   # stable: node order within a tick
+    return [f.to_dict() for f in faults]
+
+
 def _read(bag: Path) -> dict[str, Any]:
     """The arrays the summary needs, streaming through the bag once."""
     ts = messages.typestore()
@@ -115,10 +133,12 @@ def _read(bag: Path) -> dict[str, Any]:
     ms_tau: list[Any] = []
     desired: list[Any] = []
     counts: dict[str, int] = {}
+    last_status: dict[str, tuple[int, list[tuple[str, str]]]] = {}
     with Reader(bag) as reader:
         for c in reader.connections:
             counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
-        wanted = {TOPIC_SENSORS, TOPIC_SETPOINT, TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DESIRED}
+        wanted = {TOPIC_SENSORS, TOPIC_SETPOINT, TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DESIRED,
+                  TOPIC_DIAGNOSTICS}
         conns = [c for c in reader.connections if c.topic in wanted]
         for conn, t, raw in reader.messages(connections=conns):
             topic = conn.topic
@@ -137,6 +157,10 @@ def _read(bag: Path) -> dict[str, Any]:
                 js_qd.append(m.velocity)
             elif topic == TOPIC_MOTOR_STATES:
                 ms_tau.append(m.effort)
+            elif topic == TOPIC_DIAGNOSTICS:
+                for st in m.status:
+                    if st.name not in last_status or t >= last_status[st.name][0]:
+                        last_status[st.name] = (t, [(kv.key, kv.value) for kv in st.values])
             else:
                 desired.append(m.position)
     return {
@@ -149,6 +173,7 @@ def _read(bag: Path) -> dict[str, Any]:
         "tau_m": np.array(ms_tau, dtype=float).reshape(-1, 4),
         "q_des": np.array(desired, dtype=float).reshape(-1, 4),
         "counts": counts,
+        "faults": faults_from_diagnostics(last_status),
     }
 
 
@@ -162,7 +187,7 @@ def summarize(
     robot_file: str | Path | None = None,
     pwm_mode: str = "switched",
     interrupted: bool = False,
-    faults: Sequence[dict[str, Any]] = (),
+    faults: Sequence[dict[str, Any]] = (),   # graph failures (run_ros), appended after the bag's
     extra: dict[str, Any] | None = None,
     write: bool = True,
 ) -> dict[str, Any]:
@@ -209,7 +234,8 @@ def summarize(
         "rms_motor_torque_nm": per_axis(rms),
         "rated_motor_torque_nm": per_axis(rated),
         "peak_joint_speed": per_axis(peak_speed),
-        "faults": list(faults),
+        "faults": d["faults"] + list(faults),
+        "tripped": bool(d["faults"]),
         "message_counts": d["counts"],
     }
     if extra:
