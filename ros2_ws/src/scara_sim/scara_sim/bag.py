@@ -21,7 +21,8 @@ chunks (at most the last ~1 MiB of messages is lost).
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from io import BytesIO
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +48,9 @@ __all__ = [
 ]
 
 STORAGE = "mcap"
+_REC_HEAD = struct.Struct("<BQHIQQ")      # MCAP message record: op, length, channel, sequence, log, publish time
+_CHUNK_HEAD = struct.Struct("<BQQQQIIQ")  # op, length, start, end, uncompressed size, crc, compression "", size
+_INDEX_HEAD = struct.Struct("<BQHI")      # message index: op, length, channel, pairs length
 _ZERO = QosTime(0, 0)
 _INFINITE = QosTime(2147483647, 4294967295)  # rmw "infinite" duration as rosbag2 writes it
 
@@ -127,6 +131,107 @@ class BagWriter:
             stamp_ns = log_time_from_cdr(self.topics[topic], data)
         self._writer.write(conn, int(stamp_ns), bytes(data))
         self.counts[topic] += 1
+
+    def channel_id(self, topic: str) -> int:
+        """MCAP channel id of a declared topic (the ``cid`` of :meth:`write_records`)."""
+        conn = self._conns.get(topic)
+        if conn is None:
+            raise ValueError(f"{topic}: topic not declared in this bag")
+        return int(conn.id)
+
+    def write_many(self, topic: str, stamps_ns: Sequence[int], payloads: Sequence[bytes]) -> None:
+        """Append many already serialized CDR messages of one topic at the given log times, in order."""
+        cid = self.channel_id(topic)
+        if len(stamps_ns) != len(payloads):
+            raise ValueError(f"{topic}: {len(stamps_ns)} stamps for {len(payloads)} payloads")
+        parts, offs, pos = [], [], 0
+        for t, data in zip(stamps_ns, payloads, strict=True):
+            t = int(t)
+            head = _REC_HEAD.pack(0x05, 22 + len(data), cid, 0, t, t)
+            offs.append(pos)
+            parts += (head, bytes(data))
+            pos += len(head) + len(data)
+        n = len(offs)
+        self.write_records(np.frombuffer(b"".join(parts), np.uint8), np.array(offs, np.int64),
+                           np.full(n, cid, np.int64), np.array([int(t) for t in stamps_ns], np.int64))
+
+    def write_records(self, buf: np.ndarray, rec_off: np.ndarray, rec_cid: np.ndarray, rec_ts: np.ndarray,
+                      nbytes: int | None = None) -> None:
+        """Append complete MCAP message records (op 0x05, as rosbags writes them) in their order.
+
+        ``buf[:nbytes]`` (uint8) holds the records back to back; ``rec_off`` the offset of each in
+        ``buf``, ``rec_cid`` its channel id (:meth:`channel_id`), ``rec_ts`` its log time (ns).
+        Messages written before stay before (the pending rosbags chunk is closed first); the
+        records go into uncompressed chunks of about 1 MiB with their message indexes, chunk
+        index and statistics exactly as rosbags' own MCAP writer keeps them.
+        """
+        storage = self._writer.storage
+        if storage is None or getattr(storage, "compression", None) != "":
+            raise ValueError("write_records needs an open, uncompressed MCAP bag")
+        n = len(rec_off)
+        if n == 0:
+            return
+        total = int(len(buf) if nbytes is None else nbytes)
+        rec_off = np.asarray(rec_off, np.int64)
+        rec_cid = np.asarray(rec_cid, np.int64)
+        rec_ts = np.asarray(rec_ts, np.int64)
+        known = {int(c.id): t for t, c in self._conns.items()}
+        cids, counts = np.unique(rec_cid, return_counts=True)
+        for c in cids.tolist():
+            if c not in known:
+                raise ValueError(f"channel id {c} is not a connection of this bag")
+        if storage.chunk.bio.tell():
+            storage.close_chunk()
+        ends = np.append(rec_off[1:], total)
+        a = 0
+        limit = 1 << 20
+        while a < n:
+            # the chunk ends after the first record that takes it past 1 MiB (rosbags' rule)
+            b = int(np.searchsorted(ends, rec_off[a] + limit, side="right")) + 1
+            b = min(max(b, a + 1), n)
+            self._write_chunk(buf, rec_off[a:b], ends[b - 1], rec_cid[a:b], rec_ts[a:b])
+            a = b
+        w = self._writer
+        lo, hi = int(rec_ts.min()), int(rec_ts.max())
+        storage.message_start_time = min(lo, storage.message_start_time)
+        storage.message_end_time = max(hi, storage.message_end_time)
+        w.min_timestamp = min(lo, w.min_timestamp)
+        w.max_timestamp = max(hi, w.max_timestamp)
+        for c, k in zip(cids.tolist(), counts.tolist(), strict=True):
+            storage.channel_stats[c] += k
+            w.counts[c] += k
+            self.counts[known[c]] += k
+
+    def _write_chunk(self, buf: np.ndarray, offs: np.ndarray, end: int, cids: np.ndarray, ts: np.ndarray) -> None:
+        """One MCAP chunk (0x06) of the records buf[offs[0]:end], its message indexes (0x07), its index."""
+        storage = self._writer.storage
+        bio = storage.bio
+        start = int(offs[0])
+        data = buf[start:int(end)]
+        size = len(data)
+        t0, t1 = int(ts.min()), int(ts.max())
+        chunk_start = bio.tell()
+        bio.write(_CHUNK_HEAD.pack(0x06, 8 + 8 + 8 + 4 + 4 + 8 + size, t0, t1, size, 0, 0, size))
+        bio.write(memoryview(data))
+        chunk_end = bio.tell()
+        _, first = np.unique(cids, return_index=True)
+        index_offsets = []
+        rel = offs - start
+        for c in cids[np.sort(first)].tolist():
+            sel = cids == c
+            m = int(sel.sum())
+            pairs = np.empty((m, 2), "<u8")
+            pairs[:, 0] = ts[sel]
+            pairs[:, 1] = rel[sel]
+            index_offsets.append((c, bio.tell()))
+            bio.write(_INDEX_HEAD.pack(0x07, 2 + 4 + 16 * m, c, 16 * m))
+            bio.write(pairs.tobytes())
+        rec = BytesIO()
+        rec.write(struct.pack("<QQQQI", t0, t1, chunk_start, chunk_end - chunk_start, len(index_offsets) * 10))
+        for c, off in index_offsets:
+            rec.write(struct.pack("<HQ", c, off))
+        rec.write(struct.pack("<QIQQ", bio.tell() - chunk_end, 0, size, size))
+        storage.chunks.append(rec)
 
     def close(self) -> None:
         """Write the MCAP summary and metadata.yaml. Idempotent."""
