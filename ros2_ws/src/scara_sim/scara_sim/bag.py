@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import Reader, Writer
-from rosbags.rosbag2.enums import StoragePlugin
+from rosbags.rosbag2.enums import CompressionMode, StoragePlugin
 from scara_common.contract import TOPIC_ROBOT_DESCRIPTION
 from scara_common.wire import STRING, TOPIC_TYPES, WireMsg
 
@@ -232,6 +232,69 @@ class BagWriter:
             rec.write(struct.pack("<HQ", c, off))
         rec.write(struct.pack("<QIQQ", bio.tell() - chunk_end, 0, size, size))
         storage.chunks.append(rec)
+
+    def close_fast(self) -> None:
+        """:meth:`close` with metadata.yaml (and the MCAP metadata record) dumped by PyYAML's C
+        emitter instead of ruamel (about 1 ms instead of 30): the same metadata mapping as rosbags'
+        ``Writer.close`` (uncompressed MCAP only), formatted by another YAML emitter. Idempotent."""
+        if self.closed:
+            return
+        w = self._writer
+        if w.compression_mode != CompressionMode.NONE or w.storage is None:
+            self.close()
+            return
+        try:
+            import yaml
+        except ImportError:   # PyYAML not installed: rosbags' own (ruamel) close
+            self.close()
+            return
+        from rosbags.interfaces import ConnectionExtRosbag2
+        from rosbags.rosbag2.metadata import dump_qos_v8, dump_qos_v9
+
+        self.closed = True
+        name = w.storage.path.name
+        duration = max(0, w.max_timestamp - w.min_timestamp)
+        start = w.min_timestamp
+        count = sum(w.counts.values())
+        dump_qos = dump_qos_v9 if w.version >= 9 else dump_qos_v8
+        info = {
+            "version": w.version,
+            "storage_identifier": w.storage_plugin.name.lower(),
+            "relative_file_paths": [name],
+            "duration": {"nanoseconds": duration},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": count,
+            "topics_with_message_count": [
+                {
+                    "topic_metadata": {
+                        "name": x.topic,
+                        "type": x.msgtype,
+                        "serialization_format": x.ext.serialization_format,
+                        "offered_qos_profiles": dump_qos(x.ext.offered_qos_profiles),
+                        "type_description_hash": x.digest,
+                    },
+                    "message_count": w.counts[x.id],
+                }
+                for x in w.connections
+                if isinstance(x.ext, ConnectionExtRosbag2)
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "files": [{"path": name, "starting_time": {"nanoseconds_since_epoch": start},
+                       "duration": {"nanoseconds": duration}, "message_count": count}],
+            "custom_data": w.custom_data or None,
+            "ros_distro": "rosbags",
+        }
+        dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+
+        def dump(obj: Any) -> str:
+            return yaml.dump(obj, Dumper=dumper, default_flow_style=False, sort_keys=False)
+
+        w.storage.close(w.version, dump(info).strip())
+        w.storage = None
+        tmp = w.metapath.with_suffix(".yaml.tmp")
+        tmp.write_text(dump({"rosbag2_bagfile_information": info}), "utf8")
+        tmp.replace(w.metapath)
 
     def close(self) -> None:
         """Write the MCAP summary and metadata.yaml. Idempotent."""

@@ -162,6 +162,7 @@ def _constants(cores: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
         lim = soft_limits(prm)
         cf[18] = [lo for lo, _ in lim]
         cf[19] = [hi for _, hi in lim]
+        cf[21] = 2.0 * TWO_PI / (np.asarray(plant._cpr) * np.abs(plant.actuator.n))   # two counts, joint units
     cf[20] = plant.actuator.kt
     cs = np.zeros(fk.CS["n"])
     cs[0] = servo.bus_voltage_V
@@ -325,7 +326,7 @@ def run_fast(job: Any, *, params: RobotParams | None = None, out_dir: str | Path
         r = run_inprocess(job, params=params, out_dir=out, mode=mode, progress=progress, end_tick=end_tick,
                           robot_file=robot_file, report_summary=report_summary)
         return FastRunResult(r.run_dir, r.bag, r.end_tick, r.last_tick, r.wall_time_s, r.interrupted, r.summary,
-                             fallback=why)
+                             stop_signal=getattr(r, "stop_signal", None), fallback=why)
 
     t0 = time.perf_counter()
     timings = dict.fromkeys(("kernel", "python", "encode", "write"), 0.0)
@@ -413,6 +414,7 @@ def run_fast(job: Any, *, params: RobotParams | None = None, out_dir: str | Path
                 timings["write"] += time.perf_counter() - td
                 bar.update(last * TICK_NS * 1e-9)
             te = time.perf_counter()
+            writer.close_fast()
         finally:
             writer.close()
         timings["write"] += time.perf_counter() - te

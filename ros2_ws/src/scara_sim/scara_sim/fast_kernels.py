@@ -33,7 +33,7 @@ _NS = 1e-9
 #: rows of the float constant table ``cf`` (4 axes each)
 CF = dict(cpr=0, adc_fs=1, ax_rpc=2, ax_kp=3, ax_kit=4, ax_umax=5, da_fs=6, sp_kp=7, sp_kit=8, sp_umax=9,
           cu_kp=10, cu_kit=11, cu_umax=12, ad_w=13, spc=14, oc=15, i2t_k=16, i2t_trip=17, soft_lo=18,
-          soft_hi=19, kt=20, n_rows=21)
+          soft_hi=19, kt=20, soft_margin=21, n_rows=22)
 #: scalar float constants ``cs``
 CS = dict(dcv=0, da_vmax=1, ad_fs=2, duty_max=3, h_scale=4, two_pi=5, n=6)
 #: scalar int constants ``ci``
@@ -230,10 +230,10 @@ def closed_loop(k0, k1, end, y, sf, si, sp_counts, kdyn, p, cf, cs, ci, fe_lim,
             codes[i] = _clamp_code(_rha(y[i] / adc_fs[i] * adc_half), adc_half)
             o_sens[r, i] = float(counts[i])
             o_sens[r, 4 + i] = float(codes[i])
-        if ci[19] != 0:   # measured soft limits (q = theta_m / n)
-            for i in range(4):
+        if ci[19] != 0:   # measured soft limits, widened by two encoder counts (the reference checks
+            for i in range(4):   # the joint position of the counts at main ticks: within one count of q)
                 q = y[4 + i] / p[0, i]
-                if not (cf[18, i] <= q <= cf[19, i]):
+                if not (cf[18, i] <= q - cf[21, i] and q + cf[21, i] <= cf[19, i]):
                     return k, 3, k
         if k % js_ticks == 0:
             jr = (k - k0) // js_ticks
