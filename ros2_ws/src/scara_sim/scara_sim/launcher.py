@@ -55,6 +55,7 @@ MODULES = {"main": "scara_main.node", "axis": "scara_axis.node", "servo": "scara
 GRACE_S = 1.5          # SIGINT -> SIGKILL grace per stop stage (nodes, then the recorder)
 POLL_S = 0.05
 STALL_TIMEOUT_S = 5.0  # wall seconds without a recorded message (after the first /clock) = stalled
+PIDS_FILE = "pids.json"  # {process: pid} of the run, written once every process is started
 QUIET_S = 0.3          # all expected messages in: wait this long without new ones (fault diagnostics)
 
 
@@ -374,6 +375,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
                 if name == "plant" and external_plant:
                     continue
                 launch(name, node_args[name])
+        pids_file = run_dir / PIDS_FILE
+        pids_file.write_text(json.dumps({n: p.pid for n, p in procs.items()}) + "\n")
         deadline = time.monotonic() + timeout
         total, t_change, t_done = -1, time.monotonic(), None
         while True:
@@ -441,7 +444,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
         message += "; bag recovered from its complete chunks (scara_sim.bag.recover_bag)"
     ok = failed is None and not interrupted
     if failed is not None:
-        print(f"[run_ros] FAILED: {message}", file=sys.stderr)
+        took = f" (every process stopped {stop_latency:.2f} s later)" if math.isfinite(stop_latency) else ""
+        print(f"[run_ros] FAILED: {message}{took}", file=sys.stderr)
     elif interrupted:
         print(f"[run_ros] {message}", file=sys.stderr)
     result = RosRunResult(run_dir, bag, 0 if ok else 1, wall, stop, not ok, failed, message,

@@ -10,6 +10,11 @@ Fast DDS pads every serialized payload with zeros to a multiple of 4 bytes; the 
 canonically (rosbags deserialize -> ``fields_to_cdr``); every other topic is written as
 received (its CDR always ends on a 4-byte boundary, so the bytes are already equal).
 
+Checkpoints: with every progress write the pending MCAP chunk is closed and the file flushed,
+so a recorder killed with SIGKILL loses at most the messages since the last checkpoint (about
+100 ticks, 0.3 s of wall time); :func:`scara_sim.bag.recover_bag` rebuilds a readable bag from
+the flushed chunks (the launcher does it when the recorder dies).
+
 Parameters: ``out`` (bag directory, must not exist), ``topics`` (default: every topic of
 docs/interfaces.md), ``progress_file`` (JSON written atomically every ``progress_every``
 /clock messages, after 0.1 s without messages and at close: ``{"clock_tick", "counts", "last",
@@ -94,7 +99,17 @@ class RecorderNode(Node):
         if sum(self.bag.counts.values()) != self._written:
             self._progress(closed=False)
 
+    def _checkpoint(self) -> None:
+        """Close the pending MCAP chunk and flush it to disk (recoverable after a SIGKILL)."""
+        storage = getattr(self.bag._writer, "storage", None)   # rosbags' McapWriter
+        chunk = getattr(storage, "chunk", None)
+        if chunk is not None and chunk.bio.tell() and hasattr(storage, "close_chunk"):
+            storage.close_chunk()
+            storage.bio.flush()
+
     def _progress(self, *, closed: bool) -> None:
+        if not closed:
+            self._checkpoint()
         self._written = sum(self.bag.counts.values())
         path = self.p["progress_file"]
         if not path:
