@@ -7,6 +7,8 @@ numbers in docs/performance.md). RTF = simulated s / wall s.
 ``inprocess_switched_rtf``                  in-process engine on the default job (fig8), switched PWM (17 FTIs),
                                             bag written; wall = ``RunResult.wall_time_s`` (tick loop + bag close)
 ``inprocess_averaged_rtf``                  the same with averaged PWM
+                                            (both: the compiled engine ``fast_engine.run_fast``, byte-identical bags;
+                                            ``inprocess_reference_*_rtf``: the Python cores, ``run_inprocess``)
 ``ros_switched_rtf``                        the same job on the ROS graph (``launcher.run_ros``), wall from first
                                             tick to last: wall(full run) - wall(run with stop_tick 0), because
                                             ``RosRunResult`` has no first-tick time (``ros_timing_method``)
@@ -50,6 +52,8 @@ __all__ = ["KEYS", "run_bench", "profile_table", "main"]
 KEYS = (
     "inprocess_switched_rtf",
     "inprocess_averaged_rtf",
+    "inprocess_reference_switched_rtf",
+    "inprocess_reference_averaged_rtf",
     "ros_switched_rtf",
     "ros_startup_s",
     "ros_hop_latency_us",
@@ -140,21 +144,24 @@ def _run_child(job: Path, out: Path, mode: str, end_tick: int | None) -> dict[st
 
 
 def _child_main(job: str, out: str, mode: str, end_tick: int) -> int:
-    from scara_sim.engine import run_inprocess
+    from scara_sim.fast_engine import run_fast
 
     # load the numba kernels first (~0.3 s each from the cache) so the timed run is steady state
-    run_inprocess(job, out_dir=Path(out) / "warm", mode=mode, progress=False, end_tick=10, report_summary=False)
-    r = run_inprocess(job, out_dir=Path(out) / "run", mode=mode, progress=False,
-                      end_tick=None if end_tick < 0 else end_tick, report_summary=False)
+    run_fast(job, out_dir=Path(out) / "warm", mode=mode, progress=False, end_tick=10, report_summary=False)
+    r = run_fast(job, out_dir=Path(out) / "run", mode=mode, progress=False,
+                 end_tick=None if end_tick < 0 else end_tick, report_summary=False)
     print(json.dumps({"sim_s": r.last_tick * TICK_S, "wall_s": r.wall_time_s, "ticks": r.last_tick}))
     return 0
 
 
-def _inprocess_rtf(job: Path, out: Path, mode: str, end_tick: int | None) -> dict[str, Any]:
+def _inprocess_rtf(job: Path, out: Path, mode: str, end_tick: int | None, impl: str = "fast") -> dict[str, Any]:
+    """RTF of the compiled engine (``impl="fast"``, scara_sim.fast_engine) or the core composition."""
     from scara_sim.engine import run_inprocess
+    from scara_sim.fast_engine import run_fast
 
+    run = run_fast if impl == "fast" else run_inprocess
     t0 = time.perf_counter()
-    r = run_inprocess(str(job), out_dir=out, mode=mode, progress=False, end_tick=end_tick)
+    r = run(str(job), out_dir=out, mode=mode, progress=False, end_tick=end_tick)
     total = time.perf_counter() - t0
     sim = r.last_tick * TICK_S
     return {"rtf": sim / r.wall_time_s, "sim_s": sim, "wall_s": r.wall_time_s, "total_wall_s": total,
@@ -372,12 +379,16 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True) -> dict[str, 
     with tempfile.TemporaryDirectory(prefix="scara_bench_") as tmpd:
         tmp = Path(tmpd)
         # load the numba kernels of both modes first: the first call of each costs ~0.3 s (cache load)
-        _inprocess_rtf(DEFAULT_JOB, tmp / "warm_s", "switched", 20)
-        _inprocess_rtf(DEFAULT_JOB, tmp / "warm_a", "averaged", 20)
+        for impl in ("fast", "reference"):
+            _inprocess_rtf(DEFAULT_JOB, tmp / f"warm_s_{impl}", "switched", 20, impl)
+            _inprocess_rtf(DEFAULT_JOB, tmp / f"warm_a_{impl}", "averaged", 20, impl)
         for mode in ("switched", "averaged"):
-            r = _inprocess_rtf(DEFAULT_JOB, tmp / f"inproc_{mode}", mode, end)
+            r = _inprocess_rtf(DEFAULT_JOB, tmp / f"inproc_{mode}", mode, end, "fast")
             res[f"inprocess_{mode}_rtf"] = r["rtf"]
             res[f"inprocess_{mode}"] = r
+            r = _inprocess_rtf(DEFAULT_JOB, tmp / f"inproc_ref_{mode}", mode, end, "reference")
+            res[f"inprocess_reference_{mode}_rtf"] = r["rtf"]
+            res[f"inprocess_reference_{mode}"] = r
 
         pc = _plant_costs(200 if quick else 5000)
         res["plant_period_us"] = pc["fast"]["us_per_period"]

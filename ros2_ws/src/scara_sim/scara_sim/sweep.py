@@ -298,9 +298,11 @@ def run_metrics(run_dir: str | Path, params, plan, band_mm: float = DEFAULT_BAND
 
 
 def _engine_run(plan, run_dir: Path, mode: str) -> None:
-    from scara_sim.engine import run_inprocess
+    # the compiled twin of the in-process engine: byte-identical bags, reruns the reference
+    # engine on any protection trip (scara_sim.fast_engine)
+    from scara_sim.fast_engine import run_fast
 
-    run_inprocess(plan, out_dir=run_dir, mode=mode, progress=False)
+    run_fast(plan, out_dir=run_dir, mode=mode, progress=False)
 
 
 def execute_run(task: dict[str, Any], engine: Callable[..., None] | None = None) -> dict[str, Any]:
