@@ -70,7 +70,7 @@ class RosRunResult:
     run_dir: Path
     bag: Path
     returncode: int                       # 0: complete; 1: a node died / timeout
-    wall_time_s: float
+    wall_time_s: float                    # launcher start to the last expected message recorded
     end_tick: int
     interrupted: bool
     failed_node: str | None = None
@@ -83,6 +83,7 @@ class RosRunResult:
     stop_signal: int | None = None        # SIGINT / SIGTERM that stopped the run
     recovered: bool = False               # the bag was rebuilt with recover_bag (recorder died)
     stop_latency_s: float = math.nan      # wall time from detecting a failure to every process gone
+    ticking_wall_s: float = math.nan      # wall from the first /clock seen (50 ms poll) to the last expected message
 
 
 def expected_counts(stop_tick: int, end_tick: int, *, main_ticks: int = MAIN_TICKS,
@@ -339,6 +340,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     failed, message, interrupted, kind = None, "", False, ""
     t0 = time.perf_counter()
     t_fail = math.nan
+    t_complete: float | None = None
+    t_first_clock: float | None = None
     last_tick = -1
     cpu: dict[int, float] = {}
     got_signal: dict[str, int | None] = {"sig": None}
@@ -395,12 +398,16 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
             prog = _read_progress(progress_file)
             if prog is not None:
                 last_tick = max(last_tick, int(prog.get("clock_tick", -1)))
+                if last_tick >= 0 and t_first_clock is None:
+                    t_first_clock = time.perf_counter()
                 bar.update(tick_s(max(last_tick, 0)))
                 counts = prog.get("counts", {})
                 n = sum(counts.values())
                 if n != total:
                     total, t_change = n, now
                 if all(counts.get(k, 0) >= v for k, v in expected.items()):
+                    if t_done is None:
+                        t_complete = time.perf_counter()
                     t_done = now if t_done is None or t_change > t_done else t_done
                     if now - t_done >= QUIET_S:   # every expected message in, and nothing more coming
                         break
@@ -422,12 +429,14 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
                 break
             time.sleep(POLL_S)
     finally:
+        # the run itself: up to the moment every expected message was in (not the quiet wait, not the stop)
+        wall = (t_complete if t_complete is not None and failed is None and not interrupted
+                else time.perf_counter()) - t0
         rec = procs.pop("recorder", None)
         codes = stop_processes(procs, cpu=cpu)
         if rec is not None:
             codes["recorder"] = stop_processes({"recorder": rec}, GRACE_S, cpu=cpu)["recorder"]
             procs["recorder"] = rec
-        wall = time.perf_counter() - t0
         stop_latency = time.perf_counter() - t_fail
         atexit.unregister(atexit_hook)
         for f in files:
@@ -452,7 +461,9 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
                           domain_id=lock.id,
                           cpu_s={n: round(cpu[p.pid], 3) for n, p in procs.items() if p.pid in cpu},
                           pids={n: p.pid for n, p in procs.items()}, last_tick=last_tick,
-                          stop_signal=got_signal["sig"], recovered=recovered, stop_latency_s=stop_latency)
+                          stop_signal=got_signal["sig"], recovered=recovered, stop_latency_s=stop_latency,
+                          ticking_wall_s=(t_complete - t_first_clock) if t_complete is not None
+                          and t_first_clock is not None else math.nan)
     if summarize and (bag / "metadata.yaml").exists():
         from scara_sim.summary import summarize as _summarize
 
