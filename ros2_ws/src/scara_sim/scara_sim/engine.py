@@ -26,7 +26,8 @@ ahead: it checks sensors 80n, then computes setpoint 80(n+1)); an axis command w
 ``enabled`` False disables the servo before its step of the same tick (PWM off).
 
 Every block runs at end_tick, so each topic has exactly floor(end_tick / P) + 1 messages
-(``scara_sim.launcher.expected_counts`` of the ROS graph gives the same numbers).
+(``scara_sim.launcher.expected_counts`` of the ROS graph gives the same numbers), /diagnostics
+plus one array per unit and tick at which a fault appeared.
 """
 
 from __future__ import annotations

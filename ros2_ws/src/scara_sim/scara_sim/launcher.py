@@ -162,13 +162,23 @@ def _proc_state(pid: int) -> str:
 
 
 class DomainLock:
-    """Exclusive ROS_DOMAIN_ID for this process: flock on ``$TMPDIR/scara_ros_domains/<id>.lock``."""
+    """Exclusive ROS_DOMAIN_ID: flock on ``/tmp/scara_ros_domains/<id>.lock`` (held while the object lives).
+
+    A domain id is a machine-wide resource, so the directory is fixed (``/tmp``, whatever
+    ``TMPDIR`` says; ``tempfile.gettempdir()`` only if ``/tmp`` is not writable). flock conflicts
+    between any two opens, in one process (threads) or several, and dies with its holder.
+    """
 
     LOW, HIGH = 20, 100   # Fast DDS ports stay below 65535 for ids up to 232; keep clear of 0
+    DIR = Path("/tmp") / "scara_ros_domains"
 
     def __init__(self, domain_id: int | None = None) -> None:
-        d = Path(tempfile.gettempdir()) / "scara_ros_domains"
-        d.mkdir(exist_ok=True)
+        d = self.DIR
+        try:
+            d.mkdir(exist_ok=True)
+        except OSError:
+            d = Path(tempfile.gettempdir()) / "scara_ros_domains"
+            d.mkdir(exist_ok=True)
         ids = [domain_id] if domain_id is not None else random.sample(range(self.LOW, self.HIGH + 1),
                                                                        self.HIGH - self.LOW + 1)
         for i in ids:

@@ -158,9 +158,11 @@ def _read(bag: Path) -> dict[str, Any]:
             elif topic == TOPIC_MOTOR_STATES:
                 ms_tau.append(m.effort)
             elif topic == TOPIC_DIAGNOSTICS:
-                for st in m.status:
-                    if st.name not in last_status or t >= last_status[st.name][0]:
-                        last_status[st.name] = (t, [(kv.key, kv.value) for kv in st.values])
+                for st in m.status:   # a core status (has "faults"; not a dying node's last word)
+                    kv = [(v.key, v.value) for v in st.values]
+                    if any(k == "faults" for k, _ in kv) and (st.name not in last_status
+                                                              or t >= last_status[st.name][0]):
+                        last_status[st.name] = (t, kv)
             else:
                 desired.append(m.position)
     return {
