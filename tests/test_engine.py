@@ -141,3 +141,35 @@ def test_averaged_vs_switched(modes):
           f"dTCP_final = {abs(sw.summary['final_tcp_error_mm'] - av.summary['final_tcp_error_mm']):.3f} mm, "
           f"peak A {sw.summary['peak_motor_torque_nm']['A']:.4f} vs {av.summary['peak_motor_torque_nm']['A']:.4f} "
           f"N m (bound {ripple:.3f}), wall {sw.wall_time_s:.2f} s vs {av.wall_time_s:.2f} s")
+
+
+def test_protection_trip_reaches_the_summary_from_the_bag(tmp_path):
+    """A tiny A/B following-error limit: the cores' own fault lists (main, axis, servo, plant, by tick)
+    come back from the bag's last /diagnostics statuses; the trip tick has its extra diagnostics."""
+    import re
+
+    from scara_common.params import DEFAULT_PATH
+    from scara_main.controller import from_job_file
+    from scara_sim.engine import build_cores, run_cores
+    from scara_sim.summary import summarize
+
+    robot = tmp_path / "robot.yaml"
+    key = "following_error_limit_counts: "
+    robot.write_text(re.sub(key + r"\[\s*\d+,\s*\d+,", key + "[300, 300,", DEFAULT_PATH.read_text(), count=1))
+    params = load_robot(robot)
+    job = tmp_path / "job.yaml"
+    job.write_text("job: t\nrobot: null\npoints:\n  p0: {joints: [0, 0, 0, 0]}\n  p1: {joints: [5, -4, 2, 10]}\n"
+                   "start: p0\nmotions:\n  - {type: ptp, to: p1, speed: 50, accel: 100}\nsettle: 0.05\n")
+    _, plan, _ = from_job_file(job, params)
+    cores = build_cores(params, plan)
+    run = tmp_path / "run"
+    run.mkdir()
+    with bag.BagWriter(run / "bag") as w:
+        run_cores(cores, w.write, end_tick=600)
+    s = summarize(run, "inprocess", job, 1.0, params=params)
+    mine = sorted([f for u in (cores.main, cores.axis, cores.servo, cores.plant) for f in u.faults],
+                  key=lambda f: f.tick)
+    assert mine and s["tripped"] and s["faults"] == [f.to_dict() for f in mine]
+    assert cores.servo.disabled_by is not None and cores.servo.disabled_by.tick == mine[0].tick
+    diag_ticks = [t // TICK_NS for t, _ in _raw(run / "bag")[c.TOPIC_DIAGNOSTICS]]
+    assert sorted(diag_ticks) == sorted([0, 0, 0, 0, 500, 500, mine[0].tick, mine[0].tick])   # axis + servo
