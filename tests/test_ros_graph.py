@@ -178,20 +178,20 @@ def test_fault_trips_the_axis_disables_the_servo_and_is_reported_at_once(fault_r
     ts = messages.typestore()
     raw = _raw(ref.bag)
     # speed command: enabled (effort 1) before the trip, disabled with code 0 from the trip on
-    for t, data in raw[c.TOPIC_SPEED_COMMAND]:
+    for _t, data in raw[c.TOPIC_SPEED_COMMAND]:
         m = wire.decode_speed_command(messages.from_rosbags(ts.deserialize_cdr(data, wire.JOINT_STATE)))
         if m.tick < k_trip:
             assert m.enabled
         else:
             assert not m.enabled and m.da_code == (0, 0, 0, 0), m.tick
     # PWM off (one interval, every bridge freewheeling) from the trip tick on
-    for t, data in raw[c.TOPIC_PWM]:
+    for _t, data in raw[c.TOPIC_PWM]:
         s = wire.decode_pwm(messages.from_rosbags(ts.deserialize_cdr(data, wire.JOINT_TRAJECTORY)))
         if s.tick >= k_trip:
             assert s.states == ((0, 0, 0, 0),), s.tick
     # diagnostics of the trip tick (off the 500-tick grid): axis tripped, servo disabled, level ERROR
     at_trip = {}
-    for t, data in raw[c.TOPIC_DIAGNOSTICS]:
+    for _t, data in raw[c.TOPIC_DIAGNOSTICS]:
         tick, statuses = wire.decode_diagnostics(messages.from_rosbags(ts.deserialize_cdr(data, wire.DIAGNOSTIC_ARRAY)))
         if tick == k_trip:
             for st in statuses:

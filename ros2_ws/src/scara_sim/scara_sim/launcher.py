@@ -11,7 +11,7 @@ process by PID (SIGINT, SIGKILL after a grace period) and writes ``summary.json`
 Failures (docs/ros.md, "Failures"): a node that exits stops the run within one poll plus the
 stop grace, named in ``failed_node``/``message``; if it is the recorder, the bag is rebuilt
 from its complete chunks (:func:`scara_sim.bag.recover_bag`). A stalled lockstep (no message
-recorded for ``stall_timeout_s`` once the plant has started) names the node the graph waits for
+recorded for ``stall_timeout_s`` once every node has started publishing) names the node the graph waits for
 (:func:`stalled_node`, or a process found stopped). SIGINT/SIGTERM to the launcher stop the
 run the same way (``stop_signal``); summary.json then says ``interrupted: true``.
 """
@@ -55,6 +55,7 @@ MODULES = {"main": "scara_main.node", "axis": "scara_axis.node", "servo": "scara
 GRACE_S = 1.5          # SIGINT -> SIGKILL grace per stop stage (nodes, then the recorder)
 POLL_S = 0.05
 STALL_TIMEOUT_S = 5.0  # wall seconds without a recorded message (after the first /clock) = stalled
+CONTROL_TOPICS = (c.TOPIC_SENSORS, c.TOPIC_PWM, c.TOPIC_SPEED_COMMAND, c.TOPIC_SETPOINT, c.TOPIC_PAYLOAD)
 PIDS_FILE = "pids.json"  # {process: pid} of the run, written once every process is started
 QUIET_S = 0.3          # all expected messages in: wait this long without new ones (fault diagnostics)
 
@@ -301,10 +302,10 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     ``timeout_s`` (wall): default 60 s + 20x the simulated length. ``stop_tick``: end earlier
     than the plan (tests). ``external_plant``: start everything but the plant and wait for a
     driver on the contract topics (docs/ros.md). ``stall_timeout_s``: wall time without a new
-    recorded message, once the plant has published its first /clock, after which the lockstep
-    counts as stalled. ``handle_signals`` (main thread only): SIGINT/SIGTERM stop the run cleanly
-    (``stop_signal``). Returns :class:`RosRunResult`; never raises for a node failure
-    (``returncode`` 1, ``failed_node``).
+    recorded message, once every node is past its start-up gate (a message on each control-path
+    topic), after which the lockstep counts as stalled. ``handle_signals`` (main thread only):
+    SIGINT/SIGTERM stop the run cleanly (``stop_signal``). Returns :class:`RosRunResult`; never
+    raises for a node failure (``returncode`` 1, ``failed_node``).
     """
     from scara_main.controller import from_job_file
     from scara_main.job import load_job_params
@@ -367,6 +368,11 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
         except ValueError:   # not the main thread
             previous = {}
 
+    def started(counts: dict[str, int]) -> bool:
+        """Every node past its start-up gate (one message on each control-path topic): from then on
+        silence is a stall; before, the nodes' own ``start_timeout_s`` bounds the wait."""
+        return all(counts.get(k, 0) > 0 for k in CONTROL_TOPICS)
+
     def dead_node() -> str | None:
         dead = [n for n, p in procs.items() if _reap(p, cpu)]
         return dead[0] if dead else None
@@ -421,7 +427,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
                     t_done = now if t_done is None or t_change > t_done else t_done
                     if now - t_done >= QUIET_S:   # every expected message in, and nothing more coming
                         break
-                elif last_tick >= 0 and now - t_change > stall_timeout_s:
+                elif started(counts) and now - t_change > stall_timeout_s:
                     t_fail = time.perf_counter()
                     stopped = [name for name, p in procs.items() if _proc_state(p.pid) in ("T", "t")]
                     if stopped:
