@@ -10,8 +10,7 @@ numbers in docs/performance.md). RTF = simulated s / wall s.
                                             (both: the compiled engine ``fast_engine.run_fast``, byte-identical bags;
                                             ``inprocess_reference_*_rtf``: the Python cores, ``run_inprocess``)
 ``ros_switched_rtf``                        the same job on the ROS graph (``launcher.run_ros``), wall from first
-                                            tick to last: wall(full run) - wall(run with stop_tick 0), because
-                                            ``RosRunResult`` has no first-tick time (``ros_timing_method``)
+                                            tick to last (``RosRunResult.ticking_wall_s``, ``ros_timing_method``)
 ``ros_startup_s``                           wall of the stop_tick 0 run: recorder and nodes up, tick 0 recorded
 ``ros_hop_latency_us``                      {median, p99}: half the round trip of a 4-axis JointState between two
                                             processes, CONTROL QoS, ``WaitSetLoop`` (scara_ros.bench_hop), with
@@ -35,6 +34,7 @@ import argparse
 import cProfile
 import importlib.metadata
 import json
+import math
 import os
 import platform
 import pstats
@@ -281,7 +281,10 @@ def _ros(job: Path, out: Path, stop_tick: int | None) -> dict[str, Any]:
     if full.returncode != 0:
         return {"rtf": None, "reason": f"run failed: {full.message}", "startup_s": short.wall_time_s}
     sim = full.end_tick * TICK_S
-    run_wall = full.wall_time_s - short.wall_time_s
+    # wall from the first /clock to the last expected message, measured by the launcher
+    run_wall = getattr(full, "ticking_wall_s", math.nan)
+    if not math.isfinite(run_wall):
+        run_wall = full.wall_time_s - short.wall_time_s
     from scara_sim.launcher import MODULES
 
     names = {mod: name for name, mod in MODULES.items()}
@@ -431,8 +434,8 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True) -> dict[str, 
                 res["ros_startup_s"] = rr.get("startup_s")
                 res["peak_rss_mb"]["ros"] = rr.get("rss_mb")
                 res["ros"] = rr
-                res["ros_timing_method"] = ("RosRunResult exposes only wall_time_s (recorder start to last "
-                                            "message): tick wall = wall(full) - wall(stop_tick 0)")
+                res["ros_timing_method"] = ("tick wall = RosRunResult.ticking_wall_s (first /clock to the last "
+                                            "expected message); start-up = wall of a stop_tick 0 run")
                 if res["ros_switched_rtf"] is None:
                     res["ros_switched_rtf_reason"] = rr.get("reason", "")
             except Exception as exc:
