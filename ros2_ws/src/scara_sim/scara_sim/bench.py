@@ -18,7 +18,8 @@ numbers in docs/performance.md). RTF = simulated s / wall s.
 ``plant_period_us``                         one ``Plant.advance`` of a 17-FTI schedule (validation + numba kernel)
 ``reference_numpy_rtf``                     plant alone, numpy reference (scara_plant.model), same schedules
 ``sweep_speedup``                           wall(8-run sweep, 1 worker) / wall(same sweep, 2 workers), averaged
-``cost_per_sim_s_ratio_long_vs_short``      wall per simulated s of a 4x longer job / that of the short job
+``cost_per_sim_s_ratio_long_vs_short``      wall per simulated s of a 4x longer job (fig8 there and back, 5 moves)
+                                            / that of the short job (fig8); compiled engine, bag written
 ``peak_rss_mb``                             {"inprocess": MB of the child process that ran the long job,
                                             "ros": {node: VmHWM MB}} (ROS: /proc of the launcher's children)
 ``machine``                                 cores, CPU model, Python, numpy, numba, rclpy, rosbags versions
@@ -81,6 +82,7 @@ motions:
   - {type: ptp, to: home, speed: 90, accel: 100, payload: 0.0}
   - {type: ptp, to: a100, speed: 90, accel: 100, payload: 0.0}
   - {type: ptp, to: home, speed: 90, accel: 100, payload: 0.0}
+  - {type: ptp, to: a100, speed: 90, accel: 100, payload: 0.0}
 settle: 0.3
 """
 _SHORT_SWEEP_JOB = """job: bench_sweep
