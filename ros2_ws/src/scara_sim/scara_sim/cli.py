@@ -1,7 +1,7 @@
 """``scripts/simulate``: run a job on the ROS graph or in-process, write bag, summary.json, report.
 
     scripts/simulate [JOB.yaml] [--engine ros|inprocess] [--out DIR] [--pwm switched|averaged]
-                     [--robot FILE] [--no-report] [--external-plant] [--no-progress]
+                     [--robot FILE] [--no-report] [--external-plant] [--no-progress] [--fast]
                      [--stall-timeout S]
 
 Default job: the shipped Fig. 8 job (scara_main/jobs/fig8.yaml). Default out:
@@ -93,6 +93,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-report", action="store_true", help="skip the HTML/PNG report")
     ap.add_argument("--external-plant", action="store_true", help="ROS engine: a driver stands in for the plant")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    ap.add_argument("--fast", action="store_true",
+                    help="inprocess engine: the compiled twin (byte-identical bag, ~10x faster; no Ctrl-C mid-run)")
     ap.add_argument("--stall-timeout", type=float, default=None, metavar="S",
                     help="ROS engine: wall seconds without a recorded message that count as a stalled lockstep "
                          "(default 5)")
@@ -125,6 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:  # anything else the loaders or planner reject
         return _fail(f"{job}: <job>: {exc}")
 
+    if args.fast and engine != "inprocess":
+        return _fail("--fast: only with --engine inprocess")
     if args.external_plant and engine != "ros":
         return _fail("--external-plant: only with --engine ros")
     if args.stall_timeout is not None and not args.stall_timeout > 0:
@@ -154,11 +158,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: ROS run failed: node {res.failed_node or '-'}: {res.message}", file=sys.stderr)
     else:
         from scara_sim.engine import run_inprocess
+        from scara_sim.fast_engine import run_fast
 
-        res = run_inprocess(job, params=params, out_dir=out, mode=args.pwm, progress=progress,
-                            robot_file=args.robot)
+        run = run_fast if args.fast else run_inprocess
+        res = run(job, params=params, out_dir=out, mode=args.pwm, progress=progress, robot_file=args.robot)
         summary, ok, interrupted = res.summary, True, res.interrupted
-        stop_signal = res.stop_signal
+        stop_signal = getattr(res, "stop_signal", None)
     if stop_signal is not None:
         import signal as _signal
 
