@@ -77,9 +77,11 @@ def format_summary(s: dict[str, Any]) -> str:
     per_axis = [k for k, v in s.items() if isinstance(v, dict) and set(v) == set(AXES)]
     if per_axis:
         lines.append("")
-        lines.append(f"{'per axis':<28} " + " ".join(f"{a:>10}" for a in AXES))
+        lines.append(f"{'per axis':<32} " + " ".join(f"{a:>10}" for a in AXES))
+        units = {"final_joint_error": " (deg, Z mm)", "peak_joint_speed": " (deg/s, Z mm/s)"}
         for k in per_axis:
-            lines.append(f"{k:<28} " + " ".join(f"{_fmt(s[k][a]):>10}" for a in AXES))
+            label = k + units.get(k, "")
+            lines.append(f"{label:<32} " + " ".join(f"{_fmt(s[k][a]):>10}" for a in AXES))
     return "\n".join(lines)
 
 
