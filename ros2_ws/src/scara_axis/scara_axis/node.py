@@ -21,7 +21,7 @@ from scara_common.contract import TOPIC_DIAGNOSTICS, TOPIC_SENSORS, TOPIC_SETPOI
 from scara_common.timebase import DIAGNOSTICS_TICKS
 from scara_main.controller import from_job_file
 from scara_main.job import JobError
-from scara_ros.convert import stamp_tick
+from scara_ros import convert
 from scara_ros.lockstep import Input, Lockstep
 from scara_ros.node_base import ScaraNode, run_node
 from scara_ros.params import NodeParameterError, Param, existing_file
@@ -44,12 +44,13 @@ class AxisNode(ScaraNode):
         self.lock = Lockstep([Input("sensors"), Input("setpoint", hold=t.main_ticks)], period=t.position_ticks)
         for topic in (TOPIC_SPEED_COMMAND, TOPIC_DIAGNOSTICS):
             self.publisher(topic)
-        self.subscribe(TOPIC_SENSORS, self._on_sensors)
+        self.subscribe(TOPIC_SENSORS, self._on_sensors, raw=True)
         self.subscribe(TOPIC_SETPOINT, lambda m: self._offer("setpoint", wire.decode_setpoint(m)))
 
-    def _on_sensors(self, msg: Any) -> None:
-        if stamp_tick(msg) % self.lock.period == 0:   # only every 8th sample is used
-            self._offer("sensors", wire.decode_sensors(msg))
+    def _on_sensors(self, data: bytes) -> None:
+        k = convert.cdr_stamp_tick(data)
+        if k is None or k % self.lock.period == 0:   # only every 8th sample is used (off-grid: decode raises)
+            self._offer("sensors", convert.sensors_from_cdr(data))
 
     def _offer(self, key: str, rec: Any) -> None:
         if self.lock.offer(key, rec.tick, rec):

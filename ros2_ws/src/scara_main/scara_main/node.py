@@ -19,7 +19,7 @@ from scara_common import wire
 from scara_common.contract import TOPIC_DESIRED, TOPIC_DIAGNOSTICS, TOPIC_PAYLOAD, TOPIC_SENSORS, TOPIC_SETPOINT
 from scara_common.kinematics import counts_to_joint
 from scara_common.timebase import DIAGNOSTICS_TICKS
-from scara_ros.convert import stamp_tick
+from scara_ros import convert
 from scara_ros.lockstep import Input, Lockstep
 from scara_ros.node_base import ScaraNode, run_node
 from scara_ros.params import NodeParameterError, Param, existing_file
@@ -45,13 +45,14 @@ class MainNode(ScaraNode):
         self.lock = Lockstep([Input("sensors")], period=p, last=stop - stop % p - p)
         for topic in (TOPIC_SETPOINT, TOPIC_PAYLOAD, TOPIC_DESIRED, TOPIC_DIAGNOSTICS):
             self.publisher(topic)
-        self.subscribe(TOPIC_SENSORS, self._on_sensors)
+        self.subscribe(TOPIC_SENSORS, self._on_sensors, raw=True)
         self._publish(0)
 
-    def _on_sensors(self, msg: Any) -> None:
-        if stamp_tick(msg) % self.lock.period:   # only every 80th sample paces the main controller
+    def _on_sensors(self, data: bytes) -> None:
+        k = convert.cdr_stamp_tick(data)
+        if k is not None and k % self.lock.period:   # only every 80th sample paces the main controller
             return
-        s = wire.decode_sensors(msg)
+        s = convert.sensors_from_cdr(data)
         if self.lock.offer("sensors", s.tick, s):
             self.lock.pump(self._step)
 

@@ -32,6 +32,7 @@ from scara_common.contract import (
 )
 from scara_common.faults import Watchdog
 from scara_common.timebase import DIAGNOSTICS_TICKS, JOINT_STATE_TICKS
+from scara_ros import convert
 from scara_ros.lockstep import Input, Lockstep
 from scara_ros.node_base import ScaraNode, run_node
 from scara_ros.params import NodeParameterError, Param, existing_file, one_of
@@ -86,7 +87,7 @@ class PlantNode(ScaraNode):
         for topic in (TOPIC_SENSORS, TOPIC_CLOCK, TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DIAGNOSTICS,
                       TOPIC_ROBOT_DESCRIPTION):
             self.publisher(topic)
-        self.subscribe(TOPIC_PWM, lambda m: self._offer("pwm", wire.decode_pwm(m)))
+        self.subscribe(TOPIC_PWM, lambda b: self._offer("pwm", convert.pwm_from_cdr(b)), raw=True)
         self.subscribe(TOPIC_PAYLOAD, lambda m: self._offer("payload", wire.decode_payload(m)))
         self.send(wire.encode_robot_description(Robot(self.robot).urdf(kg)))
         self._sample(0)

@@ -33,7 +33,8 @@ from scara_common.contract import (
     TOPIC_SPEED_COMMAND,
 )
 
-from scara_ros.convert import to_msg, topic_class
+from scara_ros import tickstats
+from scara_ros.convert import to_cdr, to_msg, topic_class
 from scara_ros.params import ROBOT_FILE, NodeParameterError, Param, declare_params, load_robot_param
 from scara_ros.qos import CONTROL, LATCHED
 
@@ -105,11 +106,13 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     rclpy.init(args=sys.argv if args is None else args)
     node = None
     loop = None
+    stats = None
     code = 0
     try:
         node = factory()
         node.get_logger().info("ready")
         loop = WaitSetLoop(node, wake_period_s=getattr(node, "wake_period_s", 1.0))
+        stats = tickstats.attach(node, loop)   # None unless SCARA_TICK_STATS is set
         loop.spin(lambda: bool(getattr(node, "finished", False)))
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
@@ -125,6 +128,8 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
             print(f"[FATAL] {type(exc).__name__}: {exc}", file=sys.stderr)
         code = 1
     finally:
+        if stats is not None:
+            stats.dump()
         if loop is not None:
             loop.destroy()
         if node is not None:
@@ -168,8 +173,9 @@ class ScaraNode(Node):
         qos = LATCHED if topic == TOPIC_ROBOT_DESCRIPTION else CONTROL
         self._pubs[topic] = self.create_publisher(topic_class(topic), topic, qos)
 
-    def subscribe(self, topic: str, handler: Callable[[Any], None]) -> None:
-        self.create_subscription(topic_class(topic), topic, handler, CONTROL)
+    def subscribe(self, topic: str, handler: Callable[[Any], None], *, raw: bool = False) -> None:
+        """``raw``: the handler gets the CDR bytes (``scara_ros.convert.*_from_cdr``), no rclpy message."""
+        self.create_subscription(topic_class(topic), topic, handler, CONTROL, raw=raw)
 
     def wait_subscribers(self, topic: str) -> None:
         """Block until every subscriber the graph knows of ``topic`` is matched and the
@@ -201,7 +207,8 @@ class ScaraNode(Node):
         if w.topic not in self._gated and w.topic != TOPIC_ROBOT_DESCRIPTION:
             self.wait_subscribers(w.topic)
             self._gated.add(w.topic)
-        self._pubs[w.topic].publish(to_msg(w))
+        # CDR bytes of the engine's serialiser (to_msg + rclpy serialisation: ~10x slower for /scara/pwm)
+        self._pubs[w.topic].publish(to_msg(w) if w.topic == TOPIC_ROBOT_DESCRIPTION else to_cdr(w))
 
     def send_diagnostics(self, tick: int, status: Mapping[str, Any], *, level: int = wire.LEVEL_OK,
                          message: str = "") -> None:

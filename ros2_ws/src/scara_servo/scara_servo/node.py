@@ -28,6 +28,7 @@ from scara_common.contract import (
 )
 from scara_common.faults import Watchdog
 from scara_common.timebase import DIAGNOSTICS_TICKS
+from scara_ros import convert
 from scara_ros.lockstep import Input, Lockstep
 from scara_ros.node_base import ScaraNode, run_node
 
@@ -44,7 +45,7 @@ class ServoNode(ScaraNode):
                               Input("enable", hold=t.position_ticks, when=t.position_ticks)])
         for topic in (TOPIC_PWM, TOPIC_CURRENT_COMMAND, TOPIC_DIAGNOSTICS):
             self.publisher(topic)
-        self.subscribe(TOPIC_SENSORS, lambda m: self._offer("sensors", wire.decode_sensors(m)))
+        self.subscribe(TOPIC_SENSORS, lambda b: self._offer("sensors", convert.sensors_from_cdr(b)), raw=True)
         self.subscribe(TOPIC_SPEED_COMMAND, self._on_speed)
 
     def _on_speed(self, msg: Any) -> None:

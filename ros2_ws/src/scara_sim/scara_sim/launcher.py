@@ -296,7 +296,8 @@ def _recover(bag: Path) -> bool:
 def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | Path, pwm_mode: str = "switched",
             external_plant: bool = False, progress: bool = True, timeout_s: float | None = None, *,
             stop_tick: int | None = None, domain_id: int | None = None, summarize: bool = True,
-            stall_timeout_s: float = STALL_TIMEOUT_S, handle_signals: bool = True) -> RosRunResult:
+            stall_timeout_s: float = STALL_TIMEOUT_S, handle_signals: bool = True,
+            tick_stats: bool = False) -> RosRunResult:
     """Run ``job_path`` on the ROS graph into ``out_dir`` (``bag/``, ``logs/``, ``summary.json``).
 
     ``timeout_s`` (wall): default 60 s + 20x the simulated length. ``stop_tick``: end earlier
@@ -304,7 +305,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     driver on the contract topics (docs/ros.md). ``stall_timeout_s``: wall time without a new
     recorded message, once every node is past its start-up gate (a message on each control-path
     topic), after which the lockstep counts as stalled. ``handle_signals`` (main thread only):
-    SIGINT/SIGTERM stop the run cleanly (``stop_signal``). Returns :class:`RosRunResult`; never
+    SIGINT/SIGTERM stop the run cleanly (``stop_signal``). ``tick_stats``: every process writes
+    ``out_dir/tickstats/<node>.json`` at shutdown (``scara_ros.tickstats``, wall time per phase). Returns :class:`RosRunResult`; never
     raises for a node failure (``returncode`` 1, ``failed_node``).
     """
     from scara_main.controller import from_job_file
@@ -334,6 +336,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
 
     lock = DomainLock(domain_id)
     env = ros_env(lock.id)
+    if tick_stats:
+        env["SCARA_TICK_STATS"] = str((run_dir / "tickstats").resolve())   # scara_ros.tickstats.ENV
     procs: dict[str, subprocess.Popen] = {}
     files: list[IO[bytes]] = []
     atexit_hook = lambda: stop_processes(procs, 1.0)  # noqa: E731
