@@ -7,9 +7,14 @@ tick ``/scara/sensors``; every 5 ticks ``/clock``, ``/scara/joint_states``,
 ``/scara/motor_states``; every 500 ticks (and on the tick a fault appeared) ``/diagnostics``.
 The samples of ``stop_tick`` are published; nothing is integrated after it.
 
-PWM watchdog (docs/faults.md): kicked by every ``/scara/pwm``, checked at every step. The node
-is strict lockstep (it never advances without the schedule of the tick), so it cannot expire
-here; a free-running driver would trip the core (``Plant.trip``: bridges freewheel) with it.
+PWM watchdogs (docs/faults.md). Tick watchdog (``protection.watchdog_ms.plant_pwm``): kicked by
+every ``/scara/pwm``, checked at every step; the node is strict lockstep (it never advances
+without the schedule of the tick), so it cannot expire here (it is there for a free-running
+driver). Wall-clock watchdog (``watchdog_timeout_s``, :class:`scara_ros.watchdog.WallWatchdog`):
+armed by the first ``/scara/pwm``; when the PWM of the tick the plant waits for is
+``watchdog_timeout_s`` late, the core trips (``Plant.trip``: bridges freewheel), the node logs an
+error and publishes ``/diagnostics`` (ERROR) stamped with that tick, and keeps waiting: a PWM that
+still arrives is integrated with the bridges off (``advance(k, None)``), so the run can still end.
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ from scara_ros import convert
 from scara_ros.lockstep import Input, Lockstep
 from scara_ros.node_base import ScaraNode, run_node
 from scara_ros.params import NodeParameterError, Param, existing_file, one_of
+from scara_ros.watchdog import PLANT_TIMEOUT_S, WallWatchdog, check_timeout
 
 from scara_plant.plant import MODES, Plant
 from scara_plant.robot import Robot
@@ -61,6 +67,8 @@ class PlantNode(ScaraNode):
             Param("pwm_mode", "switched", "plant integration of the PWM schedule", one_of(*MODES)),
             Param("payload_kg", 0.0, "payload until the first /scara/payload (a job gives its own)",
                   lambda v: None if v >= 0 else "must be >= 0 kg"),
+            Param("watchdog_timeout_s", PLANT_TIMEOUT_S, "wall s without the PWM of the awaited tick "
+                  "before the bridges go off (0: never)", check_timeout),
         ])
         q0, stop, kg = self.p["q0"], self.p["stop_tick"], self.p["payload_kg"]
         if self.p["job"]:
@@ -82,6 +90,7 @@ class PlantNode(ScaraNode):
         except ValueError as exc:
             raise NodeParameterError(self.get_name(), "payload_kg/q0", str(exc)) from None
         self.watchdog = Watchdog(self.robot.protection.plant_watchdog_ticks, "plant", what="pwm")
+        self.wall_watchdog = WallWatchdog(self.p["watchdog_timeout_s"], "plant", what="pwm")
         p = self.robot.timing.main_ticks
         self.lock = Lockstep([Input("pwm"), Input("payload", hold=p, when=p)], last=stop - 1)
         for topic in (TOPIC_SENSORS, TOPIC_CLOCK, TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DIAGNOSTICS,
@@ -96,8 +105,24 @@ class PlantNode(ScaraNode):
         tick = rec.tick if key == "pwm" else rec[0]
         if key == "pwm":
             self.watchdog.kick(tick)
+            self.wall_watchdog.arm()
         if self.lock.offer(key, tick, rec):
             self.lock.pump(self._step)
+        k = self.lock.next_tick
+        self.wall_watchdog.watch(k if not self.lock.done and ("pwm", k) in self.lock.missing() else None)
+
+    def wake_deadline(self) -> float | None:
+        return self.wall_watchdog.deadline()
+
+    def on_wake(self) -> None:
+        """Wall-clock watchdog: trip once the awaited PWM is late (the lockstep stays intact)."""
+        f = self.wall_watchdog.check()
+        if f is None:
+            return
+        self.core.trip(f)
+        self.get_logger().error(f"{f.message}: bridges off (freewheel); a late PWM is applied with the bridges off")
+        if self.fault_appeared(self.core):
+            self.send_diagnostics(self.tick, plant_status(self.core))
 
     def _step(self, k: int, inp: Mapping[str, Any]) -> None:
         self.tick = k

@@ -73,6 +73,7 @@ class Lockstep:
         self.next_tick = first
         self.last = last
         self._box: dict[str, dict[int, Any]] = {k: {} for k in keys}
+        self.dropped: set[str] = set()
 
     @property
     def done(self) -> bool:
@@ -98,6 +99,8 @@ class Lockstep:
     def offer(self, key: str, tick: int, value: Any) -> bool:
         """Store the value of input ``key`` stamped ``tick``; False if no tick of the schedule uses it."""
         inp = self.inputs.get(key)
+        if inp is None and key in self.dropped:
+            return False
         if inp is None:
             raise LockstepError(f"unknown input {key!r} (expected one of {sorted(self.inputs)})")
         if tick < 0 or tick % inp.hold:
@@ -112,6 +115,14 @@ class Lockstep:
             return False
         box[tick] = value
         return True
+
+    def drop(self, key: str) -> None:
+        """Stop needing input ``key`` at any tick from now on (a watchdog gave up on its stream):
+        its stored values are discarded and later messages of it are ignored (``offer`` False)."""
+        if key not in self.inputs:
+            raise LockstepError(f"unknown input {key!r} (expected one of {sorted(self.inputs)})")
+        del self.inputs[key], self._box[key]
+        self.dropped.add(key)
 
     def missing(self, tick: int | None = None) -> list[tuple[str, int]]:
         """(key, stamp) pairs still needed to compute ``tick`` (default: the next tick)."""

@@ -2,7 +2,8 @@
 
 Transport choice (measured, docs/ros.md): one rcl wait set per process holding every
 subscription of the node plus the SIGINT guard condition. The loop blocks in
-``rcl_wait`` (no busy polling, no wall-clock timer), then takes every ready message with
+``rcl_wait`` (no busy polling, no wall-clock timer; a node's watchdog deadline only bounds
+the wait, ``WaitSetLoop.spin``), then takes every ready message with
 ``take_message`` and calls the subscription's callback. The default executor adds
 150-400 us per hop (task machinery); ``EventsExecutor().spin()`` hangs in this build.
 
@@ -87,11 +88,24 @@ class WaitSetLoop:
         return n
 
     def spin(self, done: Callable[[], bool] = lambda: False) -> None:
-        """Dispatch until ``done()`` or shutdown; call ``node.on_idle()`` (if any) after a quiet wake."""
-        idle = getattr(self._node, "on_idle", None)
+        """Dispatch until ``done()`` or shutdown; call ``node.on_idle()`` (if any) after a quiet wake.
+
+        A node with a wall-clock watchdog defines ``wake_deadline() -> float | None`` (monotonic s)
+        and ``on_wake()``: the wait is bounded by that deadline (never below 0, never above the
+        wake period; no polling) and ``on_wake()`` runs after every wait, quiet or not.
+        """
+        node = self._node
+        idle = getattr(node, "on_idle", None)
+        wake = getattr(node, "on_wake", None)
+        deadline = getattr(node, "wake_deadline", None)
         while not done():
-            if not self.spin_once() and idle is not None:
+            timeout_ns = None
+            if deadline is not None and (d := deadline()) is not None:
+                timeout_ns = min(self._timeout_ns, max(0, int((d - time.monotonic()) * 1e9) + 1))
+            if not self.spin_once(timeout_ns) and idle is not None:
                 idle()
+            if wake is not None:
+                wake()
 
     def destroy(self) -> None:
         self._gc.destroy()

@@ -29,6 +29,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -297,7 +298,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
             external_plant: bool = False, progress: bool = True, timeout_s: float | None = None, *,
             stop_tick: int | None = None, domain_id: int | None = None, summarize: bool = True,
             stall_timeout_s: float = STALL_TIMEOUT_S, handle_signals: bool = True,
-            tick_stats: bool = False) -> RosRunResult:
+            tick_stats: bool = False, node_params: Mapping[str, Mapping[str, Any]] | None = None) -> RosRunResult:
     """Run ``job_path`` on the ROS graph into ``out_dir`` (``bag/``, ``logs/``, ``summary.json``).
 
     ``timeout_s`` (wall): default 60 s + 20x the simulated length. ``stop_tick``: end earlier
@@ -307,7 +308,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     topic), after which the lockstep counts as stalled. ``handle_signals`` (main thread only):
     SIGINT/SIGTERM stop the run cleanly (``stop_signal``). ``tick_stats``: every process writes
     ``out_dir/tickstats/<node>.json`` at shutdown (``scara_ros.tickstats``, wall time per phase). Returns :class:`RosRunResult`; never
-    raises for a node failure (``returncode`` 1, ``failed_node``).
+    raises for a node failure (``returncode`` 1, ``failed_node``). ``node_params``: extra node
+    parameters, ``{node: {name: value}}`` (e.g. ``{"servo": {"watchdog_timeout_s": 1.0}}``).
     """
     from scara_main.controller import from_job_file
     from scara_main.job import load_job_params
@@ -351,6 +353,11 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
         "servo": list(common),
         "plant": common + _p("job", job_path.resolve()) + _p("pwm_mode", pwm_mode) + _p("stop_tick", stop),
     }
+    for name, extra_params in (node_params or {}).items():
+        if name not in node_args:
+            raise ValueError(f"node_params: unknown node {name!r} (one of {sorted(node_args)})")
+        for k, v in extra_params.items():
+            node_args[name] += _p(k, repr(float(v)) if isinstance(v, float) else v)
     bar = Progress(tick_s(stop), label="ros", enabled=progress)
     failed, message, interrupted, kind = None, "", False, ""
     t0 = time.perf_counter()
