@@ -20,7 +20,7 @@ processes compare). A node's tick closes when it publishes its primary output (p
 ``/scara/sensors``, servo: ``/scara/pwm``, axis: ``/scara/speed_command``, main:
 ``/scara/position_setpoint``) or, for the recorder, when a ``/scara/sensors`` message is
 written: per closed tick one int64 per phase goes into an ``array`` (no logging per tick).
-Control-path timestamps (ns) are kept per topic: ``pub`` (after publish) and ``arr`` (the
+Control-path timestamps (ns) are kept per topic: ``pub`` (publish start) and ``arr`` (the
 wake of the ``rcl_wait`` that delivered the message), keyed by tick, for hop latencies.
 
 :meth:`TickStats.dump` (called by ``run_node`` at shutdown) writes ``<dir>/<node>.json``:
@@ -247,6 +247,7 @@ def _timed_send(st: TickStats, send: Callable[[Any], None]) -> Callable[[Any], N
 
     def timed(w: Any) -> None:
         old = sw(p)
+        t0 = st.t     # publish start: readers may wake before publish() returns
         try:
             send(w)
         finally:
@@ -254,7 +255,7 @@ def _timed_send(st: TickStats, send: Callable[[Any], None]) -> Callable[[Any], N
         a = st.pub.get(w.topic)
         if a is not None:
             a.append(w.stamp_ns // TICK_NS)
-            a.append(st.t)
+            a.append(t0)
         if w.topic == st.primary:
             st.close_tick()
 

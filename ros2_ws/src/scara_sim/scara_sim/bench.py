@@ -26,7 +26,11 @@ numbers in docs/performance.md). RTF = simulated s / wall s.
 =========================================== ===================================================================
 
 ``--quick`` shortens every run (tests); ``--profile`` adds a cProfile table of the in-process
-tick loop grouped by core (plant, servo, axis, main, wire encoding, CDR, bag writing).
+tick loop grouped by core (plant, servo, axis, main, wire encoding, CDR, bag writing) and a ROS
+table (``ros.profile``: :func:`ros_profile` of a second, instrumented ROS run,
+``scara_ros.tickstats``): per node the median us per tick of wait / take / decode / glue / core /
+encode / convert / publish / write, its CPU, and the critical path (plant -> servo -> plant hops
+and turns, the axis tick every 8).
 """
 
 from __future__ import annotations
@@ -48,7 +52,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-__all__ = ["KEYS", "run_bench", "profile_table", "main"]
+__all__ = ["KEYS", "run_bench", "profile_table", "ros_profile", "print_ros_profile", "main"]
 
 KEYS = (
     "inprocess_switched_rtf",
@@ -270,7 +274,7 @@ class _RssWatch:
             self._stop.wait(self._period)
 
 
-def _ros(job: Path, out: Path, stop_tick: int | None) -> dict[str, Any]:
+def _ros(job: Path, out: Path, stop_tick: int | None, profile: bool = False) -> dict[str, Any]:
     try:
         from scara_sim.launcher import run_ros
     except ImportError as exc:
@@ -291,8 +295,15 @@ def _ros(job: Path, out: Path, stop_tick: int | None) -> dict[str, Any]:
 
     names = {mod: name for name, mod in MODULES.items()}
     rss = {names.get(k, k): round(v, 1) for k, v in watch.peak.items()}
-    return {"rtf": sim / run_wall if run_wall > 0 else None, "startup_s": short.wall_time_s, "sim_s": sim,
-            "wall_s": full.wall_time_s, "tick_wall_s": run_wall, "cpu_s": full.cpu_s, "rss_mb": rss}
+    res = {"rtf": sim / run_wall if run_wall > 0 else None, "startup_s": short.wall_time_s, "sim_s": sim,
+           "wall_s": full.wall_time_s, "tick_wall_s": run_wall, "cpu_s": full.cpu_s, "rss_mb": rss}
+    if profile:   # a second, instrumented run (scara_ros.tickstats): the timed run above stays plain
+        pr = run_ros(job, None, out / "profiled", "switched", progress=False, stop_tick=stop_tick, summarize=False,
+                     tick_stats=True)
+        if pr.returncode == 0:
+            res["profile"] = ros_profile(out / "profiled" / "tickstats", pr.cpu_s)
+            res["profile"]["us_per_tick"] = pr.ticking_wall_s / max(pr.end_tick, 1) * 1e6
+    return res
 
 
 def _sweep_speedup(tmp: Path, quick: bool) -> dict[str, Any]:
@@ -374,10 +385,101 @@ def profile_table(end_tick: int, mode: str = "switched") -> list[tuple[str, floa
     return rows
 
 
+# --------------------------------------------------------------------------- ROS profile
+
+_ROS_NODES = ("scara_plant", "scara_servo", "scara_axis", "scara_main", "scara_recorder")
+_ROS_COLS = ("wait", "take", "decode", "glue", "core", "encode", "convert", "publish", "write")
+
+
+def _pairs(d: dict[str, Any], kind: str, topic: str) -> dict[int, int]:
+    """tick -> first timestamp (ns) of ``kind`` (pub/arr) of ``topic`` in one node's tick stats."""
+    out: dict[int, int] = {}
+    for k, t in d.get(kind, {}).get(topic, []):
+        out.setdefault(k, t)
+    return out
+
+
+def _med(xs: list[float]) -> float:
+    return statistics.median(xs) if xs else math.nan
+
+
+def ros_profile(stats_dir: Path, cpu_s: dict[str, float] | None = None) -> dict[str, Any]:
+    """Per-node us per tick by phase and the critical path from ``run_ros(..., tick_stats=True)`` files.
+
+    Critical path per tick k (monotonic timestamps, system-wide): plant publishes sensors k ->
+    servo wakes with it (hop) -> servo publishes pwm k -> plant wakes with it (hop) -> plant
+    publishes sensors k+1; on k % 8 == 0 the axis (sensors k -> speed command k -> servo) joins
+    when the servo receives its speed command after the sensors.
+    """
+    from scara_common import contract as c
+    from scara_ros.tickstats import load_dir
+
+    d = load_dir(stats_dir)
+    nodes: dict[str, Any] = {}
+    for n in _ROS_NODES:
+        if n in d:
+            s = d[n]
+            nodes[n] = {"ticks": s["ticks"], **{p: s["per_tick"][p]["p50_us"] for p in _ROS_COLS},
+                        "mean_busy_us": sum(s["per_tick"][p]["mean_us"] for p in _ROS_COLS if p != "wait"),
+                        "cpu_s_run": round(s["cpu_s"]["user"] + s["cpu_s"]["system"], 3),
+                        "involuntary_ctx": s["ctx_switches"]["involuntary"]}
+    crit: dict[str, Any] = {}
+    pl, sv, ax = d.get("scara_plant"), d.get("scara_servo"), d.get("scara_axis")
+    if pl and sv:
+        p_sens = _pairs(pl, "pub", c.TOPIC_SENSORS)
+        s_sens = _pairs(sv, "arr", c.TOPIC_SENSORS)
+        s_pwm = _pairs(sv, "pub", c.TOPIC_PWM)
+        p_pwm = _pairs(pl, "arr", c.TOPIC_PWM)
+        s_speed = _pairs(sv, "arr", c.TOPIC_SPEED_COMMAND)
+        rows: dict[str, list[float]] = {k: [] for k in ("hop_sensors", "servo_turn", "hop_pwm", "plant_turn",
+                                                         "period", "period_axis_tick", "axis_wait")}
+        for k in sorted(p_sens):
+            if k < 10 or k + 1 not in p_sens or k not in s_pwm or k not in p_pwm or k not in s_sens:
+                continue   # start-up ticks are not steady state
+            start = max(s_sens[k], s_speed.get(k, 0) if k % 8 == 0 else 0)
+            rows["hop_sensors"].append((s_sens[k] - p_sens[k]) / 1e3)
+            rows["servo_turn"].append((s_pwm[k] - start) / 1e3)
+            rows["hop_pwm"].append((p_pwm[k] - s_pwm[k]) / 1e3)
+            rows["plant_turn"].append((p_sens[k + 1] - p_pwm[k]) / 1e3)
+            per = (p_sens[k + 1] - p_sens[k]) / 1e3
+            rows["period"].append(per)
+            if k % 8 == 0:
+                rows["period_axis_tick"].append(per)
+                rows["axis_wait"].append(max(0, start - s_sens[k]) / 1e3)
+        crit = {f"{k}_us": _med(v) for k, v in rows.items()}
+        crit["mean_period_us"] = statistics.fmean(rows["period"]) if rows["period"] else math.nan
+        if ax:
+            a_sens, a_pub = _pairs(ax, "arr", c.TOPIC_SENSORS), _pairs(ax, "pub", c.TOPIC_SPEED_COMMAND)
+            crit["axis_hop_sensors_us"] = _med([(a_sens[k] - p_sens[k]) / 1e3 for k in a_sens if k in p_sens])
+            crit["axis_turn_us"] = _med([(a_pub[k] - a_sens[k]) / 1e3 for k in a_pub if k in a_sens])
+            crit["axis_hop_speed_us"] = _med([(s_speed[k] - a_pub[k]) / 1e3 for k in s_speed if k in a_pub])
+    return {"nodes": nodes, "critical_path": crit, "cpu_s": cpu_s or {}}
+
+
+def print_ros_profile(prof: dict[str, Any]) -> None:
+    print("\nROS graph, us per tick of each node (median over its ticks; tick = one primary output)")
+    print(f"{'node':15s} {'ticks':>6s} " + " ".join(f"{c:>8s}" for c in _ROS_COLS) + f" {'busy':>7s} {'cpu s':>6s}")
+    for n, r in prof["nodes"].items():
+        print(f"{n:15s} {r['ticks']:6d} " + " ".join(f"{r[c]:8.1f}" for c in _ROS_COLS)
+              + f" {r['mean_busy_us']:7.1f} {r['cpu_s_run']:6.2f}")
+    cp = prof["critical_path"]
+    if cp:
+        print("\ncritical path (median us): plant sensors k -> servo wake {hop_sensors_us:.0f}, servo turn "
+              "{servo_turn_us:.0f}, -> plant wake {hop_pwm_us:.0f}, plant turn {plant_turn_us:.0f}; period "
+              "{period_us:.0f} (mean {mean_period_us:.0f}), at k % 8 == 0 {period_axis_tick_us:.0f} "
+              "(servo waits {axis_wait_us:.0f} for the axis)".format(**cp))
+        if "axis_turn_us" in cp:
+            print("axis at k % 8 == 0: sensors hop {axis_hop_sensors_us:.0f}, turn {axis_turn_us:.0f}, speed command "
+                  "hop {axis_hop_speed_us:.0f}".format(**cp))
+    if prof.get("cpu_s"):
+        print("CPU s per process (whole run incl. imports): "
+              + ", ".join(f"{k} {v:.2f}" for k, v in prof["cpu_s"].items()))
+
+
 # --------------------------------------------------------------------------- main
 
 
-def run_bench(out: Path, *, quick: bool = False, ros: bool = True) -> dict[str, Any]:
+def run_bench(out: Path, *, quick: bool = False, ros: bool = True, profile: bool = False) -> dict[str, Any]:
     """Run every measurement; return the JSON dict (also written to ``out``)."""
     res: dict[str, Any] = {"quick": quick, "job": str(DEFAULT_JOB)}
     end = 400 if quick else None
@@ -431,7 +533,7 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True) -> dict[str, 
             except Exception as exc:
                 res["ros_hop_latency_us_reason"] = f"{type(exc).__name__}: {exc}"
             try:
-                rr = _ros(DEFAULT_JOB, tmp / "ros", 100 if quick else None)
+                rr = _ros(DEFAULT_JOB, tmp / "ros", 100 if quick else None, profile=profile)
                 res["ros_switched_rtf"] = rr.pop("rtf")
                 res["ros_startup_s"] = rr.get("startup_s")
                 res["peak_rss_mb"]["ros"] = rr.get("rss_mb")
@@ -479,8 +581,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", action="store_true", help="cProfile table of the in-process tick loop")
     ap.add_argument("--no-ros", action="store_true", help="skip the ROS graph measurements")
     a = ap.parse_args(argv)
-    res = run_bench(Path(a.out), quick=a.quick, ros=not a.no_ros)
+    res = run_bench(Path(a.out), quick=a.quick, ros=not a.no_ros, profile=a.profile)
     print_table(res)
+    if a.profile and res.get("ros", {}).get("profile"):
+        print_ros_profile(res["ros"]["profile"])
     if a.profile:
         res["profile"] = [{"group": g, "tottime_s": t, "share": s}
                           for g, t, s in profile_table(400 if a.quick else 3000)]
