@@ -202,6 +202,10 @@ protection:
   # plant (power stage): a PWM schedule arrives every 0.2 ms; with no new schedule for
   # 1.0 ms (5 periods) the bridges are switched off (freewheel), as a drive's
   # PWM-timer watchdog does. Both must be whole 0.2 ms ticks.
+  # These are the tick watchdogs of a unit on a wall-clock tick (hardware driver). In the
+  # lockstep ROS graph simulated time only advances with the commands, so the nodes use a
+  # wall-clock watchdog instead: node parameter watchdog_timeout_s (host, not robot:
+  # servo 2 s, plant 3 s; docs/faults.md "Watchdogs in the graph").
   watchdog_ms:
     servo_speed_command: 4.8
     plant_pwm: 1.0
