@@ -307,7 +307,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     recorded message, once every node is past its start-up gate (a message on each control-path
     topic), after which the lockstep counts as stalled. ``handle_signals`` (main thread only):
     SIGINT/SIGTERM stop the run cleanly (``stop_signal``). ``tick_stats``: every process writes
-    ``out_dir/tickstats/<node>.json`` at shutdown (``scara_ros.tickstats``, wall time per phase). Returns :class:`RosRunResult`; never
+    ``out_dir/tickstats/<node>.json`` at shutdown (``scara_ros.tickstats``, wall time per phase).
+    Returns :class:`RosRunResult`; never
     raises for a node failure (``returncode`` 1, ``failed_node``). ``node_params``: extra node
     parameters, ``{node: {name: value}}`` (e.g. ``{"servo": {"watchdog_timeout_s": 1.0}}``).
     """
