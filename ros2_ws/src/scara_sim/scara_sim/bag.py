@@ -350,19 +350,38 @@ def joint_state_arrays(path: str | Path, topic: str) -> tuple[np.ndarray, np.nda
 
     Empty fields give arrays of shape (N, 0). ``t_s`` is the header stamp in seconds.
     """
-    t, pos, vel, eff = [], [], [], []
-    for _, _, m in iter_bag(path, [topic]):
+    return multi_joint_state_arrays(path, [topic])[topic]
+
+
+def multi_joint_state_arrays(
+    path: str | Path, topics: Iterable[str], others: Iterable[str] = (), on_other: Any = None
+) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """:func:`joint_state_arrays` of several JointState topics in ONE pass over the bag.
+
+    Messages of ``others`` are passed to ``on_other(topic, log_ns, msg)`` in the same pass
+    (opening a bag parses its metadata: once is enough).
+    """
+    topics = list(topics)
+    rows: dict[str, tuple[list, list, list, list]] = {tp: ([], [], [], []) for tp in topics}
+    for tp, log_ns, m in iter_bag(path, topics + list(others)):
+        if tp not in rows:
+            on_other(tp, log_ns, m)
+            continue
+        t, pos, vel, eff = rows[tp]
         st = m.header.stamp
         t.append(st.sec * 1_000_000_000 + st.nanosec)
         pos.append(m.position)
         vel.append(m.velocity)
         eff.append(m.effort)
-    n = len(t)
 
-    def stack(rows: list[np.ndarray]) -> np.ndarray:
-        return np.array(rows, dtype=float).reshape(n, -1) if n else np.zeros((0, 4))
+    def stack(r: list[np.ndarray], n: int) -> np.ndarray:
+        return np.array(r, dtype=float).reshape(n, -1) if n else np.zeros((0, 4))
 
-    return np.array(t, dtype=np.int64) / 1e9, stack(pos), stack(vel), stack(eff)
+    out = {}
+    for tp, (t, pos, vel, eff) in rows.items():
+        n = len(t)
+        out[tp] = (np.array(t, dtype=np.int64) / 1e9, stack(pos, n), stack(vel, n), stack(eff, n))
+    return out
 
 
 # --------------------------------------------------------------------------- recovery

@@ -178,11 +178,9 @@ def load_run(run_dir: str | Path, params: RobotParams | None = None) -> RunData:
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
     params = params or _params_for(run_dir, summary)
     bag_dir = run_dir / "bag"
-    tj, qj, qdj, _ = bagmod.joint_state_arrays(bag_dir, TOPIC_JOINT_STATES)
-    tm, _, wm, taum = bagmod.joint_state_arrays(bag_dir, TOPIC_MOTOR_STATES)
-    tdes, qdes, qddes, _ = bagmod.joint_state_arrays(bag_dir, TOPIC_DESIRED)
     t_cmd, volts, t_pwm, duty, vm = [], [], [], [], []
-    for topic, _log_ns, msg in bagmod.iter_bag(bag_dir, [TOPIC_SPEED_COMMAND, TOPIC_PWM]):
+
+    def other(topic: str, _log_ns: int, msg: Any) -> None:
         if topic == TOPIC_SPEED_COMMAND:
             sc = wire.decode_speed_command(msg)
             t_cmd.append(sc.tick * TICK_NS * 1e-9)
@@ -192,6 +190,12 @@ def load_run(run_dir: str | Path, params: RobotParams | None = None) -> RunData:
             t_pwm.append(s.tick * TICK_NS * 1e-9)
             duty.append(s.duty)
             vm.append(mean_voltage(params, s.starts_ns, s.states, TICK_NS))
+
+    js = bagmod.multi_joint_state_arrays(bag_dir, [TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DESIRED],
+                                         [TOPIC_SPEED_COMMAND, TOPIC_PWM], other)
+    tj, qj, qdj, _ = js[TOPIC_JOINT_STATES]
+    tm, _, wm, taum = js[TOPIC_MOTOR_STATES]
+    tdes, qdes, qddes, _ = js[TOPIC_DESIRED]
     return RunData(
         params=params,
         t_joint=tj, q=qj, qd=qdj, t_motor=tm, motor_speed=wm, motor_torque=taum,
