@@ -392,37 +392,46 @@ def best_runs(rows: Sequence[dict[str, str]], keys: Sequence[str]) -> dict[str, 
     return out
 
 
-def write_plots(rows: Sequence[dict[str, str]], keys: Sequence[str], out: str | Path) -> list[Path]:
-    """``plot_<metric>.png``: the metric against each swept parameter (one subplot per parameter)."""
+def _plot_metric(rows: Sequence[dict[str, str]], keys: Sequence[str], out: Path, metric: str) -> Path:
+    """``plot_<metric>.png``: one metric against each swept parameter (one subplot per parameter)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out = Path(out)
     ok = [r for r in rows if r.get("status") == "ok"]
+    fig, axs = plt.subplots(1, max(1, len(keys)), figsize=(4.2 * max(1, len(keys)), 3.6), squeeze=False)
+    fig.suptitle(f"{metric} against the swept parameters ({len(ok)} runs)")
+    y = np.array([_num(r[metric]) for r in ok])
+    for ax, k in zip(axs[0], keys, strict=False):
+        xs = [r[k] for r in ok]
+        num = np.array([_num(x) for x in xs])
+        if len(xs) and np.all(np.isfinite(num)):
+            ax.plot(num, y, "o", ms=4)
+        else:
+            cats = sorted(set(xs))
+            ax.plot([cats.index(x) for x in xs], y, "o", ms=4)
+            ax.set_xticks(range(len(cats)), cats, rotation=30, ha="right", fontsize=7)
+        ax.set_xlabel(k, fontsize=8)
+        ax.set_ylabel(metric)
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    p = out / f"plot_{metric}.png"
+    fig.savefig(p, dpi=80)
+    plt.close(fig)
+    return p
+
+
+def write_plots(rows: Sequence[dict[str, str]], keys: Sequence[str], out: str | Path,
+                executor: ProcessPoolExecutor | None = None) -> list[Path]:
+    """``plot_<metric>.png`` for every metric (in ``executor``'s workers when given)."""
+    out = Path(out)
+    if executor is not None:
+        futs = [executor.submit(_plot_metric, list(rows), list(keys), out, m) for m in METRICS]
+        return [f.result() for f in futs]
     paths = []
     for metric in METRICS:
-        fig, axs = plt.subplots(1, max(1, len(keys)), figsize=(4.2 * max(1, len(keys)), 3.6), squeeze=False)
-        fig.suptitle(f"{metric} against the swept parameters ({len(ok)} runs)")
-        y = np.array([_num(r[metric]) for r in ok])
-        for ax, k in zip(axs[0], keys, strict=False):
-            xs = [r[k] for r in ok]
-            num = np.array([_num(x) for x in xs])
-            if len(xs) and np.all(np.isfinite(num)):
-                ax.plot(num, y, "o", ms=4)
-            else:
-                cats = sorted(set(xs))
-                ax.plot([cats.index(x) for x in xs], y, "o", ms=4)
-                ax.set_xticks(range(len(cats)), cats, rotation=30, ha="right", fontsize=7)
-            ax.set_xlabel(k, fontsize=8)
-            ax.set_ylabel(metric)
-            ax.grid(True, alpha=0.3)
-        fig.tight_layout()
-        p = out / f"plot_{metric}.png"
-        fig.savefig(p, dpi=80)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(_plot_metric(rows, keys, out, metric))
     return paths
 
 
@@ -467,6 +476,7 @@ def run_sweep(spec: SweepSpec | str | Path, out: str | Path, *, workers: int | N
             tasks.append(t)
     new_file = not csv_path.is_file()
     bar = _Bar(len(tasks), progress)
+    plotted = False
     with csv_path.open("a", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols)
         if new_file:
@@ -494,8 +504,13 @@ def run_sweep(spec: SweepSpec | str | Path, out: str | Path, *, workers: int | N
                 futs = [ex.submit(execute_run, t) for t in tasks]
                 for f in cf_as_completed(futs):
                     record(f.result())
-    rows = read_rows(csv_path)
-    write_plots(rows, spec.keys, out)
+                fh.flush()
+                rows = read_rows(csv_path)
+                write_plots(rows, spec.keys, out, executor=ex if n > 1 else None)   # the plots in parallel too
+                plotted = True
+    if not plotted:
+        rows = read_rows(csv_path)
+        write_plots(rows, spec.keys, out)
     best = best_runs(rows, spec.keys)
     (out / "best.json").write_text(json.dumps(best, indent=2) + "\n")
     return {"executed": len(tasks), "skipped": len(spec.runs) - len(tasks), "rows": rows, "best": best}
