@@ -18,8 +18,8 @@ numbers in docs/performance.md). RTF = simulated s / wall s.
 ``plant_period_us``                         one ``Plant.advance`` of a 17-FTI schedule (validation + numba kernel)
 ``reference_numpy_rtf``                     plant alone, numpy reference (scara_plant.model), same schedules
 ``sweep_speedup``                           wall(8-run sweep, 1 worker) / wall(same sweep, 2 workers), averaged
-``cost_per_sim_s_ratio_long_vs_short``      wall per simulated s of a 4x longer job (fig8 there and back, 5 moves)
-                                            / that of the short job (fig8); compiled engine, bag written
+``cost_per_sim_s_ratio_long_vs_short``      wall per simulated s of a 4x longer job (21 fig8 moves, 19.5 s simulated)
+                                            / that of the short job (5 moves); compiled engine, bag written
 ``peak_rss_mb``                             {"inprocess": MB of the child process that ran the long job,
                                             "ros": {node: VmHWM MB}} (ROS: /proc of the launcher's children)
 ``machine``                                 cores, CPU model, Python, numpy, numba, rclpy, rosbags versions
@@ -310,7 +310,7 @@ def _sweep_speedup(tmp: Path, quick: bool) -> dict[str, Any]:
     from scara_sim.sweep import run_sweep
 
     job = tmp / "sweep_job.yaml"
-    deg, settle = ("2.0", "0.0") if quick else ("10.0", "0.05")
+    deg, settle = ("2.0", "0.0") if quick else ("100.0", "0.3")   # full run: the fig8 move
     job.write_text(_SHORT_SWEEP_JOB.replace("{deg}", deg).replace("{settle}", settle))
     spec = tmp / "sweep.yaml"
     spec.write_text(f"job: {job}\nrobot: null\nmode: averaged\nkeep_bags: false\n"
@@ -503,13 +503,18 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True, profile: bool
         res["reference_numpy_rtf"] = pc["reference"]["rtf"]
         res["reference_numpy_period_us"] = pc["reference"]["us_per_period"]
 
-        long_job = tmp / "long_job.yaml"
-        long_job.write_text(_LONG_JOB)
+        # short: five fig8 moves (4.9 s simulated), long: 21 (19.5 s): long enough that the
+        # per-run fixed cost (bag open, URDF) does not hide how the cost grows with duration
+        short_job, long_job = tmp / "short_job.yaml", tmp / "long_job.yaml"
+        short_job.write_text(_LONG_JOB)
+        moves = _LONG_JOB[_LONG_JOB.index("motions:\n") + len("motions:\n"):_LONG_JOB.index("settle:")]
+        there_and_back = "".join(moves.splitlines(keepends=True)[:4])   # a100, home, a100, home
+        long_job.write_text(_LONG_JOB.replace(moves, there_and_back * 5 + moves.splitlines(keepends=True)[0]))
         if quick:
             short = _run_child(DEFAULT_JOB, tmp / "short", "switched", 200)
             long = _run_child(DEFAULT_JOB, tmp / "long", "switched", 800)
         else:
-            short = _run_child(DEFAULT_JOB, tmp / "short", "switched", None)
+            short = _run_child(short_job, tmp / "short", "switched", None)
             long = _run_child(long_job, tmp / "long", "switched", None)
         cost_long, cost_short = long["wall_s"] / long["sim_s"], short["wall_s"] / short["sim_s"]
         res["cost_per_sim_s_ratio_long_vs_short"] = cost_long / cost_short
