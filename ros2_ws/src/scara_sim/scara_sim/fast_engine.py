@@ -41,15 +41,13 @@ from scara_common.faults import soft_limits
 from scara_common.kinematics import TWO_PI
 from scara_common.params import RobotParams
 from scara_common.timebase import DIAGNOSTICS_TICKS, JOINT_STATE_TICKS, MAIN_TICKS, POSITION_TICKS, TICK_NS
-from scara_main.controller import from_job_file
-from scara_main.planner import Plan
 from scara_plant import dynamics
 from scara_plant.robot import Robot
 
 from scara_sim import fast_kernels as fk
 from scara_sim import messages
 from scara_sim.bag import BagWriter
-from scara_sim.engine import ENGINE, RunResult, build_cores, plant_status, run_inprocess
+from scara_sim.engine import ENGINE, RunResult, _load, build_cores, plant_status, run_inprocess
 from scara_sim.progress import Progress
 from scara_sim.summary import summarize
 
@@ -287,13 +285,6 @@ def _diag_blobs(cores: Any, k0: int, k1: int, out: dict[str, np.ndarray], main_d
 
 
 # --------------------------------------------------------------------------- run
-
-
-def _load(job: Any, params: RobotParams | None) -> tuple[RobotParams, Plan, str | None]:
-    if isinstance(job, Plan):
-        return job.params, job, None
-    prm, plan, _ = from_job_file(job, params)
-    return prm, plan, str(job)
 
 
 def run_fast(job: Any, *, params: RobotParams | None = None, out_dir: str | Path, mode: str = "switched",
