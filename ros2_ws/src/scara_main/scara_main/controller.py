@@ -27,19 +27,36 @@ its counts with qd_des = 0. Latched until :meth:`reset`.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from scara_common.contract import Setpoint
-from scara_common.faults import Fault, FaultLatch, check_soft_limits
-from scara_common.kinematics import joint_to_counts
+from scara_common.converters import round_half_away_array
+from scara_common.faults import Fault, FaultLatch, check_soft_limits, soft_limits
+from scara_common.kinematics import TWO_PI, counts_per_rev, gear_ratios, joint_to_counts
 from scara_common.params import RobotParams
-from scara_common.timebase import tick_s
+from scara_common.timebase import TICK_NS, tick_s
 
 from scara_main.job import load_job, load_job_params
 from scara_main.planner import Plan
 
-__all__ = ["MainController", "from_job_file"]
+__all__ = ["MainController", "SetpointTable", "from_job_file"]
+
+
+@dataclass(frozen=True)
+class SetpointTable:
+    """What :meth:`MainController.step` returns for N ticks, as arrays (row n: tick ``ticks[n]``).
+
+    ``counts`` int64 (N, 4) encoder counts; ``payload_kg`` (N,) kg; ``q_des`` (N, 4) rad, rad, m,
+    rad; ``qd_des`` (N, 4) rad/s, rad/s, m/s, rad/s.
+    """
+
+    ticks: np.ndarray
+    counts: np.ndarray
+    payload_kg: np.ndarray
+    q_des: np.ndarray
+    qd_des: np.ndarray
 
 
 class MainController(FaultLatch):
@@ -116,6 +133,42 @@ class MainController(FaultLatch):
             q_des=tuple(float(v) for v in q_now),  # type: ignore[arg-type]
             qd_des=tuple(float(v) for v in qd_now),  # type: ignore[arg-type]
         )
+
+    def setpoints(self, n_periods: int) -> SetpointTable | None:
+        """The setpoints of ``step(0), step(80), ..., step(80 (n_periods - 1))`` in one pass.
+
+        Bit-identical to the repeated :meth:`step` (one :meth:`Plan.sample` of all the instants:
+        the plan is evaluated element by element; the counts as ``joint_to_counts``, the same
+        float operations, exact rounding) and leaves the controller as those steps would. None
+        (nothing changed) when the controller is not in its initial state, or when a commanded
+        position is outside the soft limits or not finite: step tick by tick then, which trips.
+        """
+        p = self.period_ticks
+        if n_periods < 1 or self._last_tick is not None or self.safe_state or self.params.protection is None:
+            return None
+        ticks = np.arange(n_periods + 1, dtype=np.int64) * p
+        q, qd, _ = self.plan.sample(ticks * TICK_NS * 1e-9)   # tick_s of every tick, t_k and t_{k+80}
+        q_next = q[1:]
+        lo, hi = np.array(soft_limits(self.params)).T
+        if not (np.isfinite(q_next).all() and ((lo <= q_next) & (q_next <= hi)).all()):
+            return None
+        c = gear_ratios(self.params) * q_next * counts_per_rev(self.params) / TWO_PI
+        if not np.isfinite(c).all():
+            return None
+        counts = round_half_away_array(c).astype(np.int64)
+        payload = np.array([self.plan.payload_at(tick_s(int(k))) for k in ticks[:-1]])
+        self._last_tick = int(ticks[-2])
+        self._held = (tuple(int(v) for v in counts[-1]), tuple(float(v) for v in q_next[-1]))
+        return SetpointTable(ticks[:-1], counts, payload, q[:-1].copy(), qd[:-1].copy())
+
+    def status_at(self, tick: int) -> dict[str, str]:
+        """:meth:`status` as it was right after ``step(tick)`` of an untripped run (see :meth:`setpoints`)."""
+        last = self._last_tick
+        self._last_tick = int(tick)
+        try:
+            return self.status()
+        finally:
+            self._last_tick = last
 
     def status(self) -> dict[str, str]:
         """Key/value strings for /diagnostics (deterministic: a function of the last tick stepped)."""

@@ -80,6 +80,136 @@ def log_time_from_cdr(msgtype: str, data: bytes | memoryview) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
+#: per-process caches of what rosbags' ``Writer.add_connection`` derives from constant inputs:
+#: (typestore id, msgtype) -> (msgdef, RIHS01 hash); (format version, QoS profiles) -> their YAML
+_MSGDEF_CACHE: dict[tuple[int, str], tuple[str, str]] = {}
+_QOS_YAML_CACHE: dict[tuple[int, tuple[Qos, ...]], str] = {}
+#: the rosbags release whose ``Writer.add_connection`` :func:`_add_connection` reproduces
+_ROSBAGS_REPLICATED = "0.11.9"
+
+
+def _rosbags_version() -> str:
+    from importlib.metadata import version
+
+    return version("rosbags")
+
+
+_REPLICATE = _rosbags_version() == _ROSBAGS_REPLICATED
+
+
+def _add_connection(writer: Writer, topic: str, msgtype: str, ts: Any, qos: list[Qos]) -> Any:
+    """``writer.add_connection(topic, msgtype, typestore=ts, offered_qos_profiles=qos)`` with the
+    message definition, type hash and QoS YAML cached across bags (rosbags recomputes them and
+    dumps the QoS with ruamel on every call: ~1 ms per connection). The same Connection, schema
+    and channel records as rosbags 0.11.9 writes; any other rosbags version takes its own path."""
+    if not _REPLICATE:
+        return writer.add_connection(topic, msgtype, typestore=ts, offered_qos_profiles=qos)
+    from io import StringIO
+
+    from rosbags.interfaces import Connection, ConnectionExtRosbag2, MessageDefinition, MessageDefinitionFormat
+    from rosbags.rosbag2.errors import WriterError
+    from rosbags.rosbag2.metadata import dump_qos_v8, dump_qos_v9
+
+    if not writer.storage:
+        raise WriterError("Bag was not opened.")
+    key = (id(ts), msgtype)
+    if key not in _MSGDEF_CACHE:
+        _MSGDEF_CACHE[key] = (ts.generate_msgdef(msgtype, ros_version=2)[0], ts.hash_rihs01(msgtype))
+    msgdef, rihs01 = _MSGDEF_CACHE[key]
+    fmt = MessageDefinitionFormat.IDL if msgdef.startswith("=" * 80 + "\nIDL: ") else MessageDefinitionFormat.MSG
+    connection = Connection(
+        id=len(writer.connections) + 1, topic=topic, msgtype=msgtype, msgdef=MessageDefinition(fmt, msgdef),
+        digest=rihs01, msgcount=0,
+        ext=ConnectionExtRosbag2(serialization_format="cdr", offered_qos_profiles=list(qos)), owner=writer,
+    )
+    for conn in writer.connections:
+        if conn.topic == connection.topic and conn.msgtype == connection.msgtype and conn.ext == connection.ext:
+            raise WriterError(f"Connection can only be added once: {connection!r}.")
+    qkey = (writer.version, tuple(qos))
+    if qkey not in _QOS_YAML_CACHE:
+        dumped = (dump_qos_v9 if writer.version >= 9 else dump_qos_v8)(list(qos))
+        if not isinstance(dumped, str):
+            from ruamel.yaml import YAML
+
+            stream = StringIO()
+            yaml = YAML(typ="safe")
+            yaml.default_flow_style = False
+            yaml.dump(dumped, stream)
+            dumped = stream.getvalue().strip()
+        _QOS_YAML_CACHE[qkey] = dumped
+    if msgtype not in writer.added_types:
+        writer.storage.add_msgtype(connection)
+        writer.added_types.add(msgtype)
+    writer.storage.add_connection(connection, _QOS_YAML_CACHE[qkey])
+    writer.connections.append(connection)
+    writer.counts[connection.id] = 0
+    return connection
+
+
+_SENTINEL0 = 987_654_321_000_000_001   # integers no real bag count or time equals; 19 digits
+_META_CACHE: dict[Any, tuple[list[str], list[str]] | None] = {}
+
+
+def _yaml_dump(obj: Any) -> str:
+    import yaml
+
+    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+    return yaml.dump(obj, Dumper=dumper, default_flow_style=False, sort_keys=False)
+
+
+def _dump_metadata(info: dict[str, Any]) -> tuple[str, str]:
+    """(YAML of ``info``, YAML of ``{"rosbag2_bagfile_information": info}``) as PyYAML dumps them.
+
+    The text of a bag's layout (topics, types, QoS, custom data) is dumped once per process with
+    sentinel integers in place of its counts and times, then the integers are put in (PyYAML
+    writes a plain int as ``str(int)``; the sentinels are checked to occur exactly once).
+    """
+    ints = [info["duration"]["nanoseconds"], info["starting_time"]["nanoseconds_since_epoch"],
+            info["message_count"], *(t["message_count"] for t in info["topics_with_message_count"]),
+            info["files"][0]["duration"]["nanoseconds"],
+            info["files"][0]["starting_time"]["nanoseconds_since_epoch"], info["files"][0]["message_count"]]
+    if len(info["files"]) != 1 or not all(type(v) is int for v in ints):
+        return _yaml_dump(info), _yaml_dump({"rosbag2_bagfile_information": info})
+    n = len(ints)
+    sent = [_SENTINEL0 + i for i in range(n)]
+    tpl = dict(info)
+    tpl["duration"] = {"nanoseconds": sent[0]}
+    tpl["starting_time"] = {"nanoseconds_since_epoch": sent[1]}
+    tpl["message_count"] = sent[2]
+    tpl["topics_with_message_count"] = [dict(t, message_count=sent[3 + i])
+                                        for i, t in enumerate(info["topics_with_message_count"])]
+    tpl["files"] = [dict(info["files"][0], duration={"nanoseconds": sent[n - 3]},
+                         starting_time={"nanoseconds_since_epoch": sent[n - 2]}, message_count=sent[n - 1])]
+    key = repr(tpl)   # the layout: everything but the integers (all plain str/int/bool/None/list/dict)
+    if key not in _META_CACHE:
+        parts = []
+        for text in (_yaml_dump(tpl), _yaml_dump({"rosbag2_bagfile_information": tpl})):
+            pieces, order, rest = [], [], text
+            for _ in range(n):
+                hits = [(rest.find(str(s)), i) for i, s in enumerate(sent) if str(s) in rest]
+                if not hits:
+                    break
+                pos, i = min(hits)
+                pieces.append(rest[:pos])
+                order.append(i)
+                rest = rest[pos + len(str(sent[i])):]
+            if sorted(order) != list(range(n)) or any(text.count(str(s)) != 1 for s in sent):
+                parts = None
+                break
+            parts.append((pieces + [rest], order))
+        _META_CACHE[key] = parts  # type: ignore[assignment]
+    parts = _META_CACHE[key]
+    if parts is None:
+        return _yaml_dump(info), _yaml_dump({"rosbag2_bagfile_information": info})
+    out = []
+    for pieces, order in parts:  # type: ignore[misc]
+        buf = [pieces[0]]
+        for j, i in enumerate(order):
+            buf += (str(ints[i]), pieces[j + 1])
+        out.append("".join(buf))
+    return out[0], out[1]
+
+
 class BagWriter:
     """Stream messages into a new rosbag2 (MCAP) directory ``path``.
 
@@ -102,8 +232,7 @@ class BagWriter:
         self._conns = {}
         try:
             for topic, msgtype in self.topics.items():
-                self._conns[topic] = self._writer.add_connection(
-                    topic, msgtype, typestore=ts, offered_qos_profiles=[qos_for(topic)])
+                self._conns[topic] = _add_connection(self._writer, topic, msgtype, ts, [qos_for(topic)])
         except BaseException:
             self._writer.abort()
             raise
@@ -244,7 +373,7 @@ class BagWriter:
             self.close()
             return
         try:
-            import yaml
+            import yaml  # noqa: F401
         except ImportError:   # PyYAML not installed: rosbags' own (ruamel) close
             self.close()
             return
@@ -285,15 +414,11 @@ class BagWriter:
             "custom_data": w.custom_data or None,
             "ros_distro": "rosbags",
         }
-        dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
-
-        def dump(obj: Any) -> str:
-            return yaml.dump(obj, Dumper=dumper, default_flow_style=False, sort_keys=False)
-
-        w.storage.close(w.version, dump(info).strip())
+        text, meta = _dump_metadata(info)
+        w.storage.close(w.version, text.strip())
         w.storage = None
         tmp = w.metapath.with_suffix(".yaml.tmp")
-        tmp.write_text(dump({"rosbag2_bagfile_information": info}), "utf8")
+        tmp.write_text(meta, "utf8")
         tmp.replace(w.metapath)
 
     def close(self) -> None:

@@ -331,17 +331,31 @@ def run_fast(job: Any, *, params: RobotParams | None = None, out_dir: str | Path
     main_diag: dict[int, bytes] = {}
     cid_diag = None
     kdyn = [cores.plant._k.copy()]
+    table = main.setpoints(n_per)   # every step(k) at once; None: step period by period
+    kcache: dict[float, np.ndarray] = {}
     for n in range(n_per):
         k = n * MAIN_TICKS
-        sp = main.step(k)
-        sp_counts[n] = sp.counts
-        payloads.append(float(sp.payload_kg))
-        v_pay[n, 0] = float(sp.payload_kg)
-        v_des[n, :4] = wire._si4(sp.q_des, "q_des")
-        v_des[n, 4:] = wire._si4(sp.qd_des, "qd_des")
-        kdyn.append(dynamics.constants(prm, float(sp.payload_kg)))
-        if k % DIAGNOSTICS_TICKS == 0:
-            main_diag[k] = main.status()   # type: ignore[assignment]
+        if table is None:
+            sp = main.step(k)
+            sp_counts[n] = sp.counts
+            pay = float(sp.payload_kg)
+            v_des[n, :4] = wire._si4(sp.q_des, "q_des")
+            v_des[n, 4:] = wire._si4(sp.qd_des, "qd_des")
+            if k % DIAGNOSTICS_TICKS == 0:
+                main_diag[k] = main.status()   # type: ignore[assignment]
+        else:
+            pay = float(table.payload_kg[n])
+            if k % DIAGNOSTICS_TICKS == 0:
+                main_diag[k] = main.status_at(k)   # type: ignore[assignment]
+        payloads.append(pay)
+        v_pay[n, 0] = pay
+        if pay not in kcache:   # dynamics.constants is a pure function of the payload
+            kcache[pay] = dynamics.constants(prm, pay)
+        kdyn.append(kcache[pay])
+    if table is not None:
+        sp_counts[:] = table.counts
+        v_des[:, :4] = table.q_des
+        v_des[:, 4:] = table.qd_des
     if main.safe_state:
         return fallback(f"main controller tripped: {main.faults[0].message if main.faults else 'disabled'}")
     v_setp = sp_counts.astype(float)
