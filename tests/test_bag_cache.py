@@ -47,8 +47,9 @@ def test_metadata_template_equals_a_direct_dump(ints: tuple[int, int, int]) -> N
         info = {"version": 9, "storage_identifier": "mcap", "relative_file_paths": ["bag.mcap"],
                 "duration": {"nanoseconds": dur}, "starting_time": {"nanoseconds_since_epoch": start},
                 "message_count": 3 * count, "topics_with_message_count": topics, "compression_format": "",
-                "compression_mode": "", "files": [{"path": "bag.mcap", "starting_time": {"nanoseconds_since_epoch": start},
-                                                   "duration": {"nanoseconds": dur}, "message_count": 3 * count}],
+                "compression_mode": "",
+                "files": [{"path": "bag.mcap", "starting_time": {"nanoseconds_since_epoch": start},
+                           "duration": {"nanoseconds": dur}, "message_count": 3 * count}],
                 "custom_data": custom, "ros_distro": "rosbags"}
         for _ in range(2):   # built, then from the cache
             assert bag._dump_metadata(info) == (bag._yaml_dump(info),
