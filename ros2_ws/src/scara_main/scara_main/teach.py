@@ -67,6 +67,10 @@ def teach_point(path: str | Path, name: str, *, joints: list[float] | None = Non
     """
     path = Path(path)
     header = ""
+    if path.is_dir():
+        raise JobError(path, None, "<file>", "is a directory, not a job file")
+    if not path.parent.is_dir():
+        raise JobError(path, None, "<file>", f"directory {path.parent} does not exist")
     if path.exists():
         tree = _Tree(path, path.read_text())
         data = tree.data

@@ -199,7 +199,12 @@ class ScaraNode(Node):
         deadline = time.monotonic() + self.p["start_timeout_s"]
         told = False
         while True:
-            infos = self.get_subscriptions_info_by_topic(topic)
+            try:
+                infos = self.get_subscriptions_info_by_topic(topic)
+            except Exception:  # RCLError once SIGINT/SIGTERM has shut the context down
+                if not self.context.ok():
+                    raise ExternalShutdownException() from None
+                raise
             names = [i.node_name for i in infos]
             others = sum(1 for n in names if n != RECORDER_NODE)
             ok = others >= need and (not self.p["record"] or RECORDER_NODE in names)

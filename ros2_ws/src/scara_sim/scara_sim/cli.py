@@ -96,7 +96,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--external-plant", action="store_true", help="ROS engine: a driver stands in for the plant")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     ap.add_argument("--fast", action="store_true",
-                    help="inprocess engine: the compiled twin (byte-identical bag, ~10x faster; no Ctrl-C mid-run)")
+                    help="inprocess engine: the compiled twin (same messages in the bag, faster; no Ctrl-C mid-run)")
     ap.add_argument("--stall-timeout", type=float, default=None, metavar="S",
                     help="ROS engine: wall seconds without a recorded message that count as a stalled lockstep "
                          "(default 5)")
@@ -121,6 +121,8 @@ def main(argv: list[str] | None = None) -> int:
     from scara_main.job import JobError
 
     try:
+        if job.is_dir():
+            raise JobError(job, None, "<file>", "is a directory, not a job file")
         if not job.is_file():
             raise JobError(job, None, "<file>", "no such job file")
         params, _ = _validate(job, args.robot)

@@ -30,6 +30,7 @@ import base64
 import html
 import json
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -443,8 +444,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("run_dir", help="run directory holding bag/ and summary.json")
     ap.add_argument("--robot", help="robot parameter file (default: RUN_DIR/robot.yaml or the paper's SCARA)")
     a = ap.parse_args(argv)
-    params = load_robot(a.robot) if a.robot else None
-    path = write_report(a.run_dir, params)
+    run_dir = Path(a.run_dir)
+    if not (run_dir / "bag" / "metadata.yaml").is_file():
+        what = "no such directory" if not run_dir.is_dir() else "holds no recorded bag (bag/metadata.yaml)"
+        print(f"error: {run_dir}: {what}; give a run directory written by scripts/simulate", file=sys.stderr)
+        return 2
+    try:
+        params = load_robot(a.robot) if a.robot else None
+    except ValueError as exc:  # ParameterError
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    path = write_report(run_dir, params)
     print(path)
     return 0
 

@@ -28,6 +28,7 @@ import argparse
 import csv
 import json
 import math
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -329,11 +330,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="scripts/size", description="Motor sizing along a job's planned trajectory")
     ap.add_argument("job", help="job YAML")
     ap.add_argument("--payload", type=float, default=None, help="payload (kg) for every motion (overrides the job)")
-    ap.add_argument("--robot", default=None, help="robot parameter file (default: the paper's SCARA)")
+    ap.add_argument("--robot", default=None,
+                    help="robot parameter file (default: the job's robot, else the paper's SCARA)")
     ap.add_argument("--out", default=None, help="output directory (default: sizing/<job name>)")
     a = ap.parse_args(argv)
-    params = load_robot(a.robot) if a.robot else None
-    res = size_job(a.job, a.payload, params)
+    try:
+        params = load_robot(a.robot) if a.robot else None
+        res = size_job(a.job, a.payload, params)
+    except ValueError as exc:  # ParameterError, JobError (both ValueError) and bad --payload
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     out = Path(a.out) if a.out else Path("sizing") / Path(a.job).stem
     paths = write_outputs(res, out)
     print(table_text(res))

@@ -521,10 +521,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("spec", help="sweep spec YAML (docs/design_tools.md)")
     ap.add_argument("--workers", type=int, default=None, help="parallel processes (default: number of cores)")
     ap.add_argument("--scheduler", default=None, help="dask.distributed scheduler address (e.g. tcp://host:8786)")
-    ap.add_argument("--out", default=None, help="output directory (default: sweeps/out/<spec name>)")
+    ap.add_argument("--out", default=None, help="output directory (default: <spec dir>/out/<spec name>)")
     a = ap.parse_args(argv)
+    if a.workers is not None and a.workers < 1:
+        ap.error(f"--workers: must be >= 1, got {a.workers}")
     out = Path(a.out) if a.out else Path(a.spec).resolve().parent / "out" / Path(a.spec).stem
-    res = run_sweep(a.spec, out, workers=a.workers, scheduler=a.scheduler)
+    try:  # a bad spec (missing file, unknown key, motor, dotted path, job) is an input error: exit 2
+        spec = load_spec(a.spec)
+        for f in (spec.job, spec.robot):
+            if not Path(f).is_file():
+                raise ValueError(f"{a.spec}: {f}: not a file (missing, or a directory)")
+    except (OSError, ValueError, KeyError, yaml.YAMLError) as exc:
+        if isinstance(exc, OSError):
+            msg = f"{exc.filename or a.spec}: cannot read: {exc.strerror or exc}"
+        else:
+            msg = str(exc.args[0] if isinstance(exc, KeyError) and exc.args else exc)
+        print(f"error: {msg if msg.startswith(str(a.spec)) else f'{a.spec}: {msg}'}", file=sys.stderr)
+        return 2
+    res = run_sweep(spec, out, workers=a.workers, scheduler=a.scheduler)
     n_err = sum(r["status"] != "ok" for r in res["rows"])
     print(f"{res['executed']} runs executed, {res['skipped']} already in {out / CSV_NAME}, {n_err} failed")
     for metric, b in res["best"].items():
