@@ -102,6 +102,16 @@ def test_sweep_missing_spec_and_bad_workers(tmp_path, capsys):
     assert info.value.code == 2 and "--workers: must be >= 1" in capsys.readouterr().err
 
 
+def test_sweep_whose_runs_fail_exits_1(tmp_path, capsys):
+    from scara_sim.sweep import main
+
+    spec = _spec(tmp_path, grid={"speed_pct": [150]})   # every run's plan is refused
+    out = tmp_path / "out"
+    assert main([str(spec), "--out", str(out), "--workers", "1"]) == 1
+    assert "1 of 1 runs failed" in capsys.readouterr().err
+    assert (out / "results.csv").is_file()
+
+
 # ---------------------------------------------------------------- scripts/report
 
 

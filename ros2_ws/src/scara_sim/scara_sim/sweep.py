@@ -544,6 +544,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     for metric, b in res["best"].items():
         print(f"best {metric:28s} {b['value']:.6g}  run {b['run_id']}  {b['params']}")
     print(out / "best.json")
+    if n_err:
+        print(f"error: {n_err} of {len(res['rows'])} runs failed (see the 'error' column of {out / CSV_NAME})",
+              file=sys.stderr)
+        return 1
     return 0
 
 
