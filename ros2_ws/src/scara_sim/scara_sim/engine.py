@@ -210,6 +210,19 @@ def _load(job: Any, params: RobotParams | None) -> tuple[RobotParams, Plan, str 
     return prm, plan, str(job)
 
 
+def _prepare_run(job: Any, params: RobotParams | None, out_dir: str | Path, robot_file: str | Path | None
+                 ) -> tuple[RobotParams, Plan, str | None, Path, Path]:
+    """Load the job, create ``out_dir`` and copy the robot and job files into it (both engines)."""
+    prm, plan, job_path = _load(job, params)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    for src, name in ((robot_file if robot_file is not None else prm.source, "robot.yaml"), (job_path, "job.yaml")):
+        dst = out / name
+        if src is not None and Path(src).is_file() and not (dst.exists() and dst.samefile(src)):
+            shutil.copyfile(src, dst)
+    return prm, plan, job_path, out, out / BAG_DIR
+
+
 def run_inprocess(job: Any, *, params: RobotParams | None = None, out_dir: str | Path, mode: str = "switched",
                   progress: bool = True, end_tick: int | None = None, robot_file: str | Path | None = None,
                   implementation: str = "fast", report_summary: bool = True) -> RunResult:
@@ -219,16 +232,7 @@ def run_inprocess(job: Any, *, params: RobotParams | None = None, out_dir: str |
     plan's end (tests). SIGINT/SIGTERM stop the run after the current 16 ms period: the bag is
     closed cleanly and summary.json says ``interrupted: true``.
     """
-    prm, plan, job_path = _load(job, params)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    bag_path = out / BAG_DIR
-    if robot_file is not None:
-        shutil.copyfile(robot_file, out / "robot.yaml")
-    elif Path(prm.source).is_file():
-        shutil.copyfile(prm.source, out / "robot.yaml")
-    if job_path is not None:
-        shutil.copyfile(job_path, out / "job.yaml")
+    prm, plan, job_path, out, bag_path = _prepare_run(job, params, out_dir, robot_file)
     cores = build_cores(prm, plan, mode=mode, implementation=implementation)
     end = cores.main.end_tick if end_tick is None else int(end_tick)
     bar = Progress(end * TICK_NS * 1e-9, label="inprocess", enabled=progress)

@@ -47,7 +47,7 @@ from scara_plant.robot import Robot
 from scara_sim import fast_kernels as fk
 from scara_sim import messages
 from scara_sim.bag import BagWriter
-from scara_sim.engine import ENGINE, RunResult, _load, build_cores, plant_status, run_inprocess
+from scara_sim.engine import ENGINE, RunResult, _prepare_run, build_cores, plant_status, run_inprocess
 from scara_sim.progress import Progress
 from scara_sim.summary import summarize
 
@@ -297,16 +297,7 @@ def run_fast(job: Any, *, params: RobotParams | None = None, out_dir: str | Path
     On any protection trip the job is rerun by ``run_inprocess`` (see the module docstring).
     """
     t_setup = time.perf_counter()
-    prm, plan, job_path = _load(job, params)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    bag_path = out / BAG_DIR
-    if robot_file is not None:
-        shutil.copyfile(robot_file, out / "robot.yaml")
-    elif Path(prm.source).is_file():
-        shutil.copyfile(prm.source, out / "robot.yaml")
-    if job_path is not None:
-        shutil.copyfile(job_path, out / "job.yaml")
+    prm, plan, job_path, out, bag_path = _prepare_run(job, params, out_dir, robot_file)
     cores = build_cores(prm, plan, mode=mode)
     main = cores.main
     end = main.end_tick if end_tick is None else int(end_tick)
