@@ -103,9 +103,11 @@ def _stamps(bag: Path) -> dict[str, list[int]]:
     return out
 
 
-def _assert_prefix_of_schedule(bag: Path, min_tick: int) -> None:
+def _assert_prefix_of_schedule(bag: Path, min_tick: int, in_flight: int = 0) -> None:
     """Every single-publisher topic holds its schedule from tick 0 to its last message, no gap, and
-    the lockstep order holds between them (pwm k needs sensors k, ...)."""
+    the lockstep order holds between them (pwm k needs sensors k, ...). ``in_flight``: sensors
+    samples the servo may have received but the recorder not, because their publisher (the plant)
+    was killed before delivering them to every reader."""
     stamps = _stamps(bag)
     last = {}
     for topic, p in PERIODS.items():
@@ -113,8 +115,8 @@ def _assert_prefix_of_schedule(bag: Path, min_tick: int) -> None:
         assert got == list(range(0, p * len(got), p)), f"{topic}: gap or disorder"
         last[topic] = got[-1] if got else -1
     assert last[c.TOPIC_SENSORS] >= min_tick
-    assert last[c.TOPIC_PWM] <= last[c.TOPIC_SENSORS]
-    assert last[c.TOPIC_SPEED_COMMAND] <= last[c.TOPIC_SENSORS]
+    assert last[c.TOPIC_PWM] <= last[c.TOPIC_SENSORS] + in_flight
+    assert last[c.TOPIC_SPEED_COMMAND] <= last[c.TOPIC_SENSORS] + in_flight
     assert last[c.TOPIC_SETPOINT] <= last[c.TOPIC_SENSORS] + 80
 
 
@@ -142,7 +144,7 @@ def test_killed_node_stops_the_run_names_it_and_leaves_a_readable_bag(spawned, l
     assert (bag / "metadata.yaml").exists()
     if victim == "recorder":
         assert "recovered" in err
-    _assert_prefix_of_schedule(bag, 200 if victim == "recorder" else 300)
+    _assert_prefix_of_schedule(bag, 200 if victim == "recorder" else 300, in_flight=1 if victim == "plant" else 0)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["interrupted"] is True and summary["failure"]["node"] == victim
     assert summary["failure"]["kind"] == "node_exited"
