@@ -250,7 +250,8 @@ def test_stopped_servo_trips_the_plant_watchdog_then_the_launcher_names_the_serv
     v = dict(f.values)
     # the plant had published sensors k and waited for /scara/pwm k: the servo had sent pwm k - 1
     assert stamp == f.tick and v["waiting_for_tick"] == str(f.tick)
-    assert f.tick - 1 in ticks[c.TOPIC_PWM] and f.tick in ticks[c.TOPIC_SENSORS]
+    # (the recorder may miss pwm k - 1 itself: the servo was frozen before delivering it to every reader)
+    assert ticks[c.TOPIC_PWM][-1] in (f.tick - 1, f.tick - 2) and f.tick in ticks[c.TOPIC_SENSORS]
     assert v["timeout_s"] == f"{PLANT_S:g}" and PLANT_S <= float(v["pwm_wait_s"]) < PLANT_S + MARGIN_S
     assert dict((x.key, x.value) for x in st.values)["state"] == "tripped"
 
