@@ -82,35 +82,35 @@ def _mech_constants(p, k, m):  # pragma: no cover - compiled
     m[13] = -k[4] * k[5] / n2
 
 
-@numba.njit(cache=True, fastmath=False)
-def _derivative(y, va, p, m, out):  # pragma: no cover - compiled
-    """dY/dt of Eq. (22) into ``out`` with the constants ``m`` of :func:`_mech_constants`."""
-    w0 = y[8] * p[8, 0]
-    w1 = y[9] * p[8, 1]
-    w2 = y[10] * p[8, 2]
-    w3 = y[11] * p[8, 3]
+@numba.njit(inline="always", fastmath=False)
+def _rhs(y0, y1, y2, y3, y5, y8, y9, y10, y11, va, p, m):  # pragma: no cover - compiled
+    """dY/dt of Eq. (22) from the scalars of Y it depends on; returns the 12 derivatives.
+
+    Scalar form (inlined into its callers, so the state stays in registers): about 2x faster than
+    reading and writing (12,) arrays per stage, with the same operations in the same order.
+    """
+    w0 = y8 * p[8, 0]
+    w1 = y9 * p[8, 1]
+    w2 = y10 * p[8, 2]
+    w3 = y11 * p[8, 3]
     # electrical part, Eq. (18)
-    out[0] = (va[0] - p[4, 0] * w0 - p[5, 0] * y[0]) / p[6, 0]
-    out[1] = (va[1] - p[4, 1] * w1 - p[5, 1] * y[1]) / p[6, 1]
-    out[2] = (va[2] - p[4, 2] * w2 - p[5, 2] * y[2]) / p[6, 2]
-    out[3] = (va[3] - p[4, 3] * w3 - p[5, 3] * y[3]) / p[6, 3]
-    out[4] = w0
-    out[5] = w1
-    out[6] = w2
-    out[7] = w3
+    e0 = (va[0] - p[4, 0] * w0 - p[5, 0] * y0) / p[6, 0]
+    e1 = (va[1] - p[4, 1] * w1 - p[5, 1] * y1) / p[6, 1]
+    e2 = (va[2] - p[4, 2] * w2 - p[5, 2] * y2) / p[6, 2]
+    e3 = (va[3] - p[4, 3] * w3 - p[5, 3] * y3) / p[6, 3]
     # link side: q_B = theta_mB / n_B enters D and H; qd = w / n
     inv0 = m[10]
     inv1 = m[11]
-    q1 = y[5] * inv1
+    q1 = y5 * inv1
     qd0 = w0 * inv0
     qd1 = w1 * inv1
     c2 = math.cos(q1)
     hs = m[12] * math.sin(q1)
     # right-hand side K_t I - F_m w - T_d (zero on locked axes)
-    r0 = (p[3, 0] * y[0] - p[2, 0] * w0 + hs * (2.0 * qd0 * qd1 + qd1 * qd1) * inv0) * p[8, 0]
-    r1 = (p[3, 1] * y[1] - p[2, 1] * w1 - hs * qd0 * qd0 * inv1) * p[8, 1]
-    r2 = (p[3, 2] * y[2] - p[2, 2] * w2 - m[13]) * p[8, 2]
-    r3 = (p[3, 3] * y[3] - p[2, 3] * w3) * p[8, 3]
+    r0 = (p[3, 0] * y0 - p[2, 0] * w0 + hs * (2.0 * qd0 * qd1 + qd1 * qd1) * inv0) * p[8, 0]
+    r1 = (p[3, 1] * y1 - p[2, 1] * w1 - hs * qd0 * qd0 * inv1) * p[8, 1]
+    r2 = (p[3, 2] * y2 - p[2, 2] * w2 - m[13]) * p[8, 2]
+    r3 = (p[3, 3] * y3 - p[2, 3] * w3) * p[8, 3]
     # LDL^T of the A, B, W block [[a, b, c], [b, d, e], [c, e, f]]; Z is decoupled
     a = m[0] + m[1] * c2
     b = m[2] + m[3] * c2
@@ -124,29 +124,46 @@ def _derivative(y, va, p, m, out):  # pragma: no cover - compiled
     z3 = r3 - l31 * r0 - l32 * z2
     x3 = z3 / dd3
     x2 = z2 / dd2 - l32 * x3
-    out[8] = r0 / a - l21 * x2 - l31 * x3
-    out[9] = x2
-    out[10] = r2 / m[8]
-    out[11] = x3
+    return e0, e1, e2, e3, w0, w1, w2, w3, r0 / a - l21 * x2 - l31 * x3, x2, r2 / m[8], x3
 
 
 @numba.njit(cache=True, fastmath=False)
-def _rk4(y, va, dt, p, m, k1, k2, k3, k4, tmp):  # pragma: no cover - compiled
-    """One classical RK4 step of length dt (s) in place on ``y``; k1..k4, tmp are work arrays (12,)."""
-    _derivative(y, va, p, m, k1)
+def _derivative(y, va, p, m, out):  # pragma: no cover - compiled
+    """dY/dt of Eq. (22) into ``out`` with the constants ``m`` of :func:`_mech_constants`."""
+    d = _rhs(y[0], y[1], y[2], y[3], y[5], y[8], y[9], y[10], y[11], va, p, m)
+    for i in range(12):
+        out[i] = d[i]
+
+
+@numba.njit(cache=True, fastmath=False)
+def _rk4(y, va, dt, p, m):  # pragma: no cover - compiled
+    """One classical RK4 step of length dt (s) in place on ``y`` (12,), V_a = ``va`` held constant."""
+    y0, y1, y2, y3, y4, y5 = y[0], y[1], y[2], y[3], y[4], y[5]
+    y6, y7, y8, y9, y10, y11 = y[6], y[7], y[8], y[9], y[10], y[11]
+    a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11 = _rhs(y0, y1, y2, y3, y5, y8, y9, y10, y11, va, p, m)
     h = 0.5 * dt
-    for i in range(12):
-        tmp[i] = y[i] + h * k1[i]
-    _derivative(tmp, va, p, m, k2)
-    for i in range(12):
-        tmp[i] = y[i] + h * k2[i]
-    _derivative(tmp, va, p, m, k3)
-    for i in range(12):
-        tmp[i] = y[i] + dt * k3[i]
-    _derivative(tmp, va, p, m, k4)
+    b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11 = _rhs(
+        y0 + h * a0, y1 + h * a1, y2 + h * a2, y3 + h * a3, y5 + h * a5, y8 + h * a8, y9 + h * a9,
+        y10 + h * a10, y11 + h * a11, va, p, m)
+    c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11 = _rhs(
+        y0 + h * b0, y1 + h * b1, y2 + h * b2, y3 + h * b3, y5 + h * b5, y8 + h * b8, y9 + h * b9,
+        y10 + h * b10, y11 + h * b11, va, p, m)
+    d0, d1, d2, d3, d4, d5, d6, d7, d8, d9, d10, d11 = _rhs(
+        y0 + dt * c0, y1 + dt * c1, y2 + dt * c2, y3 + dt * c3, y5 + dt * c5, y8 + dt * c8, y9 + dt * c9,
+        y10 + dt * c10, y11 + dt * c11, va, p, m)
     s = dt / 6.0
-    for i in range(12):
-        y[i] = y[i] + s * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    y[0] = y0 + s * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+    y[1] = y1 + s * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+    y[2] = y2 + s * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+    y[3] = y3 + s * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+    y[4] = y4 + s * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
+    y[5] = y5 + s * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
+    y[6] = y6 + s * (a6 + 2.0 * b6 + 2.0 * c6 + d6)
+    y[7] = y7 + s * (a7 + 2.0 * b7 + 2.0 * c7 + d7)
+    y[8] = y8 + s * (a8 + 2.0 * b8 + 2.0 * c8 + d8)
+    y[9] = y9 + s * (a9 + 2.0 * b9 + 2.0 * c9 + d9)
+    y[10] = y10 + s * (a10 + 2.0 * b10 + 2.0 * c10 + d10)
+    y[11] = y11 + s * (a11 + 2.0 * b11 + 2.0 * c11 + d11)
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -156,7 +173,6 @@ def integrate_period(y0, starts_ns, states, tick_ns, dcv, p, k):  # pragma: no c
     ``starts_ns`` int64 (nfti,) offsets from the tick, ``states`` int (nfti, 4), ``tick_ns`` int.
     """
     y = y0.copy()
-    work = np.empty((5, 12))
     m = np.empty(_NM)
     _mech_constants(p, k, m)
     va = np.empty(4)
@@ -166,7 +182,7 @@ def integrate_period(y0, starts_ns, states, tick_ns, dcv, p, k):  # pragma: no c
         dt = (end - starts_ns[j]) * _NS
         for i in range(4):
             va[i] = states[j, i] * dcv
-        _rk4(y, va, dt, p, m, work[0], work[1], work[2], work[3], work[4])
+        _rk4(y, va, dt, p, m)
     return y
 
 
@@ -174,7 +190,6 @@ def integrate_period(y0, starts_ns, states, tick_ns, dcv, p, k):  # pragma: no c
 def averaged_period(y0, starts_ns, states, tick_ns, dcv, p, k):  # pragma: no cover - compiled
     """Averaged mode: one RK4 step over tick_ns at the mean applied voltage (integer-exact weighting)."""
     y = y0.copy()
-    work = np.empty((5, 12))
     m = np.empty(_NM)
     _mech_constants(p, k, m)
     va = np.empty(4)
@@ -185,7 +200,7 @@ def averaged_period(y0, starts_ns, states, tick_ns, dcv, p, k):  # pragma: no co
             end = starts_ns[j + 1] if j + 1 < nfti else tick_ns
             on_ns += states[j, i] * (end - starts_ns[j])
         va[i] = float(on_ns) * dcv / tick_ns
-    _rk4(y, va, tick_ns * _NS, p, m, work[0], work[1], work[2], work[3], work[4])
+    _rk4(y, va, tick_ns * _NS, p, m)
     return y
 
 
@@ -204,7 +219,6 @@ def integrate_period_coded(y0, sc, tick_ns, dcv, p, k, table):  # pragma: no cov
     Same operations in the same order, so bit-identical to :func:`integrate_period`.
     """
     y = y0.copy()
-    work = np.empty((5, 12))
     m = np.empty(_NM)
     _mech_constants(p, k, m)
     va = np.empty(4)
@@ -215,7 +229,7 @@ def integrate_period_coded(y0, sc, tick_ns, dcv, p, k, table):  # pragma: no cov
         row = sc[nfti + j]
         for i in range(4):
             va[i] = table[row, i] * dcv
-        _rk4(y, va, dt, p, m, work[0], work[1], work[2], work[3], work[4])
+        _rk4(y, va, dt, p, m)
     return y
 
 
@@ -223,7 +237,6 @@ def integrate_period_coded(y0, sc, tick_ns, dcv, p, k, table):  # pragma: no cov
 def averaged_period_coded(y0, sc, tick_ns, dcv, p, k, table):  # pragma: no cover - compiled
     """:func:`averaged_period` with the coded schedule of :func:`integrate_period_coded`."""
     y = y0.copy()
-    work = np.empty((5, 12))
     m = np.empty(_NM)
     _mech_constants(p, k, m)
     va = np.empty(4)
@@ -234,7 +247,7 @@ def averaged_period_coded(y0, sc, tick_ns, dcv, p, k, table):  # pragma: no cove
             end = sc[j + 1] if j + 1 < nfti else tick_ns
             on_ns += table[sc[nfti + j], i] * (end - sc[j])
         va[i] = float(on_ns) * dcv / tick_ns
-    _rk4(y, va, tick_ns * _NS, p, m, work[0], work[1], work[2], work[3], work[4])
+    _rk4(y, va, tick_ns * _NS, p, m)
     return y
 
 

@@ -208,7 +208,6 @@ def closed_loop(k0, k1, end, y, sf, si, sp_counts, kdyn, p, cf, cs, ci, fe_lim,
     js_ticks = ci[18]
     diag_ticks = ci[20]
     m = np.empty(_NM)
-    work = np.empty((5, 12))
     va = np.empty(4)
     e = np.empty(4)
     out4 = np.empty(4)
@@ -376,7 +375,7 @@ def closed_loop(k0, k1, end, y, sf, si, sp_counts, kdyn, p, cf, cs, ci, fe_lim,
                 dt = (stop - o_starts[r, jf]) * _NS
                 for i in range(4):
                     va[i] = o_rows[r, jf, i] * dcv
-                _rk4(y, va, dt, p, m, work[0], work[1], work[2], work[3], work[4])
+                _rk4(y, va, dt, p, m)
         else:
             for i in range(4):
                 on_ns = 0
@@ -384,7 +383,7 @@ def closed_loop(k0, k1, end, y, sf, si, sp_counts, kdyn, p, cf, cs, ci, fe_lim,
                     stop = o_starts[r, jf + 1] if jf + 1 < nf else tick_ns
                     on_ns += o_rows[r, jf, i] * (stop - o_starts[r, jf])
                 va[i] = float(on_ns) * dcv / tick_ns
-            _rk4(y, va, tick_ns * _NS, p, m, work[0], work[1], work[2], work[3], work[4])
+            _rk4(y, va, tick_ns * _NS, p, m)
         for i in range(12):
             if not (abs(y[i]) < 1e300):
                 return k, 4, k
