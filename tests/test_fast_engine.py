@@ -160,3 +160,17 @@ def test_kernel_steps_equal_the_cores_on_random_inputs():
             assert servo.current_command_A.tolist() == row[4:].tolist()
         plant.advance(k, sched)
     assert plant.state.tolist() == loop.y.tolist()
+
+
+def test_scratch_reuses_pages_but_never_carries_contents_over():
+    from scara_sim.fast_engine import scratch
+
+    a = scratch("t_reuse", (100, 4))
+    a[:] = 7.0
+    b = scratch("t_reuse", (10, 4))          # smaller: the same memory, zeroed
+    assert np.shares_memory(a, b) and b.shape == (10, 4) and not b.any()
+    c = scratch("t_reuse", (200, 4))         # larger: new memory
+    assert not np.shares_memory(a, c) and not c.any()
+    raw = scratch("t_raw", (16,), np.uint8, zero=False)
+    assert raw.dtype == np.uint8 and raw.shape == (16,)
+    assert scratch("t_reuse", (3,), np.int64).dtype == np.int64   # one pool per dtype

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import shutil
 import struct
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,7 +52,7 @@ from scara_sim.engine import ENGINE, RunResult, _prepare_run, build_cores, plant
 from scara_sim.progress import Progress
 from scara_sim.summary import summarize
 
-__all__ = ["FastRunResult", "run_fast", "BLOCK_TICKS", "Templates", "templates", "FastLoop"]
+__all__ = ["FastRunResult", "run_fast", "BLOCK_TICKS", "Templates", "templates", "FastLoop", "scratch"]
 
 #: ticks per compiled block: a multiple of lcm(5, 8, 80, 500) = 2000 so every block starts on
 #: every grid; about 0.6 MB of per-tick arrays and 5 MB of records per block
@@ -66,6 +67,33 @@ class FastRunResult(RunResult):
 
     fallback: str | None = None
     timings: dict[str, float] = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------- scratch memory
+
+_SCRATCH = threading.local()
+
+
+def scratch(name: str, shape: tuple[int, ...], dtype: Any = np.float64, *, zero: bool = True) -> np.ndarray:
+    """A per-thread reusable array of ``shape`` (zero-filled unless ``zero=False``).
+
+    The first touch of fresh memory costs page faults (measured here: ~7-14 ms for the 5.6 MB record
+    buffer of one block, more than serialising into it); blocks and runs of one process reuse
+    the same pages instead. Contents never carry over: arrays are zeroed, and the record buffer
+    (``zero=False``) is overwritten up to the bytes written.
+    """
+    pool = getattr(_SCRATCH, "pool", None)
+    if pool is None:
+        pool = _SCRATCH.pool = {}
+    dt = np.dtype(dtype)
+    n = int(np.prod(shape, dtype=np.int64))
+    have = pool.get((name, dt.str))
+    if have is None or have.size < n:
+        have = pool[(name, dt.str)] = np.empty(max(n, 1), dt)
+    out = have[:n].reshape(shape)
+    if zero:
+        out.fill(0)
+    return out
 
 
 # --------------------------------------------------------------------------- CDR templates
@@ -205,10 +233,11 @@ class FastLoop:
         """Ticks k0..k1-1: (last tick, trip code, trip tick, outputs)."""
         n = k1 - k0
         out = dict(
-            sens=np.zeros((n, 8)), nfti=np.zeros(n, np.int64), starts=np.zeros((n, 17), np.int64),
-            rows=np.zeros((n, 17, 4), np.int64), duty=np.zeros((n, 4)), spd=np.zeros((-(-n // 8), 8)),
-            cc=np.zeros((-(-n // 5), 8)), js=np.zeros((-(-n // 5), 28)), diag_s=np.zeros((-(-n // 500), 40)),
-            diag_a=np.zeros((-(-n // 500), 24)), diag_y=np.zeros((-(-n // 500), 13)),
+            sens=scratch("sens", (n, 8)), nfti=scratch("nfti", (n,), np.int64),
+            starts=scratch("starts", (n, 17), np.int64), rows=scratch("rows", (n, 17, 4), np.int64),
+            duty=scratch("duty", (n, 4)), spd=scratch("spd", (-(-n // 8), 8)), cc=scratch("cc", (-(-n // 5), 8)),
+            js=scratch("js", (-(-n // 5), 28)), diag_s=scratch("diag_s", (-(-n // 500), 40)),
+            diag_a=scratch("diag_a", (-(-n // 500), 24)), diag_y=scratch("diag_y", (-(-n // 500), 13)),
         )
         last, trip, trip_tick = fk.closed_loop(
             k0, k1, end, self.y, self.sf, self.si, self.setpoints, self.kdyn, self.p, self.cf, self.cs, self.ci,
@@ -394,10 +423,10 @@ def run_fast(job: Any, *, params: RobotParams | None = None, out_dir: str | Path
                 cap = n * 1400 + (n // 5 + 1) * 900 + (n // 8 + 1) * 260 + (n // 80 + 1) * 800 + int(blen.sum()) \
                     + 31 * len(blobs) + 4096
                 nmax = 2 * n + 4 * (n // 5 + 1) + (n // 8 + 1) + 3 * (n // 80 + 1) + len(blobs)
-                buf = np.empty(cap, np.uint8)
-                rec_off = np.empty(nmax, np.int64)
-                rec_cid = np.empty(nmax, np.int64)
-                rec_ts = np.empty(nmax, np.int64)
+                buf = scratch("records", (cap,), np.uint8, zero=False)
+                rec_off = scratch("rec_off", (nmax,), np.int64)
+                rec_cid = scratch("rec_cid", (nmax,), np.int64)
+                rec_ts = scratch("rec_ts", (nmax,), np.int64)
                 nbytes, nm = fk.serialize_block(
                     k0, k1, TICK_NS, periods, cids, tm.data, tm.offset, tm.length, tm.slots, o["sens"], v_js, v_ms,
                     v_setp[p0:p1], v_pay[p0:p1], v_des[p0:p1], o["spd"], o["cc"], o["nfti"], o["starts"], o["rows"],

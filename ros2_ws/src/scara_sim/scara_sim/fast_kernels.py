@@ -103,6 +103,13 @@ def _pi_step(e, x, kp, kit, umax, sat, out):  # pragma: no cover - compiled
 @numba.njit(cache=True, fastmath=False)
 def _pwm(duty_in, cs, ci, duty_out, starts, rows):  # pragma: no cover - compiled
     """scara_servo.pwm.PwmGenerator.schedule: limited duty, FTI starts and bridge rows; returns nfti."""
+    return _pwm_into(duty_in, cs, ci, duty_out, starts, rows, np.empty(16, np.int64), np.empty(16, np.int64),
+                     np.empty(16, np.int64), np.empty(4, np.int64))
+
+
+@numba.njit(cache=True, fastmath=False)
+def _pwm_into(duty_in, cs, ci, duty_out, starts, rows, ev_t, ev_i, ev_s, st):  # pragma: no cover - compiled
+    """:func:`_pwm` with caller-owned event scratch (16,) x 3 and bridge state (4,) int64 (no allocation)."""
     m = cs[3]
     h_scale = cs[4]
     h_max = ci[10]
@@ -110,9 +117,6 @@ def _pwm(duty_in, cs, ci, duty_out, starts, rows):  # pragma: no cover - compile
     dead = ci[12]
     storage = ci[13]
     tick_ns = ci[14]
-    ev_t = np.empty(16, np.int64)
-    ev_i = np.empty(16, np.int64)
-    ev_s = np.empty(16, np.int64)
     ne = 0
     for i in range(4):
         x = duty_in[i]
@@ -156,7 +160,8 @@ def _pwm(duty_in, cs, ci, duty_out, starts, rows):  # pragma: no cover - compile
         ev_t[b + 1] = t
         ev_i[b + 1] = ii
         ev_s[b + 1] = ss
-    st = np.zeros(4, np.int64)
+    for q in range(4):
+        st[q] = 0
     nf = 0
     cur = 0
     for e in range(ne):
@@ -219,6 +224,10 @@ def closed_loop(k0, k1, end, y, sf, si, sp_counts, kdyn, p, cf, cs, ci, fe_lim,
     dy = np.empty(12)
     zeros4 = np.zeros(4)
     sat_scratch = np.zeros(4, np.int64)
+    ev_t = np.empty(16, np.int64)
+    ev_i = np.empty(16, np.int64)
+    ev_s = np.empty(16, np.int64)
+    ev_st = np.empty(4, np.int64)
     kcur = si[_MISC, 1]
     _mech_constants(p, kdyn[kcur], m)
     for k in range(k0, k1):
@@ -338,7 +347,7 @@ def closed_loop(k0, k1, end, y, sf, si, sp_counts, kdyn, p, cf, cs, ci, fe_lim,
         _pi_step(e, sf[_CU_X], cf[10], cf[11], cf[12], si[_SAT_C], v_d)
         for i in range(4):
             duty[i] = v_d[i] / dcv
-        nf = _pwm(duty, cs, ci, o_duty[r], o_starts[r], o_rows[r])
+        nf = _pwm_into(duty, cs, ci, o_duty[r], o_starts[r], o_rows[r], ev_t, ev_i, ev_s, ev_st)
         o_nfti[r] = nf
         if k % diag_ticks == 0:
             dr = (k - k0) // diag_ticks
