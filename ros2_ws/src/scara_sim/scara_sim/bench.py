@@ -6,7 +6,7 @@ numbers in docs/performance.md). RTF = simulated s / wall s.
 =========================================== ===================================================================
 ``inprocess_switched_rtf``                  in-process engine on the default job (fig8), switched PWM (17 FTIs),
                                             bag written; wall = ``RunResult.wall_time_s`` (tick loop + bag close)
-``inprocess_averaged_rtf``                  the same with averaged PWM
+``inprocess_averaged_rtf``                  the same with averaged PWM; both the median of REPEATS = 3 runs
                                             (both: the compiled engine ``fast_engine.run_fast``, byte-identical bags;
                                             ``inprocess_reference_*_rtf``: the Python cores, ``run_inprocess``)
 ``ros_switched_rtf``                        the same job on the ROS graph (``launcher.run_ros``), wall from first
@@ -19,7 +19,8 @@ numbers in docs/performance.md). RTF = simulated s / wall s.
 ``reference_numpy_rtf``                     plant alone, numpy reference (scara_plant.model), same schedules
 ``sweep_speedup``                           wall(8-run sweep, 1 worker) / wall(same sweep, 2 workers), averaged
 ``cost_per_sim_s_ratio_long_vs_short``      wall per simulated s of a 4x longer job (21 fig8 moves, 19.5 s simulated)
-                                            / that of the short job (5 moves); compiled engine, bag written
+                                            / that of the short job (5 moves); compiled engine, bag written; median
+                                            of 3 child runs of each, interleaved
 ``peak_rss_mb``                             {"inprocess": MB of the child process that ran the long job,
                                             "ros": {node: VmHWM MB}} (ROS: /proc of the launcher's children)
 ``machine``                                 cores, CPU model, Python, numpy, numba, rclpy, rosbags versions
@@ -89,6 +90,8 @@ motions:
   - {type: ptp, to: a100, speed: 90, accel: 100, payload: 0.0}
 settle: 0.3
 """
+#: runs per in-process RTF and per job of the cost ratio (the median is reported)
+REPEATS = 3
 _SHORT_SWEEP_JOB = """job: bench_sweep
 robot: null
 points:
@@ -483,6 +486,7 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True, profile: bool
     """Run every measurement; return the JSON dict (also written to ``out``)."""
     res: dict[str, Any] = {"quick": quick, "job": str(DEFAULT_JOB)}
     end = 400 if quick else None
+    reps = 1 if quick else REPEATS
     with tempfile.TemporaryDirectory(prefix="scara_bench_") as tmpd:
         tmp = Path(tmpd)
         # load the numba kernels of both modes first: the first call of each costs ~0.3 s (cache load)
@@ -490,7 +494,10 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True, profile: bool
             _inprocess_rtf(DEFAULT_JOB, tmp / f"warm_s_{impl}", "switched", 20, impl)
             _inprocess_rtf(DEFAULT_JOB, tmp / f"warm_a_{impl}", "averaged", 20, impl)
         for mode in ("switched", "averaged"):
-            r = _inprocess_rtf(DEFAULT_JOB, tmp / f"inproc_{mode}", mode, end, "fast")
+            # median of REPEATS runs: single runs on the shared 2-core VM scatter by +-30 %
+            runs = [_inprocess_rtf(DEFAULT_JOB, tmp / f"inproc_{mode}_{i}", mode, end, "fast") for i in range(reps)]
+            r = sorted(runs, key=lambda x: x["rtf"])[len(runs) // 2]
+            r["rtf_samples"] = [x["rtf"] for x in runs]
             res[f"inprocess_{mode}_rtf"] = r["rtf"]
             res[f"inprocess_{mode}"] = r
             r = _inprocess_rtf(DEFAULT_JOB, tmp / f"inproc_ref_{mode}", mode, end, "reference")
@@ -510,15 +517,22 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True, profile: bool
         moves = _LONG_JOB[_LONG_JOB.index("motions:\n") + len("motions:\n"):_LONG_JOB.index("settle:")]
         there_and_back = "".join(moves.splitlines(keepends=True)[:4])   # a100, home, a100, home
         long_job.write_text(_LONG_JOB.replace(moves, there_and_back * 5 + moves.splitlines(keepends=True)[0]))
-        if quick:
-            short = _run_child(DEFAULT_JOB, tmp / "short", "switched", 200)
-            long = _run_child(DEFAULT_JOB, tmp / "long", "switched", 800)
-        else:
-            short = _run_child(short_job, tmp / "short", "switched", None)
-            long = _run_child(long_job, tmp / "long", "switched", None)
-        cost_long, cost_short = long["wall_s"] / long["sim_s"], short["wall_s"] / short["sim_s"]
-        res["cost_per_sim_s_ratio_long_vs_short"] = cost_long / cost_short
-        res["long_vs_short"] = {"short": short, "long": long}
+        shorts, longs = [], []
+        for i in range(reps):   # interleaved, so a slow spell of the machine hits both
+            if quick:
+                shorts.append(_run_child(DEFAULT_JOB, tmp / f"short{i}", "switched", 200))
+                longs.append(_run_child(DEFAULT_JOB, tmp / f"long{i}", "switched", 800))
+            else:
+                shorts.append(_run_child(short_job, tmp / f"short{i}", "switched", None))
+                longs.append(_run_child(long_job, tmp / f"long{i}", "switched", None))
+
+        def cost(rs: list[dict[str, Any]]) -> float:
+            return _med([r["wall_s"] / r["sim_s"] for r in rs])
+
+        short, long = (max(rs, key=lambda r: r["peak_rss_mb"]) for rs in (shorts, longs))
+        res["cost_per_sim_s_ratio_long_vs_short"] = cost(longs) / cost(shorts)
+        res["long_vs_short"] = {"short": shorts, "long": longs, "short_wall_per_sim_s": cost(shorts),
+                                "long_wall_per_sim_s": cost(longs), "statistic": f"median of {reps}"}
 
         res["sweep_speedup"] = None
         try:
@@ -528,7 +542,8 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True, profile: bool
         except Exception as exc:  # report, keep measuring
             res["sweep_speedup_reason"] = f"{type(exc).__name__}: {exc}"
 
-        res["peak_rss_mb"] = {"inprocess": long["peak_rss_mb"], "ros": None}
+        res["peak_rss_mb"] = {"inprocess": long["peak_rss_mb"], "inprocess_short_job": short["peak_rss_mb"],
+                              "ros": None}
         res["ros_switched_rtf"] = None
         res["ros_startup_s"] = None
         res["ros_hop_latency_us"] = None
