@@ -19,8 +19,8 @@ numbers in docs/performance.md). RTF = simulated s / wall s.
 ``reference_numpy_rtf``                     plant alone, numpy reference (scara_plant.model), same schedules
 ``sweep_speedup``                           wall(8-run sweep, 1 worker) / wall(same sweep, 2 workers), averaged
 ``cost_per_sim_s_ratio_long_vs_short``      wall per simulated s of a 4x longer job (21 fig8 moves, 19.5 s simulated)
-                                            / that of the short job (5 moves); compiled engine, bag written; median
-                                            of 3 child runs of each, interleaved
+                                            / that of the short job (5 moves); compiled engine, bag written; the
+                                            least disturbed (min) of 3 interleaved child runs of each
 ``peak_rss_mb``                             {"inprocess": MB of the child process that ran the long job,
                                             "ros": {node: VmHWM MB}} (ROS: /proc of the launcher's children)
 ``machine``                                 cores, CPU model, Python, numpy, numba, rclpy, rosbags versions
@@ -526,13 +526,16 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True, profile: bool
                 shorts.append(_run_child(short_job, tmp / f"short{i}", "switched", None))
                 longs.append(_run_child(long_job, tmp / f"long{i}", "switched", None))
 
-        def cost(rs: list[dict[str, Any]]) -> float:
-            return _med([r["wall_s"] / r["sim_s"] for r in rs])
+        def cost(rs: list[dict[str, Any]], stat: Any = min) -> float:
+            # min: the machine's noise only ever adds time, so the least disturbed run of each job
+            # is the best estimate of its own cost (the median is kept in the JSON too)
+            return stat([r["wall_s"] / r["sim_s"] for r in rs])
 
         short, long = (max(rs, key=lambda r: r["peak_rss_mb"]) for rs in (shorts, longs))
         res["cost_per_sim_s_ratio_long_vs_short"] = cost(longs) / cost(shorts)
         res["long_vs_short"] = {"short": shorts, "long": longs, "short_wall_per_sim_s": cost(shorts),
-                                "long_wall_per_sim_s": cost(longs), "statistic": f"median of {reps}"}
+                                "long_wall_per_sim_s": cost(longs), "statistic": f"min of {reps}",
+                                "ratio_of_medians": cost(longs, _med) / cost(shorts, _med)}
 
         res["sweep_speedup"] = None
         try:
