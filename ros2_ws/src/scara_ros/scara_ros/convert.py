@@ -146,6 +146,14 @@ def pwm_from_cdr(data: bytes) -> Any:
     return rec
 
 
+def pwm_from_cdr_fast(data: bytes) -> Any:
+    """The fast parser of :func:`pwm_from_cdr` alone (no rclpy): the ``wire.PwmSchedule``, or None
+    for a layout it does not take (then decode the deserialised message with ``wire.decode_pwm``)."""
+    from scara_common import wire
+
+    return _pwm_fast(data, wire)
+
+
 def _pwm_fast(data: bytes, wire: Any) -> Any:
     tick = cdr_stamp_tick(data)
     pos = _header_end(data, tuple(wire.JOINT_NAMES))

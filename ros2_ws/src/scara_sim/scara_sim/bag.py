@@ -437,15 +437,18 @@ class BagWriter:
 # --------------------------------------------------------------------------- reader
 
 
-def iter_bag(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, Any]]:
-    """Yield (topic, log_ns, rosbags message) in log-time order (streaming)."""
+def iter_bag(path: str | Path, topics: Iterable[str] | None = None, raw: Iterable[str] = ()
+             ) -> Iterator[tuple[str, int, Any]]:
+    """Yield (topic, log_ns, rosbags message) in log-time order (streaming); messages of the topics
+    in ``raw`` come as their CDR bytes, not deserialised."""
     ts = messages.typestore()
+    raw = set(raw)
     with Reader(Path(path)) as reader:
         conns = [c for c in reader.connections if topics is None or c.topic in set(topics)]
         if not conns:
             return
-        for conn, t, raw in reader.messages(connections=conns):
-            yield conn.topic, t, ts.deserialize_cdr(raw, conn.msgtype)
+        for conn, t, data in reader.messages(connections=conns):
+            yield conn.topic, t, (data if conn.topic in raw else ts.deserialize_cdr(data, conn.msgtype))
 
 
 def read_bag(path: str | Path, topics: Iterable[str] | None = None) -> dict[str, list[tuple[int, Any]]]:
@@ -479,16 +482,18 @@ def joint_state_arrays(path: str | Path, topic: str) -> tuple[np.ndarray, np.nda
 
 
 def multi_joint_state_arrays(
-    path: str | Path, topics: Iterable[str], others: Iterable[str] = (), on_other: Any = None
+    path: str | Path, topics: Iterable[str], others: Iterable[str] = (), on_other: Any = None,
+    raw_others: Iterable[str] = (),
 ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
     """:func:`joint_state_arrays` of several JointState topics in ONE pass over the bag.
 
     Messages of ``others`` are passed to ``on_other(topic, log_ns, msg)`` in the same pass
-    (opening a bag parses its metadata: once is enough).
+    (opening a bag parses its metadata: once is enough); those of ``raw_others`` (a subset of
+    ``others``) as their CDR bytes.
     """
     topics = list(topics)
     rows: dict[str, tuple[list, list, list, list]] = {tp: ([], [], [], []) for tp in topics}
-    for tp, log_ns, m in iter_bag(path, topics + list(others)):
+    for tp, log_ns, m in iter_bag(path, topics + list(others), raw=raw_others):
         if tp not in rows:
             on_other(tp, log_ns, m)
             continue

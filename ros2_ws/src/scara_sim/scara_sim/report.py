@@ -137,11 +137,14 @@ def moving_axes(run: RunData, tol: float = 1e-9) -> list[int]:
 
 def mean_voltage(params: RobotParams, starts_ns: Sequence[int], states: Sequence[Sequence[int]],
                  period_ns: int) -> np.ndarray:
-    """Mean applied voltage (V, (4,)) of one PWM schedule: DCV * sum(state_j * width_j) / period."""
-    starts = np.asarray(starts_ns, float)
-    widths = np.diff(np.append(starts, float(period_ns)))
-    st = np.asarray(states, float)
-    return params.drive.bus_voltage_V * (widths @ st) / period_ns
+    """Mean applied voltage (V, (4,)) of one PWM schedule: DCV * sum(state_j * width_j) / period.
+
+    The sum is an exact integer (ns), so the result does not depend on the summation order.
+    """
+    ends = (*starts_ns[1:], period_ns)
+    on_ns = [sum(int(st[i]) * (e - s) for s, e, st in zip(starts_ns, ends, states, strict=True))
+             for i in range(4)]
+    return params.drive.bus_voltage_V * np.array(on_ns, float) / period_ns
 
 
 def _decimate(*arrays: np.ndarray, max_points: int = MAX_PLOT_POINTS) -> list[np.ndarray]:
@@ -171,8 +174,10 @@ def load_run(run_dir: str | Path, params: RobotParams | None = None) -> RunData:
         TOPIC_SPEED_COMMAND,
     )
     from scara_common.timebase import TICK_NS
+    from scara_ros.convert import pwm_from_cdr_fast
 
     from scara_sim import bag as bagmod
+    from scara_sim import messages
 
     run_dir = Path(run_dir)
     summary_path = run_dir / "summary.json"
@@ -186,14 +191,16 @@ def load_run(run_dir: str | Path, params: RobotParams | None = None) -> RunData:
             sc = wire.decode_speed_command(msg)
             t_cmd.append(sc.tick * TICK_NS * 1e-9)
             volts.append(sc.volts)
-        else:
-            s = wire.decode_pwm(msg)
+        else:   # raw CDR: the nodes' fast parser, the generic decoder for any other layout
+            s = pwm_from_cdr_fast(msg)
+            if s is None:
+                s = wire.decode_pwm(messages.typestore().deserialize_cdr(msg, wire.TOPIC_TYPES[TOPIC_PWM]))
             t_pwm.append(s.tick * TICK_NS * 1e-9)
             duty.append(s.duty)
             vm.append(mean_voltage(params, s.starts_ns, s.states, TICK_NS))
 
     js = bagmod.multi_joint_state_arrays(bag_dir, [TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DESIRED],
-                                         [TOPIC_SPEED_COMMAND, TOPIC_PWM], other)
+                                         [TOPIC_SPEED_COMMAND, TOPIC_PWM], other, raw_others=[TOPIC_PWM])
     tj, qj, qdj, _ = js[TOPIC_JOINT_STATES]
     tm, _, wm, taum = js[TOPIC_MOTOR_STATES]
     tdes, qdes, qddes, _ = js[TOPIC_DESIRED]
