@@ -52,7 +52,7 @@ from scara_sim.engine import ENGINE, RunResult, _prepare_run, build_cores, plant
 from scara_sim.progress import Progress
 from scara_sim.summary import summarize
 
-__all__ = ["FastRunResult", "run_fast", "BLOCK_TICKS", "Templates", "templates", "FastLoop", "scratch"]
+__all__ = ["FastRunResult", "run_fast", "BLOCK_TICKS", "Templates", "templates", "FastLoop", "scratch", "warm_up"]
 
 #: ticks per compiled block: a multiple of lcm(5, 8, 80, 500) = 2000 so every block starts on
 #: every grid; about 0.6 MB of per-tick arrays and 5 MB of records per block
@@ -449,3 +449,18 @@ def run_fast(job: Any, *, params: RobotParams | None = None, out_dir: str | Path
     summary = summarize(out, ENGINE, job_path, wall, params=prm, robot_file=robot_file or prm.source,
                         pwm_mode=mode, interrupted=last < end) if report_summary else {}
     return FastRunResult(out, bag_path, end, last, wall, last < end, summary, fallback=None, timings=timings)
+
+
+def warm_up() -> None:
+    """Load every compiled kernel of the fast engine (numba cache, ~1-2 s) with a 10-tick run.
+
+    :func:`scara_sim.sweep.run_sweep` calls it before forking its workers, so they inherit the
+    loaded code instead of each loading it again at the same time.
+    """
+    import tempfile
+
+    import scara_main
+
+    job = Path(scara_main.__file__).resolve().parent / "jobs" / "fig8.yaml"
+    with tempfile.TemporaryDirectory(prefix="scara_warm_") as tmp:
+        run_fast(job, out_dir=tmp, progress=False, end_tick=10, report_summary=False)

@@ -51,6 +51,7 @@ import hashlib
 import itertools
 import json
 import math
+import multiprocessing
 import os
 import shutil
 import sys
@@ -500,6 +501,10 @@ def run_sweep(spec: SweepSpec | str | Path, out: str | Path, *, workers: int | N
                 client.close()
         elif tasks:
             n = workers or os.cpu_count() or 1
+            if multiprocessing.get_start_method() == "fork":
+                from scara_sim.fast_engine import warm_up
+
+                warm_up()   # the forked workers inherit the loaded kernels (each would load them itself)
             with ProcessPoolExecutor(max_workers=min(n, len(tasks))) as ex:
                 futs = [ex.submit(execute_run, t) for t in tasks]
                 for f in cf_as_completed(futs):
