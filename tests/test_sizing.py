@@ -121,6 +121,19 @@ def test_outputs_written(tmp_path):
     for k in ("png", "gear_png"):
         assert paths[k].read_bytes()[:4] == b"\x89PNG"
     assert "verdict" in sizing.table_text(res)
+    # only A moves: the other axes have no gear scan -> "-" in the table, null in strict JSON, empty in CSV
+    import csv
+    import json
+
+    table = sizing.table_text(res).splitlines()
+    assert "nan" not in "\n".join(table).lower()
+    rows = {line.split()[0]: line for line in table[2:6]}
+    assert rows["W"].split()[9:11] == ["-", "-"] and rows["A"].split()[9] != "-"
+    data = json.loads(paths["json"].read_text(), parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
+    assert [a["n_opt"] is None for a in data["axes"]] == [False, True, True, True]
+    with paths["csv"].open() as fh:
+        cells = [r["n_opt"] for r in csv.DictReader(fh)]
+    assert cells[0] != "" and cells[1:] == ["", "", ""]
 
 
 def test_size_job_with_payload_override(tmp_path):

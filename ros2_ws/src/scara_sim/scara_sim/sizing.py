@@ -32,6 +32,7 @@ import sys
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scara_common.params import AXES, RobotParams, load_robot
@@ -241,6 +242,18 @@ def size_job(job_path: str | Path, payload_kg: float | None = None, params: Robo
 COLUMNS = tuple(AxisSizing.__dataclass_fields__)
 
 
+def _opt_cells(a: AxisSizing) -> str:
+    """The n_opt and peak-at-n_opt columns of :func:`table_text` ("-" for an axis that does not move)."""
+    if not math.isfinite(a.n_opt):
+        return f"{'-':>9} {'-':>9}"
+    return f"{a.n_opt:9.2f}{'*' if a.n_opt_at_bound else ' '}{a.n_opt_peak_torque_Nm:9.4f}"
+
+
+def _finite_or_none(row: dict[str, Any]) -> dict[str, Any]:
+    """NaN (n_opt of an axis that does not move) as None: JSON null, an empty CSV cell."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in row.items()}
+
+
 def table_text(res: SizingResult) -> str:
     """Fixed-width table of the per-axis results."""
     hdr = (f"{'axis':4} {'peak Nm':>9} {'cap Nm':>8} {'rms Nm':>8} {'rated Nm':>8} {'peak w':>8} "
@@ -250,9 +263,9 @@ def table_text(res: SizingResult) -> str:
         lines.append(
             f"{a.axis:4} {a.peak_torque_Nm:9.4f} {a.peak_capacity_Nm:8.4f} {a.rms_torque_Nm:8.4f} "
             f"{a.rated_torque_Nm:8.4f} {a.peak_speed_rad_s:8.1f} {a.rated_speed_rad_s:8.1f} {a.peak_voltage_V:7.1f} "
-            f"{a.gear_ratio:8.1f} {a.n_opt:9.2f}{'*' if a.n_opt_at_bound else ' '}{a.n_opt_peak_torque_Nm:9.4f}  "
-            f"{a.verdict} / {a.speed_verdict}")
-    lines.append("torque N m at the motor shaft, speed rad/s motor; * = n_opt at the edge of the scan")
+            f"{a.gear_ratio:8.1f} {_opt_cells(a)}  {a.verdict} / {a.speed_verdict}")
+    lines.append("torque N m at the motor shaft, speed rad/s motor; * = n_opt at the edge of the scan; "
+                 "- = the axis does not move (no gear scan)")
     return "\n".join(lines)
 
 
@@ -271,8 +284,8 @@ def write_outputs(res: SizingResult, out: str | Path) -> dict[str, Path]:
         w = csv.DictWriter(fh, fieldnames=COLUMNS)
         w.writeheader()
         for a in res.axes:
-            w.writerow(asdict(a))
-    paths["json"].write_text(json.dumps({"axes": [asdict(a) for a in res.axes],
+            w.writerow(_finite_or_none(asdict(a)))
+    paths["json"].write_text(json.dumps({"axes": [_finite_or_none(asdict(a)) for a in res.axes],
                                          "duration_s": float(res.t_s[-1]) if len(res.t_s) else 0.0,
                                          "sample_period_s": SAMPLE_MS * 1e-3}, indent=2))
     fig, axs = plt.subplots(4, 3, figsize=(14, 10), sharex=True)
