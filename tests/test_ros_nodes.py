@@ -77,6 +77,8 @@ def test_node_starts_and_stops_on_sigint(spawn, tmp_path, node, args):
     ("main", ["-p", "job:=/nonexistent/job.yaml"], "parameter 'job': no such file"),
     ("servo", ["-p", "robot_file:=/nonexistent.yaml"], "parameter 'robot_file': no such file"),
     ("recorder", ["-p", "out:=/tmp/x", "-p", "topics:=['/nope']"], "parameter 'topics': unknown topics"),
+    ("plant", ["-p", f"job:={JOB}", "-p", "payload_kgg:=5.0"], "parameter 'payload_kgg': unknown parameter"),
+    ("recorder", ["-p", "out:=/tmp/x", "-p", "topic:=x"], "parameter 'topic': unknown parameter"),
 ])
 def test_invalid_parameters_are_refused(spawn, node, args, needle):
     p, log = spawn(node, "--ros-args", *args)

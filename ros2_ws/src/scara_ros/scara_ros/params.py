@@ -83,7 +83,24 @@ def declare_params(node: Node, specs: list[Param]) -> dict[str, Any]:
             if reason:
                 raise NodeParameterError(name, p.name, reason)
         out[p.name] = list(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist") else value
+    _refuse_unknown(node, specs)
     return out
+
+
+def _refuse_unknown(node: Node, specs: list[Param]) -> None:
+    """Refuse a ``-p`` / params-file value for a parameter this node does not declare.
+
+    rclpy silently ignores undeclared overrides, so a misspelt name (``payload_kgg:=5``) would
+    run with the default. The overrides of this node are rclpy's ``Node._parameter_overrides``
+    (no public accessor); ``qos_overrides.*`` are declared later by rclpy itself and pass.
+    A params file's ``/**`` section therefore may only hold parameters every node takes
+    (robot_file, record, start_timeout_s); put the others under the node's name.
+    """
+    overrides = getattr(node, "_parameter_overrides", None) or {}
+    unknown = sorted(n for n in overrides if not n.startswith("qos_overrides.") and not node.has_parameter(n))
+    if unknown:
+        takes = ", ".join(p.name for p in specs)
+        raise NodeParameterError(node.get_name(), unknown[0], f"unknown parameter (this node takes: {takes})")
 
 
 ROBOT_FILE = Param("robot_file", "", "robot parameter file (default: scara_common/config/scara.yaml)", existing_file)
