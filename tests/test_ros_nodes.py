@@ -78,6 +78,9 @@ def test_node_starts_and_stops_on_sigint(spawn, tmp_path, node, args):
     ("servo", ["-p", "robot_file:=/nonexistent.yaml"], "parameter 'robot_file': no such file"),
     ("recorder", ["-p", "out:=/tmp/x", "-p", "topics:=['/nope']"], "parameter 'topics': unknown topics"),
     ("plant", ["-p", f"job:={JOB}", "-p", "payload_kgg:=5.0"], "parameter 'payload_kgg': unknown parameter"),
+    ("plant", ["-p", f"job:={JOB}", "-p", "payload_kg:=5.0"], "parameter 'payload_kg': the job gives the payload"),
+    ("plant", ["-p", "q0:=[0.0, 0.0, 0.0, 0.0]", "-p", "stop_tick:=10", "-p", "payload_kg:=-1.0"],
+     "parameter 'payload_kg': must be >= 0 kg"),
     ("recorder", ["-p", "out:=/tmp/x", "-p", "topic:=x"], "parameter 'topic': unknown parameter"),
 ])
 def test_invalid_parameters_are_refused(spawn, node, args, needle):

@@ -65,8 +65,8 @@ class PlantNode(ScaraNode):
             Param("q0", Parameter.Type.DOUBLE_ARRAY, "start joint vector (rad, rad, m, rad) without a job", _q0_check),
             Param("stop_tick", -1, "last tick (-1: the job's end tick)", lambda v: None if v >= -1 else "must be >= 0"),
             Param("pwm_mode", "switched", "plant integration of the PWM schedule", one_of(*MODES)),
-            Param("payload_kg", 0.0, "payload until the first /scara/payload (a job gives its own)",
-                  lambda v: None if v >= 0 else "must be >= 0 kg"),
+            Param("payload_kg", Parameter.Type.DOUBLE, "payload (kg) until the first /scara/payload, without a "
+                  "job (default 0; a job gives its own)", lambda v: None if v >= 0 else "must be >= 0 kg"),
             Param("watchdog_timeout_s", PLANT_TIMEOUT_S, "wall s without the PWM of the awaited tick "
                   "before the bridges go off (0: never)", check_timeout),
         ])
@@ -79,9 +79,13 @@ class PlantNode(ScaraNode):
                 _, plan, main = from_job_file(self.p["job"], self.robot)
             except JobError as exc:
                 raise NodeParameterError(self.get_name(), "job", str(exc)) from None
+            if kg is not None:
+                raise NodeParameterError(self.get_name(), "payload_kg", "the job gives the payload (its motions' "
+                                         "payload:); pass payload_kg only without a job")
             q0 = q0 if q0 is not None else list(plan.q_start)
             stop = stop if stop >= 0 else main.end_tick
             kg = plan.payload_at(0.0)
+        kg = 0.0 if kg is None else kg
         if q0 is None or stop < 0:
             raise NodeParameterError(self.get_name(), "job", "give a job, or both q0 and stop_tick")
         self.stop_tick = stop
