@@ -241,7 +241,9 @@ def test_two_concurrent_runs_are_isolated_and_equal_to_a_run_alone(tmp_path):
 
     def go(i: int) -> None:
         try:
-            results[i] = run_ros(SHORT, None, tmp_path / f"ros{i}", progress=False, stop_tick=STOP, timeout_s=120)
+            # two graphs = 10 processes on 2 cores: a generous stall bound, this test is about isolation
+            results[i] = run_ros(SHORT, None, tmp_path / f"ros{i}", progress=False, stop_tick=STOP, timeout_s=120,
+                                 stall_timeout_s=30.0)
         except BaseException as exc:  # noqa: BLE001 - reported below
             errors.append(exc)
 
@@ -257,7 +259,7 @@ def test_two_concurrent_runs_are_isolated_and_equal_to_a_run_alone(tmp_path):
         assert r0.domain_id != r1.domain_id
         want = _messages(ref.bag)
         for r in (r0, r1):
-            assert r.returncode == 0, r.message
+            assert r.returncode == 0, (r.returncode, r.message)
             assert _messages(r.bag) == want        # nothing of the other run leaked in
     finally:
         for r in results.values():
