@@ -504,7 +504,10 @@ def run_sweep(spec: SweepSpec | str | Path, out: str | Path, *, workers: int | N
             if multiprocessing.get_start_method() == "fork":
                 from scara_sim.fast_engine import warm_up
 
-                warm_up()   # the forked workers inherit the loaded kernels (each would load them itself)
+                try:
+                    warm_up()   # the forked workers inherit the loaded kernels (each would load them itself)
+                except Exception:  # noqa: BLE001 - only an optimisation: the workers load them then
+                    pass
             with ProcessPoolExecutor(max_workers=min(n, len(tasks))) as ex:
                 futs = [ex.submit(execute_run, t) for t in tasks]
                 for f in cf_as_completed(futs):
