@@ -250,8 +250,9 @@ def test_stopped_servo_trips_the_plant_watchdog_then_the_launcher_names_the_serv
     v = dict(f.values)
     # the plant had published sensors k and waited for /scara/pwm k: the servo had sent pwm k - 1
     assert stamp == f.tick and v["waiting_for_tick"] == str(f.tick)
-    # (the recorder may miss pwm k - 1 itself: the servo was frozen before delivering it to every reader)
-    assert ticks[c.TOPIC_PWM][-1] in (f.tick - 1, f.tick - 2) and f.tick in ticks[c.TOPIC_SENSORS]
+    # (a publish goes to its readers one after the other, and the servo can be frozen in between:
+    # the recorder may miss pwm k - 1, or hold pwm k that never reached the plant)
+    assert ticks[c.TOPIC_PWM][-1] in (f.tick, f.tick - 1, f.tick - 2) and f.tick in ticks[c.TOPIC_SENSORS]
     assert v["timeout_s"] == f"{PLANT_S:g}" and PLANT_S <= float(v["pwm_wait_s"]) < PLANT_S + MARGIN_S
     assert dict((x.key, x.value) for x in st.values)["state"] == "tripped"
 
@@ -283,9 +284,11 @@ def test_stopped_axis_disables_the_servo_which_runs_on_with_the_pwm_off(runs, lo
     assert v["waiting_for_tick"] == str(f.tick) and v["timeout_s"] == f"{SERVO_S:g}"
     assert SERVO_S <= float(v["speed_command_wait_s"]) < SERVO_S + MARGIN_S
     # tick k needed a speed command the axis never sent: k % 5 == 0 or k % 8 == 0, its stamp missing
+    # (the recorder may hold that command itself: the axis was frozen after delivering it to the
+    # recorder and before delivering it to the servo, so the last recorded one is need or need - 8)
     need = f.tick - f.tick % 8
     assert f.tick % 5 == 0 or f.tick % 8 == 0
-    assert need not in ticks[c.TOPIC_SPEED_COMMAND] and need - 8 in ticks[c.TOPIC_SPEED_COMMAND]
+    assert ticks[c.TOPIC_SPEED_COMMAND][-1] in (need, need - 8) and need - 8 in ticks[c.TOPIC_SPEED_COMMAND]
     # the servo ran on to the end of the run with every bridge off; the plant never tripped
     assert ticks[c.TOPIC_SENSORS][-1] == stop and ticks[c.TOPIC_PWM][-1] >= stop - 1
     off = [m for k, m in pwm if k >= f.tick]
