@@ -268,3 +268,13 @@ def test_shipped_jobs_plan(params):
         assert np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9)
     fig7 = Plan(params, load_job(JOBS / "fig7.yaml", params))
     assert all(s.payload_kg == 4.0 for s in fig7.segments)
+
+
+@pytest.mark.parametrize("speed, accel", [(2.2250738585e-313, 1.0), (1.0, 2.2250738585e-313), (1.0e-4, 100.0)])
+def test_vanishing_speed_or_accel_is_a_plan_error(params, tmp_path, speed, accel):
+    # found by hypothesis: a denormal speed (% of maximum) passed the job check and overflowed the
+    # profile (tc = inf) with a bare ValueError instead of naming the motion
+    text = ("job: t\npoints:\n  p0: {joints: [0.0, 0.0, 0.0, 0.0]}\n  p1: {joints: [0.0, 0.0, 0.0, 1.0]}\n"
+            f"start: p0\nmotions:\n  - {{type: ptp, to: p1, speed: {speed!r}, accel: {accel!r}}}\n")
+    with pytest.raises(PlanError, match=r"motions\[0\] \(ptp to p1\).*(longer than 600 s|no finite profile)"):
+        _plan(params, tmp_path, text)

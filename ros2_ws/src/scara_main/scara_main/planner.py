@@ -69,7 +69,13 @@ def _profile(v_s: float, a_s: float) -> ThirdOrderProfile:
     if not (v_s > 0.0 and a_s > 0.0):
         raise _TooLong(f"speed {v_s:.3g} /s or acceleration {a_s:.3g} /s^2 of the path parameter vanishes; "
                        "raise speed/accel")
-    return ThirdOrderProfile.from_limits(1.0, v_s, a_s)
+    # the unit path at a peak speed <= v_s takes at least 1 / v_s (inf for a denormal speed)
+    if not 1.0 / v_s <= MAX_TIME_S:
+        raise _TooLong(f"would take at least {1.0 / v_s:.3g} s, longer than {MAX_TIME_S:g} s; raise speed/accel")
+    try:
+        return ThirdOrderProfile.from_limits(1.0, v_s, a_s)
+    except (ValueError, OverflowError, ZeroDivisionError) as exc:   # an acceleration that overflows the ramp
+        raise _TooLong(f"no finite profile ({exc}); raise speed/accel") from None
 
 
 def _tick_s(tick: int | np.ndarray) -> float | np.ndarray:
