@@ -309,3 +309,21 @@ def test_bad_input_exits_2_before_anything_starts(no_nodes, tmp_path, capsys, en
     for n in needles:
         assert n in err, err
     assert not out.exists()
+
+
+def test_recorder_crash_after_closing_the_bag_is_a_warning_not_a_failure(tmp_path, monkeypatch, capfd):
+    """A crash in the ROS teardown after the bag is complete (seen once: SIGSEGV) loses nothing."""
+    import scara_sim.launcher as launcher
+
+    real = launcher.stop_processes
+
+    def crashed_recorder(procs, *a, **k):
+        codes = real(procs, *a, **k)
+        return {n: (-signal.SIGSEGV if n == "recorder" else v) for n, v in codes.items()}
+
+    monkeypatch.setattr(launcher, "stop_processes", crashed_recorder)
+    r = run_ros(SHORT, None, tmp_path / "ros", progress=False, stop_tick=STOP, timeout_s=120)
+    assert r.returncode == 0 and not r.recovered, r.message
+    assert "recorder killed by SIGSEGV after closing the bag" in capfd.readouterr().err
+    ref = run_inprocess(SHORT, out_dir=tmp_path / "alone", progress=False, end_tick=STOP)
+    assert _messages(r.bag) == _messages(ref.bag)

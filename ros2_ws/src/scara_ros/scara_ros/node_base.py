@@ -144,16 +144,18 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     finally:
         if stats is not None:
             stats.dump()
+        # the node's own data first (the recorder's bag), then the ROS teardown: a crash in the
+        # middleware's teardown (seen once: SIGSEGV) must not cost the bag
+        close = getattr(node, "close", None) if node is not None else None
+        if close is not None:
+            try:
+                close()
+            except Exception as exc:  # still tear down ROS
+                print(f"[ERROR] close: {exc}", file=sys.stderr)
+                code = code or 1
         if loop is not None:
             loop.destroy()
         if node is not None:
-            close = getattr(node, "close", None)
-            if close is not None:
-                try:
-                    close()
-                except Exception as exc:  # still tear down ROS
-                    print(f"[ERROR] close: {exc}", file=sys.stderr)
-                    code = code or 1
             node.destroy_node()
         rclpy.try_shutdown()
     return code

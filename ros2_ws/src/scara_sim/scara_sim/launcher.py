@@ -474,8 +474,14 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     if failed is None and not interrupted and codes.get("recorder", 0) != 0:
-        failed, kind = "recorder", "node_exited"
-        message = f"recorder {_exit_text(codes['recorder'])} while closing the bag"
+        if (bag / "metadata.yaml").is_file() and (_read_progress(progress_file) or {}).get("closed"):
+            # the bag was closed completely (metadata.yaml is its last write), then the process
+            # died in the ROS teardown: nothing is lost, say so and go on
+            print(f"[run_ros] warning: recorder {_exit_text(codes['recorder'])} after closing the bag "
+                  "(in the ROS teardown); the bag is complete", file=sys.stderr)
+        else:
+            failed, kind = "recorder", "node_exited"
+            message = f"recorder {_exit_text(codes['recorder'])} while closing the bag"
     recovered = _recover(bag)
     if recovered:
         message += "; bag recovered from its complete chunks (scara_sim.bag.recover_bag)"
