@@ -157,7 +157,10 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
             loop.destroy()
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            rclpy.try_shutdown()
+        except _rclpy.RCLError:   # rclpy's SIGINT handler shut the context down in between (a race seen in CI)
+            pass
     return code
 
 
