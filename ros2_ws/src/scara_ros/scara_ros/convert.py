@@ -140,7 +140,7 @@ def pwm_from_cdr(data: bytes) -> Any:
     """``wire.decode_pwm`` of a /scara/pwm CDR payload (the reference path for any other layout)."""
     from scara_common import wire
 
-    rec = _pwm_fast(data, wire)
+    rec = pwm_from_cdr_fast(data)
     if rec is None:
         rec = wire.decode_pwm(_deserialize(data, TOPIC_PWM))
     return rec
