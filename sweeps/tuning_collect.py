@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from scara_common.params import load_robot
-from scara_sim.sweep import read_rows
+from scara_design.sweep import read_rows
 
 AX = ("A", "B", "Z", "W")
 

@@ -118,8 +118,8 @@ def position_step(params: RobotParams, axis: int, theta2: float, payload: float,
     angle in counts relative to the start (theta_m CPR / 2 pi, float).
     """
     from scara_axis.controller import AxisController
-    from scara_common.contract import Setpoint
     from scara_common.kinematics import joint_to_counts
+    from scara_common.records import Setpoint
 
     q0 = np.array([0.0, theta2, 0.05 if axis == 2 else 0.0, 0.0])
     plant = Plant(params, q0=q0, payload_kg=payload, mode=mode, locked_axes=[i for i in range(4) if i != axis])

@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 import pytest
-from scara_common.contract import PwmSchedule
 from scara_common.params import load_robot
+from scara_common.records import PwmSchedule
 from scara_plant import dynamics, fast, model
 from scara_plant.actuator import ActuatorArrays, effective_inertia, link_torque, motor_torque, t_d
 

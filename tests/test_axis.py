@@ -7,8 +7,8 @@ import math
 
 import pytest
 from scara_axis.controller import AxisController
-from scara_common.contract import Setpoint, SpeedCommand
 from scara_common.params import load_robot
+from scara_common.records import Setpoint, SpeedCommand
 
 TWO_PI = 2.0 * math.pi
 

@@ -1,4 +1,4 @@
-"""scara_sim.bag / messages: every topic written, read back with rosbags, types, counts, msgdefs."""
+"""scara_record.bag / messages: every topic written, read back with rosbags, types, counts, msgdefs."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from rosbags.interfaces import QosDurability, QosHistory
 from rosbags.rosbag2 import Reader
-from scara_common import wire
-from scara_common.contract import (
+from scara_common import msgfields as wire
+from scara_common.records import (
     TOPIC_CLOCK,
     TOPIC_DIAGNOSTICS,
     TOPIC_JOINT_STATES,
@@ -24,7 +24,8 @@ from scara_common.contract import (
     SpeedCommand,
 )
 from scara_common.timebase import TICK_NS
-from scara_sim import bag, messages
+from scara_record import bag
+from scara_record import cdr as messages
 
 
 def one_of_each(tick: int) -> list[wire.WireMsg]:
@@ -145,9 +146,9 @@ def test_killed_writer_leaves_recoverable_bag(tmp_path):
     """A writer that dies without close(): complete chunks are recovered, bag reads again."""
     script = textwrap.dedent(f"""
         import os
-        from scara_common import wire
-        from scara_common.contract import Sensors
-        from scara_sim.bag import BagWriter
+        from scara_common import msgfields as wire
+        from scara_common.records import Sensors
+        from scara_record.bag import BagWriter
         w = BagWriter({str(tmp_path / 'dead')!r})
         for k in range(12000):
             w.write(wire.encode_sensors(Sensors(k, (k, 0, 0, 0), (0, 0, 0, 0))))

@@ -7,9 +7,10 @@ from pathlib import Path
 import pytest
 from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import StoragePlugin
-from scara_common.wire import TOPIC_TYPES
-from scara_sim import bag, messages
-from scara_sim.bag import BagWriter, qos_for
+from scara_common.msgfields import TOPIC_TYPES
+from scara_record import bag
+from scara_record import cdr as messages
+from scara_record.bag import BagWriter, qos_for
 
 
 def _raw_rosbags(path: Path) -> None:

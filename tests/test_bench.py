@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from scara_sim import bench
+from scara_design import bench
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -25,7 +25,7 @@ def _positive(x: object) -> bool:
 def quick(tmp_path_factory: pytest.TempPathFactory) -> dict:
     out = tmp_path_factory.mktemp("bench") / "bench.json"
     env = dict(os.environ, NUMBA_CACHE_DIR=str(ROOT / ".cache" / "numba"), MPLBACKEND="Agg")
-    r = subprocess.run([sys.executable, "-m", "scara_sim.bench", "--quick", "--out", str(out)], env=env,
+    r = subprocess.run([sys.executable, "-m", "scara_design.bench", "--quick", "--out", str(out)], env=env,
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     assert str(out) in r.stdout

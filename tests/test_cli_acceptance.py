@@ -32,7 +32,7 @@ def _err_only(capsys) -> str:
     ([str(FIG8), "--robot", "/nonexistent/robot.yaml"], ("/nonexistent/robot.yaml", "cannot read")),
 ])
 def test_size_bad_input_exits_2_with_message(tmp_path, capsys, args, words):
-    from scara_sim.sizing import main
+    from scara_design.sizing import main
 
     assert main([*args, "--out", str(tmp_path / "out")]) == 2
     err = _err_only(capsys)
@@ -41,7 +41,7 @@ def test_size_bad_input_exits_2_with_message(tmp_path, capsys, args, words):
 
 
 def test_size_job_with_speed_150_names_the_line(tmp_path, capsys):
-    from scara_sim.sizing import main
+    from scara_design.sizing import main
 
     job = tmp_path / "fast.yaml"
     job.write_text(FIG8.read_text().replace("speed: 90", "speed: 150"))
@@ -51,7 +51,7 @@ def test_size_job_with_speed_150_names_the_line(tmp_path, capsys):
 
 
 def test_size_help_names_the_job_robot_default(capsys):
-    from scara_sim.sizing import main
+    from scara_design.sizing import main
 
     with pytest.raises(SystemExit):
         main(["--help"])
@@ -78,7 +78,7 @@ def _spec(tmp_path: Path, **over) -> Path:
     ({"job": str(JOBS)}, (str(JOBS), "not a file")),
 ])
 def test_sweep_bad_spec_exits_2_before_any_run(tmp_path, capsys, over, words):
-    from scara_sim.sweep import main
+    from scara_design.sweep import main
 
     spec = _spec(tmp_path, **over)
     if "grdi" in over:
@@ -93,7 +93,7 @@ def test_sweep_bad_spec_exits_2_before_any_run(tmp_path, capsys, over, words):
 
 
 def test_sweep_missing_spec_and_bad_workers(tmp_path, capsys):
-    from scara_sim.sweep import main
+    from scara_design.sweep import main
 
     assert main([str(tmp_path / "nope.yaml")]) == 2
     assert "cannot read: No such file" in _err_only(capsys)
@@ -103,7 +103,7 @@ def test_sweep_missing_spec_and_bad_workers(tmp_path, capsys):
 
 
 def test_sweep_whose_runs_fail_exits_1(tmp_path, capsys):
-    from scara_sim.sweep import main
+    from scara_design.sweep import main
 
     spec = _spec(tmp_path, grid={"speed_pct": [150]})   # every run's plan is refused
     out = tmp_path / "out"
@@ -116,7 +116,7 @@ def test_sweep_whose_runs_fail_exits_1(tmp_path, capsys):
 
 
 def test_report_of_a_missing_or_empty_run_dir_exits_2(tmp_path, capsys):
-    from scara_sim.report import main
+    from scara_design.report import main
 
     assert main([str(tmp_path / "nope")]) == 2
     assert "no such directory" in _err_only(capsys)
@@ -129,7 +129,7 @@ def test_report_of_a_missing_or_empty_run_dir_exits_2(tmp_path, capsys):
 
 
 def test_simulate_job_path_that_is_a_directory(capsys):
-    from scara_sim.cli import main
+    from scara_bringup.cli import main
 
     assert main([str(JOBS), "--engine", "inprocess", "--no-progress"]) == 2
     err = _err_only(capsys)

@@ -21,7 +21,7 @@ def _raw(bag: Path) -> list[tuple[str, int, bytes]]:
 
 
 def _simulate(out: Path, *extra: str) -> dict:
-    cmd = [sys.executable, "-m", "scara_sim.cli", str(JOB), "--engine", "inprocess", "--out", str(out),
+    cmd = [sys.executable, "-m", "scara_bringup.cli", str(JOB), "--engine", "inprocess", "--out", str(out),
            "--no-report", "--no-progress", *extra]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert p.returncode == 0, p.stderr
@@ -37,7 +37,8 @@ def test_fast_flag_matches_reference(tmp_path: Path) -> None:
 
 
 def test_fast_flag_refused_with_ros_engine(tmp_path: Path) -> None:
-    cmd = [sys.executable, "-m", "scara_sim.cli", str(JOB), "--engine", "ros", "--fast", "--out", str(tmp_path / "x")]
+    cmd = [sys.executable, "-m", "scara_bringup.cli", str(JOB), "--engine", "ros", "--fast",
+           "--out", str(tmp_path / "x")]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert p.returncode == 2 and "--fast" in p.stderr
     assert not (tmp_path / "x").exists()

@@ -8,13 +8,15 @@ import math
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
-from scara_common import contract as c
-from scara_common import wire
+from scara_bringup.cli import default_job
+from scara_common import msgfields as wire
+from scara_common import records as c
 from scara_common.params import load_robot
 from scara_common.timebase import TICK_NS
-from scara_sim import bag, messages
-from scara_sim.cli import default_job
-from scara_sim.engine import run_inprocess
+from scara_design.summary import summarize_run
+from scara_engine.inprocess import run_inprocess
+from scara_record import bag
+from scara_record import cdr as messages
 
 FIG8 = default_job()
 SHORT_END = 1000  # 0.2 s: ticks 0..1000
@@ -48,6 +50,8 @@ def short_runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("engine")
     a = run_inprocess(FIG8, out_dir=base / "a", progress=False, end_tick=SHORT_END)
     b = run_inprocess(FIG8, out_dir=base / "b", progress=False, end_tick=SHORT_END)
+    summarize_run(a)
+    summarize_run(b)
     return a, b
 
 
@@ -108,7 +112,10 @@ def test_summary_json_written(short_runs):
 @pytest.fixture(scope="module")
 def modes(tmp_path_factory):
     base = tmp_path_factory.mktemp("modes")
-    return {m: run_inprocess(FIG8, out_dir=base / m, mode=m, progress=False) for m in ("switched", "averaged")}
+    runs = {m: run_inprocess(FIG8, out_dir=base / m, mode=m, progress=False) for m in ("switched", "averaged")}
+    for r in runs.values():
+        summarize_run(r)
+    return runs
 
 
 def test_averaged_vs_switched(modes):
@@ -149,9 +156,9 @@ def test_protection_trip_reaches_the_summary_from_the_bag(tmp_path):
     import re
 
     from scara_common.params import DEFAULT_PATH
+    from scara_design.summary import summarize
+    from scara_engine.inprocess import build_cores, run_cores
     from scara_main.controller import from_job_file
-    from scara_sim.engine import build_cores, run_cores
-    from scara_sim.summary import summarize
 
     robot = tmp_path / "robot.yaml"
     key = "following_error_limit_counts: "

@@ -1,4 +1,4 @@
-"""Fast engine (scara_sim.fast_engine): the reference engine's bag byte for byte, kernels vs the cores."""
+"""Fast engine (scara_engine.compiled): the reference engine's bag byte for byte, kernels vs the cores."""
 
 from __future__ import annotations
 
@@ -7,13 +7,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
-from scara_common.contract import Sensors
 from scara_common.params import DEFAULT_PATH, load_robot
+from scara_common.records import Sensors
 from scara_common.timebase import MAIN_TICKS, POSITION_TICKS
+from scara_design.summary import summarize_run
+from scara_engine.compiled import FastLoop, run_fast
+from scara_engine.inprocess import build_cores, run_inprocess
 from scara_main.controller import from_job_file
-from scara_sim import bag, messages
-from scara_sim.engine import build_cores, run_inprocess
-from scara_sim.fast_engine import FastLoop, run_fast
+from scara_record import bag
+from scara_record import cdr as messages
 
 ROOT = Path(__file__).resolve().parents[1]
 JOBS = ROOT / "ros2_ws/src/scara_main/scara_main/jobs"
@@ -36,8 +38,8 @@ def _same_run(tmp_path: Path, job, mode: str, **kw) -> object:
         assert x == y, f"message {i}: {x[0]} @ {x[1]} differs from {y[0]} @ {y[1]}"
     assert bag.topic_counts(ref.bag) == bag.topic_counts(fast.bag)
     drop = {"wall_time_s", "real_time_factor", "bag"}
-    assert {k: v for k, v in ref.summary.items() if k not in drop} == {
-        k: v for k, v in fast.summary.items() if k not in drop}
+    assert {k: v for k, v in summarize_run(ref).items() if k not in drop} == {
+        k: v for k, v in summarize_run(fast).items() if k not in drop}
     assert fast.last_tick == ref.last_tick and fast.interrupted == ref.interrupted
     return fast
 
@@ -51,7 +53,7 @@ def test_fig8_bag_identical_to_reference(tmp_path, mode):
 def test_short_job_identical_and_block_boundaries(tmp_path, monkeypatch):
     # blocks of 2000 ticks: the loop state crosses block boundaries (the job has 1360 ticks -> one
     # boundary only with a smaller block; 2000 is the smallest legal block, so also run fig8 partly)
-    import scara_sim.fast_engine as fe
+    import scara_engine.compiled as fe
 
     monkeypatch.setattr(fe, "BLOCK_TICKS", 2000)
     fast = _same_run(tmp_path / "short", SHORT, "switched")
@@ -72,10 +74,10 @@ def test_faulted_run_falls_back_and_is_identical(tmp_path):
 
 
 def test_templates_match_the_generic_serializer():
-    """The pwm writer of the kernel against scara_sim.messages on random schedules (incl. 17 FTIs)."""
-    from scara_common import wire
-    from scara_sim import fast_kernels as fk
-    from scara_sim.fast_engine import templates
+    """The pwm writer of the kernel against scara_record.cdr on random schedules (incl. 17 FTIs)."""
+    from scara_common import msgfields as wire
+    from scara_engine import compiled_loop as fk
+    from scara_engine.compiled import templates
 
     prm, plan, _ = from_job_file(FIG8)
     cores = build_cores(prm, plan)
@@ -106,7 +108,7 @@ def test_templates_match_the_generic_serializer():
 
 
 def _loop_constants(cores):
-    from scara_sim.fast_engine import _constants
+    from scara_engine.compiled import _constants
 
     return _constants(cores)
 
@@ -134,7 +136,7 @@ def test_kernel_steps_equal_the_cores_on_random_inputs():
     last, trip, _, out = loop.run(0, ticks, ticks)
     assert trip == 0 and last == ticks - 1
     axis, servo, plant = cores.axis, cores.servo, cores.plant
-    from scara_common.contract import Setpoint
+    from scara_common.records import Setpoint
 
     for k in range(ticks):
         s = plant.sense(k)
@@ -163,7 +165,7 @@ def test_kernel_steps_equal_the_cores_on_random_inputs():
 
 
 def test_scratch_reuses_pages_but_never_carries_contents_over():
-    from scara_sim.fast_engine import scratch
+    from scara_engine.compiled import scratch
 
     a = scratch("t_reuse", (100, 4))
     a[:] = 7.0

@@ -13,14 +13,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scara_common import contract as c
+from scara_bringup.cli import default_job
+from scara_common import records as c
 from scara_common.kinematics import forward_kinematics
 from scara_common.timebase import TICK_NS
+from scara_design.summary import summarize_run
+from scara_engine.inprocess import run_inprocess
 from scara_main.controller import from_job_file
 from scara_plant.robot import Robot
-from scara_sim import bag
-from scara_sim.cli import default_job
-from scara_sim.engine import run_inprocess
+from scara_record import bag
 
 JOBS = default_job().parent
 TICK_S = TICK_NS * 1e-9
@@ -29,6 +30,7 @@ TICK_S = TICK_NS * 1e-9
 def _run(tmp_path_factory, name: str):
     params, plan, _ = from_job_file(JOBS / f"{name}.yaml")
     res = run_inprocess(JOBS / f"{name}.yaml", out_dir=tmp_path_factory.mktemp(name), progress=False)
+    summarize_run(res)
     t, q, qd, _ = bag.joint_state_arrays(res.bag, c.TOPIC_JOINT_STATES)
     print(f"\n{name}: sim {res.summary['sim_time_s']:.3f} s, wall {res.wall_time_s:.2f} s, "
           f"RTF {res.summary['real_time_factor']:.3f}")

@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 import pytest
-from scara_common.contract import PwmSchedule
 from scara_common.kinematics import motor_to_counts
 from scara_common.params import load_robot
+from scara_common.records import PwmSchedule
 from scara_plant.plant import Plant
 
 TICK_NS = 200_000

@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scara_axis.controller import AxisController
-from scara_common import wire
-from scara_common.contract import Setpoint
+from scara_common import msgfields as wire
 from scara_common.faults import Fault, Watchdog, check_soft_limits, faults_from_status, pwm_off_schedule, soft_limits
 from scara_common.kinematics import counts_to_joint, joint_to_counts
 from scara_common.params import load_robot
 from scara_common.pi import PI
+from scara_common.records import Setpoint
 from scara_common.timebase import tick_s
 from scara_main.controller import MainController
 from scara_main.job import load_job

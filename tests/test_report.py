@@ -1,4 +1,4 @@
-"""Run report (scara_sim.report): every plot exists, the HTML is self-contained, the analysis is right."""
+"""Run report (scara_design.report): every plot exists, the HTML is self-contained, the analysis is right."""
 
 from __future__ import annotations
 
@@ -10,12 +10,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scara_common import wire
-from scara_common.contract import PwmSchedule, Setpoint, SpeedCommand
+from scara_common import msgfields as wire
 from scara_common.params import load_robot
+from scara_common.records import PwmSchedule, Setpoint, SpeedCommand
 from scara_common.timebase import TICK_NS
-from scara_sim import report
-from scara_sim.bag import BagWriter
+from scara_design import report
+from scara_record.bag import BagWriter
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -132,7 +132,7 @@ def test_hermite_reproduces_cubic():
 
 def test_report_of_an_engine_run(tmp_path):
     """A short in-process run (averaged PWM, 2 deg A move): every plot, HTML self-contained."""
-    from scara_sim.engine import run_inprocess
+    from scara_engine.inprocess import run_inprocess
 
     job = tmp_path / "short.yaml"
     job.write_text("job: short\npoints:\n  p0: {joints: [0.0, 30.0, 10.0, 0.0]}\n"
@@ -151,7 +151,7 @@ def test_report_of_an_engine_run(tmp_path):
     # the averaged plant applies exactly the schedule's mean voltage; it stays within the bus
     assert abs(run.v_mean).max() <= run.params.drive.bus_voltage_V
     # the raw-CDR fast path of /scara/pwm gives what the generic decoder gives, value for value
-    import scara_ros.convert as convert
+    import scara_ros.rclpy_msgs as convert
 
     calls = []
     real = convert.pwm_from_cdr_fast

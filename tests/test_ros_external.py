@@ -13,12 +13,12 @@ from pathlib import Path
 
 import pytest
 from rosbags.rosbag2 import Reader
-from scara_common import contract as c
+from scara_bringup.launcher import DomainLock, expected_counts, ros_env, run_ros
+from scara_common import records as c
 from scara_common.kinematics import joint_to_counts
 from scara_common.timebase import TICK_NS
 from scara_main.controller import from_job_file
-from scara_sim.launcher import DomainLock, expected_counts, ros_env, run_ros
-from scara_sim.messages import deserialize
+from scara_record.cdr import deserialize
 
 pytestmark = pytest.mark.ros
 

@@ -18,11 +18,11 @@ from pathlib import Path
 
 import pytest
 from rosbags.rosbag2 import Reader
-from scara_common import contract as c
+from scara_bringup import cli
+from scara_bringup.launcher import PIDS_FILE, run_ros, stalled_node
+from scara_common import records as c
 from scara_common.timebase import TICK_NS
-from scara_sim import cli
-from scara_sim.engine import run_inprocess
-from scara_sim.launcher import PIDS_FILE, run_ros, stalled_node
+from scara_engine.inprocess import run_inprocess
 
 ROOT = Path(__file__).resolve().parents[1]
 SIMULATE = ROOT / "scripts" / "simulate"
@@ -276,15 +276,15 @@ def test_two_concurrent_runs_are_isolated_and_equal_to_a_run_alone(tmp_path):
 @pytest.fixture
 def no_nodes(monkeypatch):
     """Fail the test if the launcher starts any process or the engine runs."""
-    import scara_sim.engine
-    import scara_sim.launcher
+    import scara_bringup.launcher
+    import scara_engine.inprocess
 
     def boom(*a, **k):
         raise AssertionError("a run started on bad input")
 
-    monkeypatch.setattr(scara_sim.launcher, "start_node", boom)
-    monkeypatch.setattr(scara_sim.launcher, "run_ros", boom)
-    monkeypatch.setattr(scara_sim.engine, "run_inprocess", boom)
+    monkeypatch.setattr(scara_bringup.launcher, "start_node", boom)
+    monkeypatch.setattr(scara_bringup.launcher, "run_ros", boom)
+    monkeypatch.setattr(scara_engine.inprocess, "run_inprocess", boom)
 
 
 @pytest.mark.parametrize("engine", ["inprocess", "ros"])
@@ -313,7 +313,7 @@ def test_bad_input_exits_2_before_anything_starts(no_nodes, tmp_path, capsys, en
 
 def test_recorder_crash_after_closing_the_bag_is_a_warning_not_a_failure(tmp_path, monkeypatch, capfd):
     """A crash in the ROS teardown after the bag is complete (seen once: SIGSEGV) loses nothing."""
-    import scara_sim.launcher as launcher
+    import scara_bringup.launcher as launcher
 
     real = launcher.stop_processes
 

@@ -13,13 +13,14 @@ from pathlib import Path
 
 import pytest
 from rosbags.rosbag2 import Reader
-from scara_common import contract as c
-from scara_common import wire
+from scara_bringup.launcher import expected_counts, run_ros
+from scara_common import msgfields as wire
+from scara_common import records as c
 from scara_common.params import DEFAULT_PATH, load_robot
 from scara_common.timebase import TICK_NS
-from scara_sim import messages
-from scara_sim.engine import run_inprocess
-from scara_sim.launcher import expected_counts, run_ros
+from scara_design.summary import summarize_run
+from scara_engine.inprocess import run_inprocess
+from scara_record import cdr as messages
 
 pytestmark = pytest.mark.ros
 
@@ -51,6 +52,7 @@ def runs(tmp_path_factory):
     results = []
     try:
         ref = run_inprocess(JOB, out_dir=tmp_path_factory.mktemp("inproc"), progress=False, end_tick=STOP)
+        summarize_run(ref)
         for i in range(2):
             r = run_ros(JOB, None, tmp_path_factory.mktemp(f"ros{i}"), progress=False, stop_tick=STOP, timeout_s=90)
             pids += r.pids.values()
@@ -146,6 +148,7 @@ def fault_runs(tmp_path_factory):
     params = load_robot(robot)
     assert params.protection.following_error_limit_counts[:2] == (FE_LIMIT, FE_LIMIT)
     ref = run_inprocess(JOB, params=params, out_dir=d / "inproc", progress=False, end_tick=STOP, robot_file=robot)
+    summarize_run(ref)
     r = run_ros(JOB, robot, d / "ros", progress=False, stop_tick=STOP, timeout_s=90)
     try:
         yield ref, r

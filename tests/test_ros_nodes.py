@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
-from scara_sim.launcher import DomainLock, ros_env
+from scara_bringup.launcher import DomainLock, ros_env
 
 pytestmark = pytest.mark.ros
 

@@ -22,14 +22,14 @@ from pathlib import Path
 
 import pytest
 from rosbags.rosbag2 import Reader
-from scara_common import contract as c
-from scara_common import wire
+from scara_bringup.launcher import PIDS_FILE, run_ros
+from scara_common import msgfields as wire
+from scara_common import records as c
 from scara_common.faults import faults_from_status
 from scara_common.timebase import TICK_NS
+from scara_record import cdr as messages
 from scara_ros.lockstep import Input, Lockstep
 from scara_ros.watchdog import WallWatchdog, check_timeout
-from scara_sim import messages
-from scara_sim.launcher import PIDS_FILE, run_ros
 
 SHORT = Path(__file__).parent / "data" / "ros_short.yaml"
 SERVO_S, PLANT_S, STALL_S = 1.0, 1.5, 3.0   # servo < plant < launcher stall (docs/faults.md)

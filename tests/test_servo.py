@@ -7,8 +7,8 @@ import dataclasses
 import math
 
 import pytest
-from scara_common.contract import Sensors
 from scara_common.params import load_robot
+from scara_common.records import Sensors
 from scara_servo.driver import ServoDriver
 
 TWO_PI = 2.0 * math.pi

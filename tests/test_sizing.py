@@ -1,4 +1,4 @@
-"""Motor sizing (scara_sim.sizing): Eq. (12) along a planned move by hand, verdicts, gear scan."""
+"""Motor sizing (scara_design.sizing): Eq. (12) along a planned move by hand, verdicts, gear scan."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 from scara_common.params import KGF_CM_TO_NM, RPM_TO_RAD_S, load_robot
-from scara_sim import sizing
+from scara_design import sizing
 
 P = load_robot()
 

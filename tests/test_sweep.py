@@ -1,4 +1,4 @@
-"""Parameter sweeps (scara_sim.sweep) and the motor catalog (scara_sim.catalog)."""
+"""Parameter sweeps (scara_design.sweep) and the motor catalog (scara_design.catalog)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import yaml
 from scara_common.params import KGF_CM_TO_NM, RPM_TO_RAD_S, V_PER_KRPM_TO_V_S_PER_RAD, load_robot
-from scara_sim import catalog, sweep
+from scara_design import catalog, sweep
 
 TINY_JOB = """\
 job: tiny

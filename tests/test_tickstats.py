@@ -1,4 +1,4 @@
-"""CDR fast paths of scara_ros.convert equal the reference path (rclpy + wire.decode_*), and
+"""CDR fast paths of scara_ros.rclpy_msgs equal the reference path (rclpy + wire.decode_*), and
 scara_ros.tickstats accounts phases exclusively."""
 
 from __future__ import annotations
@@ -7,11 +7,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import serialize_message
-from scara_common import wire
+from scara_common import msgfields as wire
 from scara_common.params import load_robot
-from scara_ros import convert, tickstats
+from scara_record.cdr import fields_to_cdr
+from scara_ros import rclpy_msgs as convert
+from scara_ros import tickstats
 from scara_servo.pwm import PwmGenerator
-from scara_sim.messages import fields_to_cdr
 
 GEN = PwmGenerator(load_robot())
 duty = st.floats(-1.0, 1.0, allow_nan=False)

@@ -1,4 +1,4 @@
-"""scara_common.wire: encode/decode round trips, integer exactness, rejection of bad messages."""
+"""scara_common.msgfields: encode/decode round trips, integer exactness, rejection of bad messages."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import math
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from scara_common import wire
-from scara_common.contract import (
+from scara_common import msgfields as wire
+from scara_common.records import (
     JOINT_NAMES,
     TOPIC_CLOCK,
     TOPIC_PWM,
@@ -246,7 +246,7 @@ def test_robot_description_and_log_time_rule():
 
 
 def test_every_topic_has_a_type():
-    from scara_common import contract
+    from scara_common import records as contract
 
     topics = {getattr(contract, n) for n in contract.__all__ if n.startswith("TOPIC_")}
     assert topics == set(wire.TOPIC_TYPES)

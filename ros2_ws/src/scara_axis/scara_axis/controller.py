@@ -35,11 +35,11 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from scara_common.contract import Setpoint, SpeedCommand
 from scara_common.converters import SpeedCommandDA, round_half_away_div
 from scara_common.faults import Fault, FaultLatch
 from scara_common.params import AXES, N_AXES, RobotParams
 from scara_common.pi import PI
+from scara_common.records import Setpoint, SpeedCommand
 
 __all__ = ["AxisController"]
 

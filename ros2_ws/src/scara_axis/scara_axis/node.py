@@ -16,12 +16,12 @@ import sys
 from collections.abc import Mapping
 from typing import Any
 
-from scara_common import wire
-from scara_common.contract import TOPIC_DIAGNOSTICS, TOPIC_SENSORS, TOPIC_SETPOINT, TOPIC_SPEED_COMMAND
+from scara_common import msgfields as wire
+from scara_common.records import TOPIC_DIAGNOSTICS, TOPIC_SENSORS, TOPIC_SETPOINT, TOPIC_SPEED_COMMAND
 from scara_common.timebase import DIAGNOSTICS_TICKS
 from scara_main.controller import from_job_file
 from scara_main.job import JobError
-from scara_ros import convert
+from scara_ros import rclpy_msgs as convert
 from scara_ros.lockstep import Input, Lockstep
 from scara_ros.node_base import ScaraNode, run_node
 from scara_ros.params import NodeParameterError, Param, existing_file

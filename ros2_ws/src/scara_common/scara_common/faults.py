@@ -30,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from scara_common.contract import PwmSchedule
 from scara_common.params import AXES, N_AXES, RobotParams
+from scara_common.records import PwmSchedule
 from scara_common.timebase import tick_s
 
 __all__ = [

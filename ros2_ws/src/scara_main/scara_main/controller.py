@@ -31,11 +31,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scara_common.contract import Setpoint
 from scara_common.converters import round_half_away_array
 from scara_common.faults import Fault, FaultLatch, check_soft_limits, soft_limits
 from scara_common.kinematics import TWO_PI, counts_per_rev, gear_ratios, joint_to_counts
 from scara_common.params import RobotParams
+from scara_common.records import Setpoint
 from scara_common.timebase import TICK_NS, tick_s
 
 from scara_main.job import load_job, load_job_params

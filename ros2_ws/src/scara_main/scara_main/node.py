@@ -15,11 +15,11 @@ import sys
 from collections.abc import Mapping
 from typing import Any
 
-from scara_common import wire
-from scara_common.contract import TOPIC_DESIRED, TOPIC_DIAGNOSTICS, TOPIC_PAYLOAD, TOPIC_SENSORS, TOPIC_SETPOINT
+from scara_common import msgfields as wire
 from scara_common.kinematics import counts_to_joint
+from scara_common.records import TOPIC_DESIRED, TOPIC_DIAGNOSTICS, TOPIC_PAYLOAD, TOPIC_SENSORS, TOPIC_SETPOINT
 from scara_common.timebase import DIAGNOSTICS_TICKS
-from scara_ros import convert
+from scara_ros import rclpy_msgs as convert
 from scara_ros.lockstep import Input, Lockstep
 from scara_ros.node_base import ScaraNode, run_node
 from scara_ros.params import NodeParameterError, Param, existing_file

@@ -18,8 +18,8 @@ import math
 
 import numba
 import numpy as np
-from scara_common.contract import PwmSchedule
-from scara_common.wire import BRIDGE_ROWS
+from scara_common.msgfields import BRIDGE_ROWS
+from scara_common.records import PwmSchedule
 
 from scara_plant.actuator import ActuatorArrays
 
@@ -204,7 +204,7 @@ def averaged_period(y0, starts_ns, states, tick_ns, dcv, p, k):  # pragma: no co
     return y
 
 
-#: (81, 4) int64: the bridge-state rows of scara_common.wire.BRIDGE_ROWS in their order;
+#: (81, 4) int64: the bridge-state rows of scara_common.msgfields.BRIDGE_ROWS in their order;
 #: ``ROW_CODE[id(row)]`` is the index of a canonical row object (the coded kernels' input).
 ROW_TABLE = np.array(list(BRIDGE_ROWS), dtype=np.int64)
 ROW_TABLE.setflags(write=False)

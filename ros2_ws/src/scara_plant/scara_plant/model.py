@@ -11,7 +11,7 @@ K_b and F_c for F_m). A locked axis (``arr.free[i] == 0``) has w_i = 0 in every 
 dtheta_i = dw_i = 0, and its row and column of D_e removed.
 
 Integration: one classical fourth-order Runge-Kutta step per fine time interval (FTI) of a
-:class:`~scara_common.contract.PwmSchedule`, V_a held constant over it (Section IV, Fig. 5);
+:class:`~scara_common.records.PwmSchedule`, V_a held constant over it (Section IV, Fig. 5);
 FTI lengths come from integer nanoseconds. Averaged mode: one step over the whole period at
 the period's mean applied voltage. :mod:`scara_plant.fast` is the compiled twin of this module.
 """
@@ -19,7 +19,7 @@ the period's mean applied voltage. :mod:`scara_plant.fast` is the compiled twin 
 from __future__ import annotations
 
 import numpy as np
-from scara_common.contract import PwmSchedule
+from scara_common.records import PwmSchedule
 
 from scara_plant.actuator import ActuatorArrays, effective_inertia, t_d
 

@@ -24,8 +24,9 @@ from collections.abc import Mapping
 from typing import Any
 
 from rclpy.parameter import Parameter
-from scara_common import wire
-from scara_common.contract import (
+from scara_common import msgfields as wire
+from scara_common.faults import Watchdog
+from scara_common.records import (
     TOPIC_CLOCK,
     TOPIC_DIAGNOSTICS,
     TOPIC_JOINT_STATES,
@@ -35,9 +36,8 @@ from scara_common.contract import (
     TOPIC_ROBOT_DESCRIPTION,
     TOPIC_SENSORS,
 )
-from scara_common.faults import Watchdog
 from scara_common.timebase import DIAGNOSTICS_TICKS, JOINT_STATE_TICKS
-from scara_ros import convert
+from scara_ros import rclpy_msgs as convert
 from scara_ros.lockstep import Input, Lockstep
 from scara_ros.node_base import ScaraNode, run_node
 from scara_ros.params import NodeParameterError, Param, existing_file, one_of
@@ -49,7 +49,7 @@ from scara_plant.robot import Robot
 
 def plant_status(plant: Plant) -> dict[str, str]:
     """The plant's /diagnostics values: the in-process engine's definition (one source)."""
-    from scara_sim.engine import plant_status as status
+    from scara_engine.inprocess import plant_status as status
 
     return status(plant)
 

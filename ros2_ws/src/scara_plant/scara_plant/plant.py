@@ -31,10 +31,10 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scara_common.contract import PwmSchedule, Sensors
 from scara_common.faults import Fault, FaultLatch, pwm_off_schedule
 from scara_common.kinematics import TWO_PI, round_half_away
 from scara_common.params import N_AXES, RobotParams
+from scara_common.records import PwmSchedule, Sensors
 
 from scara_plant import dynamics, fast, model
 from scara_plant.actuator import ActuatorArrays, link_torque
@@ -250,7 +250,7 @@ class Plant(FaultLatch):
     def _coded(self, schedule: PwmSchedule) -> np.ndarray | None:
         """Fast path of :meth:`_schedule_arrays`: the schedule coded for the kernels
         (``fast.integrate_period_coded``) when its starts are Python ints, strictly increasing from 0
-        below the period, and every row is a canonical object of ``scara_common.wire.BRIDGE_ROWS``
+        below the period, and every row is a canonical object of ``scara_common.msgfields.BRIDGE_ROWS``
         (as scara_servo.pwm produces); None otherwise (then the full check runs)."""
         starts, states = schedule.starts_ns, schedule.states
         n = len(starts)

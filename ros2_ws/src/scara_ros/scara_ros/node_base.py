@@ -24,8 +24,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerGuardCondition
-from scara_common import wire
-from scara_common.contract import (
+from scara_common import msgfields as wire
+from scara_common.records import (
     TOPIC_PAYLOAD,
     TOPIC_PWM,
     TOPIC_ROBOT_DESCRIPTION,
@@ -35,9 +35,9 @@ from scara_common.contract import (
 )
 
 from scara_ros import tickstats
-from scara_ros.convert import to_cdr, to_msg, topic_class
 from scara_ros.params import ROBOT_FILE, NodeParameterError, Param, declare_params, load_robot_param
 from scara_ros.qos import CONTROL, LATCHED
+from scara_ros.rclpy_msgs import to_cdr, to_msg, topic_class
 
 __all__ = ["WaitSetLoop", "run_node", "ScaraNode", "CONTRACT_READERS", "RECORDER_NODE"]
 
@@ -193,7 +193,7 @@ class ScaraNode(Node):
         self._pubs[topic] = self.create_publisher(topic_class(topic), topic, qos)
 
     def subscribe(self, topic: str, handler: Callable[[Any], None], *, raw: bool = False) -> None:
-        """``raw``: the handler gets the CDR bytes (``scara_ros.convert.*_from_cdr``), no rclpy message."""
+        """``raw``: the handler gets the CDR bytes (``scara_ros.rclpy_msgs.*_from_cdr``), no rclpy message."""
         self.create_subscription(topic_class(topic), topic, handler, CONTROL, raw=raw)
 
     def wait_subscribers(self, topic: str) -> None:

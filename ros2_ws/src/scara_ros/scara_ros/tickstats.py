@@ -8,9 +8,9 @@ None and nothing is wrapped. When enabled, :func:`attach` wraps (no node code ch
   loop (``get_ready_entities``, ``take_message`` incl. rclpy's deserialisation) is ``take``;
 - each subscription callback: ``glue`` (lockstep, node logic) for a node, ``write`` for the
   recorder's raw subscriptions (bag write, progress checkpoints);
-- ``scara_common.wire.decode_*`` (``decode``), ``wire.encode_*`` (``encode``), the core's
+- ``scara_common.msgfields.decode_*`` (``decode``), ``wire.encode_*`` (``encode``), the core's
   ``sense`` / ``advance`` / ``step`` / ``joint_state`` / ``status`` (``core``),
-  ``scara_ros.convert.*_from_cdr`` (``decode``), ``node_base.to_cdr`` / ``to_msg`` (``convert``:
+  ``scara_ros.rclpy_msgs.*_from_cdr`` (``decode``), ``node_base.to_cdr`` / ``to_msg`` (``convert``:
   wire fields -> CDR bytes / rclpy message) and the rest of
   ``ScaraNode.send`` (``publish``: rcl serialisation + DDS write).
 
@@ -40,7 +40,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from scara_common import contract as c
+from scara_common import records as c
 from scara_common.timebase import TICK_NS
 
 __all__ = ["ENV", "PHASES", "TickStats", "attach", "load_dir", "percentile"]
@@ -187,7 +187,7 @@ def attach(node: Any, loop: Any, env: dict[str, str] | None = None) -> TickStats
     out = (os.environ if env is None else env).get(ENV, "")
     if not out:
         return None
-    from scara_common import wire
+    from scara_common import msgfields as wire
 
     from scara_ros import node_base
 
@@ -208,7 +208,7 @@ def attach(node: Any, loop: Any, env: dict[str, str] | None = None) -> TickStats
             setattr(wire, fname, _timed_decode(st, fn, _DECODED.get(fname)))
     node_base.to_msg = st.wrap(node_base.to_msg, "convert")
     node_base.to_cdr = st.wrap(node_base.to_cdr, "convert")
-    from scara_ros import convert
+    from scara_ros import rclpy_msgs as convert
 
     convert.pwm_from_cdr = _timed_decode(st, convert.pwm_from_cdr, c.TOPIC_PWM)
     convert.sensors_from_cdr = _timed_decode(st, convert.sensors_from_cdr, c.TOPIC_SENSORS)

@@ -44,11 +44,11 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scara_common.contract import PwmSchedule, Sensors
 from scara_common.converters import SpeedCommandAD, current_adc
 from scara_common.faults import Fault, FaultLatch, pwm_off_schedule
 from scara_common.params import AXES, N_AXES, RobotParams
 from scara_common.pi import PI
+from scara_common.records import PwmSchedule, Sensors
 
 from scara_servo.pwm import PwmGenerator
 

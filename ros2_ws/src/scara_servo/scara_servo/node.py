@@ -23,17 +23,17 @@ import sys
 from collections.abc import Mapping
 from typing import Any
 
-from scara_common import wire
-from scara_common.contract import (
+from scara_common import msgfields as wire
+from scara_common.faults import Watchdog
+from scara_common.records import (
     TOPIC_CURRENT_COMMAND,
     TOPIC_DIAGNOSTICS,
     TOPIC_PWM,
     TOPIC_SENSORS,
     TOPIC_SPEED_COMMAND,
 )
-from scara_common.faults import Watchdog
 from scara_common.timebase import DIAGNOSTICS_TICKS
-from scara_ros import convert
+from scara_ros import rclpy_msgs as convert
 from scara_ros.lockstep import Input, Lockstep
 from scara_ros.node_base import ScaraNode, run_node
 from scara_ros.params import Param

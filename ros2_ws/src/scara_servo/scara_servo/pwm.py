@@ -21,10 +21,10 @@ from collections.abc import Sequence
 from operator import itemgetter
 
 import numpy as np
-from scara_common.contract import PwmSchedule
 from scara_common.converters import round_half_away
+from scara_common.msgfields import BRIDGE_ROWS
 from scara_common.params import N_AXES, RobotParams
-from scara_common.wire import BRIDGE_ROWS
+from scara_common.records import PwmSchedule
 
 __all__ = ["PwmGenerator", "PwmSchedule", "merge_fti"]
 
@@ -62,7 +62,7 @@ def _sweep(events: list[tuple[int, int, int]], n: int, rows: dict[tuple[int, ...
            ) -> tuple[tuple[int, ...], tuple[tuple[int, ...], ...]]:
     """Intervals of validated events ``(t, motor, state)``, all t < tick_ns, any order.
 
-    ``rows``: map of state rows to canonical objects (scara_common.wire.BRIDGE_ROWS) for events
+    ``rows``: map of state rows to canonical objects (scara_common.msgfields.BRIDGE_ROWS) for events
     whose states are Python ints (the generator's own), so consumers can validate by identity.
     """
     events.sort(key=_BY_TIME)   # stable: a motor's own edges at one instant keep their order
@@ -74,7 +74,7 @@ def _sweep(events: list[tuple[int, int, int]], n: int, rows: dict[tuple[int, ...
     for t, i, s in events:
         if t != cur:
             st = tuple(state)
-            st = rows.get(st, st)   # the canonical row object (scara_common.wire.BRIDGE_ROWS)
+            st = rows.get(st, st)   # the canonical row object (scara_common.msgfields.BRIDGE_ROWS)
             if not states or states[-1] != st:
                 starts.append(cur)
                 states.append(st)

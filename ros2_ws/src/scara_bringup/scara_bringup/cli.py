@@ -1,0 +1,197 @@
+"""``scripts/simulate``: run a job on the ROS graph or in-process, write bag, summary.json, report.
+
+    scripts/simulate [JOB.yaml] [--engine ros|inprocess] [--out DIR] [--pwm switched|averaged]
+                     [--robot FILE] [--no-report] [--external-plant] [--no-progress] [--fast]
+                     [--stall-timeout S]
+
+Default job: the shipped Fig. 8 job (scara_main/jobs/fig8.yaml). Default out:
+``runs/<job>-<engine>-<UTC timestamp>``. Default engine: ``ros`` when
+``scara_bringup.launcher.run_ros`` exists, else ``inprocess``. The robot file and the job are
+validated (and the job planned) before anything starts: on error the CLI prints
+``error: <file>: <line/key>: <reason>``, exits 2 and leaves no run directory.
+Exit status: 0 complete (also when a protection tripped: summary.json lists the faults),
+1 run failed (a node died, the lockstep stalled, timeout), 2 bad input, 128 + signal number
+when SIGINT (130) or SIGTERM (143) stopped the run: the bag is closed, summary.json says
+``interrupted: true``, no report is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import importlib
+import importlib.util
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from scara_common.params import AXES, ParameterError, RobotParams, load_robot
+
+__all__ = ["main", "default_engine", "default_job", "format_summary"]
+
+ROOT = Path(__file__).resolve().parents[4]
+
+
+def default_job() -> Path:
+    """The shipped Fig. 8 job file."""
+    spec = importlib.util.find_spec("scara_main")
+    assert spec is not None and spec.origin is not None
+    return Path(spec.origin).parent / "jobs" / "fig8.yaml"
+
+
+def _optional(module: str, attr: str) -> Any:
+    try:
+        mod = importlib.import_module(module)
+    except ImportError:
+        return None
+    return getattr(mod, attr, None)
+
+
+def default_engine() -> str:
+    """``ros`` when the ROS launcher is available, else ``inprocess``."""
+    return "ros" if callable(_optional("scara_bringup.launcher", "run_ros")) else "inprocess"
+
+
+def _fail(msg: str) -> int:
+    print(f"error: {msg}", file=sys.stderr)
+    return 2
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return "-" if not math.isfinite(v) else f"{v:.4g}"
+    return str(v)
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    """The summary as a plain-text table (stdout)."""
+    lines = []
+    scalars = ["engine", "job", "pwm_mode", "sim_time_s", "wall_time_s", "real_time_factor", "final_tcp_error_mm",
+               "interrupted", "bag"]
+    for k in scalars:
+        if k in s:
+            lines.append(f"{k:<28} {_fmt(s[k])}")
+    lines.append(f"{'faults':<28} {len(s.get('faults', []))}")
+    per_axis = [k for k, v in s.items() if isinstance(v, dict) and set(v) == set(AXES)]
+    if per_axis:
+        lines.append("")
+        lines.append(f"{'per axis':<32} " + " ".join(f"{a:>10}" for a in AXES))
+        units = {"final_joint_error": " (deg, Z mm)", "peak_joint_speed": " (deg/s, Z mm/s)"}
+        for k in per_axis:
+            label = k + units.get(k, "")
+            lines.append(f"{label:<32} " + " ".join(f"{_fmt(s[k][a]):>10}" for a in AXES))
+    return "\n".join(lines)
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="simulate", description=__doc__.split("\n\n")[0])
+    ap.add_argument("job", nargs="?", help="job file (default: the shipped fig8 job)")
+    ap.add_argument("--engine", choices=("ros", "inprocess"), help="default: ros if available, else inprocess")
+    ap.add_argument("--out", help="run directory (default: runs/<job>-<engine>-<UTC timestamp>)")
+    ap.add_argument("--pwm", choices=("switched", "averaged"), default="switched", help="plant PWM fidelity")
+    ap.add_argument("--robot", help="robot parameter file (default: the job's robot, else the paper's SCARA)")
+    ap.add_argument("--no-report", action="store_true", help="skip the HTML/PNG report")
+    ap.add_argument("--external-plant", action="store_true", help="ROS engine: a driver stands in for the plant")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    ap.add_argument("--fast", action="store_true",
+                    help="inprocess engine: the compiled twin (same messages in the bag, faster; no Ctrl-C mid-run)")
+    ap.add_argument("--stall-timeout", type=float, default=None, metavar="S",
+                    help="ROS engine: wall seconds without a recorded message that count as a stalled lockstep "
+                         "(default 5)")
+    return ap
+
+
+def _validate(job: Path, robot: str | None) -> tuple[RobotParams, Any]:
+    """Load the robot, load and plan the job; raises ParameterError / JobError."""
+    from scara_main.controller import from_job_file
+    from scara_main.job import load_job_params
+
+    params = load_robot(robot) if robot is not None else load_job_params(job)
+    _, plan, main = from_job_file(job, params)
+    return params, main
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    engine = args.engine or default_engine()
+    job = Path(args.job) if args.job else default_job()
+
+    from scara_main.job import JobError
+
+    try:
+        if job.is_dir():
+            raise JobError(job, None, "<file>", "is a directory, not a job file")
+        if not job.is_file():
+            raise JobError(job, None, "<file>", "no such job file")
+        params, _ = _validate(job, args.robot)
+    except (ParameterError, JobError) as exc:
+        return _fail(str(exc))
+    except ValueError as exc:  # anything else the loaders or planner reject
+        return _fail(f"{job}: <job>: {exc}")
+
+    if args.fast and engine != "inprocess":
+        return _fail("--fast: only with --engine inprocess")
+    if args.external_plant and engine != "ros":
+        return _fail("--external-plant: only with --engine ros")
+    if args.stall_timeout is not None and not args.stall_timeout > 0:
+        return _fail(f"--stall-timeout: must be > 0 s, got {args.stall_timeout}")
+    run_ros = None
+    if engine == "ros":
+        run_ros = _optional("scara_bringup.launcher", "run_ros")
+        if not callable(run_ros):
+            return _fail("--engine ros: scara_bringup.launcher.run_ros is not available (use --engine inprocess)")
+
+    if args.out:
+        out = Path(args.out)
+    else:
+        stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+        out = ROOT / "runs" / f"{job.stem}-{engine}-{stamp}"
+    if (out / "bag").exists():
+        return _fail(f"{out}: <out>: already holds a bag; choose another --out")
+
+    progress = not args.no_progress
+    if engine == "ros":
+        extra = {} if args.stall_timeout is None else {"stall_timeout_s": args.stall_timeout}
+        res = run_ros(job, args.robot, out, pwm_mode=args.pwm, external_plant=args.external_plant,
+                      progress=progress, **extra)
+        summary, ok, interrupted = res.summary, res.returncode == 0, res.interrupted
+        stop_signal = res.stop_signal
+        if res.failed_node is not None or (res.returncode != 0 and stop_signal is None):
+            print(f"error: ROS run failed: node {res.failed_node or '-'}: {res.message}", file=sys.stderr)
+    else:
+        from scara_design.summary import summarize_run
+        from scara_engine.compiled import run_fast
+        from scara_engine.inprocess import run_inprocess
+
+        run = run_fast if args.fast else run_inprocess
+        res = run(job, params=params, out_dir=out, mode=args.pwm, progress=progress, robot_file=args.robot)
+        summary, ok, interrupted = summarize_run(res), True, res.interrupted
+        stop_signal = getattr(res, "stop_signal", None)
+    if stop_signal is not None:
+        import signal as _signal
+
+        print(f"interrupted by {_signal.Signals(stop_signal).name}: bag closed, summary.json marked interrupted",
+              file=sys.stderr)
+
+    if stop_signal is None and not args.no_report and (out / "bag" / "metadata.yaml").exists():
+        write_report = _optional("scara_design.report", "write_report")
+        if callable(write_report):
+            try:
+                html = write_report(out)
+                print(f"report: {html}", file=sys.stderr)
+            except Exception as exc:  # noqa: BLE001 - a broken report must not lose the run
+                print(f"warning: report failed: {exc}", file=sys.stderr)
+    if not summary and (out / "summary.json").exists():
+        summary = json.loads((out / "summary.json").read_text())
+    if summary:
+        print(format_summary(summary))
+    print(f"run: {out}", file=sys.stderr)
+    if stop_signal is not None and not (ok and not interrupted):
+        return 128 + int(stop_signal)
+    return 0 if ok and not interrupted else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

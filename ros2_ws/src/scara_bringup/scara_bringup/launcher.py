@@ -1,0 +1,511 @@
+"""Run the ROS 2 graph: recorder + main, axis, servo, plant as processes (no ros2 launch here).
+
+:func:`run_ros` picks a free ROS domain (lock file per id), starts the recorder, then the
+nodes (each in its own process group, log in ``out_dir/logs/``), shows progress in
+simulated time from the recorder's progress file, and ends when the recorder holds every
+expected message (:func:`expected_counts`, from the multirate schedule). Then it stops every
+process by PID (SIGINT, SIGKILL after a grace period) and writes ``summary.json``
+(:func:`scara_design.summary.summarize`, engine "ros"). No process is left behind
+(``try/finally`` plus ``atexit``).
+
+Failures (docs/ros.md, "Failures"): a node that exits stops the run within one poll plus the
+stop grace, named in ``failed_node``/``message``; if it is the recorder, the bag is rebuilt
+from its complete chunks (:func:`scara_record.bag.recover_bag`). A stalled lockstep (no message
+recorded for ``stall_timeout_s`` once every node has started publishing) names the node the graph waits for
+(:func:`stalled_node`, or a process found stopped). SIGINT/SIGTERM to the launcher stop the
+run the same way (``stop_signal``); summary.json then says ``interrupted: true``.
+"""
+
+from __future__ import annotations
+
+import atexit
+import fcntl
+import json
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+from scara_common import records as c
+from scara_common.params import RobotParams, load_robot
+from scara_common.timebase import (
+    DIAGNOSTICS_TICKS,
+    JOINT_STATE_TICKS,
+    MAIN_TICKS,
+    POSITION_TICKS,
+    SPEED_TICKS,
+    tick_s,
+)
+from scara_engine.progress import Progress
+
+__all__ = ["RosRunResult", "RosRunError", "run_ros", "expected_counts", "stalled_node", "DomainLock", "stop_processes",
+           "NODES", "STALL_TIMEOUT_S"]
+
+NODES = ("main", "axis", "servo", "plant")
+MODULES = {"main": "scara_main.node", "axis": "scara_axis.node", "servo": "scara_servo.node",
+           "plant": "scara_plant.node", "recorder": "scara_bringup.recorder"}
+GRACE_S = 1.5          # SIGINT -> SIGKILL grace per stop stage (nodes, then the recorder)
+POLL_S = 0.05
+STALL_TIMEOUT_S = 5.0  # wall seconds without a recorded message (after the first /clock) = stalled
+CONTROL_TOPICS = (c.TOPIC_SENSORS, c.TOPIC_PWM, c.TOPIC_SPEED_COMMAND, c.TOPIC_SETPOINT, c.TOPIC_PAYLOAD)
+PIDS_FILE = "pids.json"  # {process: pid} of the run, written once every process is started
+QUIET_S = 0.3          # all expected messages in: wait this long without new ones (fault diagnostics)
+
+
+class RosRunError(RuntimeError):
+    """The ROS graph failed (a node died, start-up failed, timeout)."""
+
+
+@dataclass
+class RosRunResult:
+    """Outcome of :func:`run_ros`."""
+
+    run_dir: Path
+    bag: Path
+    returncode: int                       # 0: complete; 1: a node died / timeout
+    wall_time_s: float                    # launcher start to the last expected message recorded
+    end_tick: int
+    interrupted: bool
+    failed_node: str | None = None
+    message: str = ""
+    summary: dict[str, Any] = field(default_factory=dict)
+    domain_id: int = -1
+    cpu_s: dict[str, float] = field(default_factory=dict)   # CPU time (user + system) per process
+    pids: dict[str, int] = field(default_factory=dict)
+    last_tick: int = -1                   # last /clock tick the recorder reported
+    stop_signal: int | None = None        # SIGINT / SIGTERM that stopped the run
+    recovered: bool = False               # the bag was rebuilt with recover_bag (recorder died)
+    stop_latency_s: float = math.nan      # wall time from detecting a failure to every process gone
+    ticking_wall_s: float = math.nan      # wall from the first /clock seen (50 ms poll) to the last expected message
+
+
+def expected_counts(stop_tick: int, end_tick: int, *, main_ticks: int = MAIN_TICKS,
+                    position_ticks: int = POSITION_TICKS, speed_ticks: int = SPEED_TICKS,
+                    external_plant: bool = False) -> dict[str, int]:
+    """Messages per topic of a complete run that ends at ``stop_tick`` (plan end ``end_tick``).
+
+    Every block runs at each tick of its grid in [0, stop_tick] (the in-process engine's
+    schedule). External plant: the plant-only topics are not counted.
+    """
+    s = stop_tick
+    if not 0 <= s <= end_tick:
+        raise ValueError(f"stop_tick must be in [0, {end_tick}], got {s}")
+    n_main = s // main_ticks + 1
+    out = {
+        c.TOPIC_SENSORS: s + 1,
+        c.TOPIC_PWM: s + 1,
+        c.TOPIC_CURRENT_COMMAND: s // speed_ticks + 1,
+        c.TOPIC_SPEED_COMMAND: s // position_ticks + 1,
+        c.TOPIC_SETPOINT: n_main,
+        c.TOPIC_PAYLOAD: n_main,
+        c.TOPIC_DESIRED: n_main,
+    }
+    if not external_plant:
+        main_diag = math.lcm(main_ticks, DIAGNOSTICS_TICKS)
+        axis_diag = math.lcm(position_ticks, DIAGNOSTICS_TICKS)
+        out.update({
+            c.TOPIC_CLOCK: s // JOINT_STATE_TICKS + 1,
+            c.TOPIC_JOINT_STATES: s // JOINT_STATE_TICKS + 1,
+            c.TOPIC_MOTOR_STATES: s // JOINT_STATE_TICKS + 1,
+            c.TOPIC_ROBOT_DESCRIPTION: 1,
+            c.TOPIC_DIAGNOSTICS: 2 * (s // DIAGNOSTICS_TICKS + 1) + s // axis_diag + 1
+            + (n_main - 1) * main_ticks // main_diag + 1,
+        })
+    return out
+
+
+def stalled_node(last: dict[str, int], *, main_ticks: int = MAIN_TICKS, position_ticks: int = POSITION_TICKS,
+                 speed_ticks: int = SPEED_TICKS) -> tuple[str, str]:
+    """(node, reason): which node a stalled lockstep waits for, from the highest recorded tick per topic.
+
+    Follows the lockstep rules of docs/interfaces.md back from the plant (the tick source): the
+    plant at the last sensor tick k needs /scara/pwm k (and /scara/payload k when k % 80 == 0);
+    the servo at tick j needs the speed command 8 floor(j/8) when j % 5 == 0 or j % 8 == 0; the
+    axis at tick i needs setpoint 80 floor(i/80). The first node whose inputs are all in but whose
+    output is missing is the stalled one.
+    """
+    def at(topic: str) -> int:
+        return int(last.get(topic, -1))
+
+    ks, kp = at(c.TOPIC_SENSORS), at(c.TOPIC_PWM)
+    payload_needed = ks >= 0 and ks % main_ticks == 0
+    if ks < 0:
+        return "plant", "no /scara/sensors recorded"
+    if kp >= ks and (not payload_needed or at(c.TOPIC_PAYLOAD) >= ks):
+        return "plant", f"has /scara/pwm {ks} but published no /scara/sensors {ks + 1}"
+    if payload_needed and at(c.TOPIC_PAYLOAD) < ks:
+        return "main", f"the plant waits for /scara/payload {ks}"
+    j = kp + 1
+    need = j - j % position_ticks if (j % speed_ticks == 0 or j % position_ticks == 0) else None
+    if need is None or at(c.TOPIC_SPEED_COMMAND) >= need:
+        return "servo", f"has /scara/sensors {j} but published no /scara/pwm {j}"
+    sp = need - need % main_ticks
+    if at(c.TOPIC_SETPOINT) >= sp:
+        return "axis", f"has /scara/sensors {need} and setpoint {sp} but published no /scara/speed_command {need}"
+    return "main", f"the axis waits for /scara/position_setpoint {sp}"
+
+
+def _proc_state(pid: int) -> str:
+    """One-letter process state from /proc (``T`` stopped, ``t`` traced), "" if unknown."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return ""
+    return stat[stat.rfind(")") + 2:][:1]
+
+
+class DomainLock:
+    """Exclusive ROS_DOMAIN_ID: flock on ``/tmp/scara_ros_domains/<id>.lock`` (held while the object lives).
+
+    A domain id is a machine-wide resource, so the directory is fixed (``/tmp``, whatever
+    ``TMPDIR`` says; ``tempfile.gettempdir()`` only if ``/tmp`` is not writable). flock conflicts
+    between any two opens, in one process (threads) or several, and dies with its holder.
+    """
+
+    LOW, HIGH = 20, 100   # Fast DDS ports stay below 65535 for ids up to 232; keep clear of 0
+    DIR = Path("/tmp") / "scara_ros_domains"
+
+    def __init__(self, domain_id: int | None = None) -> None:
+        d = self.DIR
+        try:
+            d.mkdir(exist_ok=True)
+        except OSError:
+            d = Path(tempfile.gettempdir()) / "scara_ros_domains"
+            d.mkdir(exist_ok=True)
+        ids = [domain_id] if domain_id is not None else random.sample(range(self.LOW, self.HIGH + 1),
+                                                                       self.HIGH - self.LOW + 1)
+        for i in ids:
+            f = open(d / f"{i}.lock", "w")  # noqa: SIM115 (held for the run)
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                f.close()
+                continue
+            self.id, self._f = i, f
+            return
+        raise RosRunError(f"no free ROS domain id in {ids[:3]}...")
+
+    def release(self) -> None:
+        if self._f is not None:
+            self._f.close()
+            self._f = None
+
+
+def ros_env(domain_id: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    return env
+
+
+def start_node(which: str, ros_args: list[str], env: dict[str, str], log: IO[bytes]) -> subprocess.Popen:
+    """Start one node (``python -m <module> --ros-args ...``) in its own process group."""
+    cmd = [sys.executable, "-m", MODULES[which], "--ros-args", *ros_args]
+    return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                            start_new_session=True)
+
+
+def _reap(p: subprocess.Popen, cpu: dict[int, float]) -> bool:
+    """Non-blocking wait4: True (and returncode, CPU seconds recorded) once ``p`` has exited."""
+    if p.returncode is not None:
+        return True
+    try:
+        pid, status, ru = os.wait4(p.pid, os.WNOHANG)
+    except ChildProcessError:   # reaped elsewhere
+        return p.poll() is not None
+    if pid == 0:
+        return False
+    p.returncode = os.waitstatus_to_exitcode(status)
+    cpu[p.pid] = ru.ru_utime + ru.ru_stime
+    return True
+
+
+def stop_processes(procs: dict[str, subprocess.Popen], grace_s: float = GRACE_S,
+                   cpu: dict[int, float] | None = None) -> dict[str, int]:
+    """SIGINT each live process (by PID), SIGKILL what is left after ``grace_s``; return exit codes.
+
+    ``cpu`` (pid -> CPU seconds, user + system) is filled for the processes reaped here.
+    """
+    cpu = {} if cpu is None else cpu
+    for p in procs.values():
+        if not _reap(p, cpu):
+            try:
+                p.send_signal(signal.SIGCONT)   # a stopped (stalled) process must run to handle SIGINT
+                p.send_signal(signal.SIGINT)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + grace_s
+    while not all(_reap(p, cpu) for p in procs.values()) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    for p in procs.values():
+        if not _reap(p, cpu):
+            p.kill()
+            p.wait()
+    return {name: p.returncode for name, p in procs.items()}
+
+
+def _p(name: str, value: Any) -> list[str]:
+    if isinstance(value, bool):
+        value = "true" if value else "false"
+    return ["-p", f"{name}:={value}"]
+
+
+def _read_progress(path: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _exit_text(code: int | None) -> str:
+    if code is not None and code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exited with code {code}"
+
+
+def _recover(bag: Path) -> bool:
+    """Rebuild ``bag`` from its complete chunks (its writer died); the unclosed one is removed."""
+    from scara_record.bag import recover_bag
+
+    if not bag.exists() or (bag / "metadata.yaml").exists():
+        return False
+    broken = bag.with_name(bag.name + ".unclosed")
+    bag.rename(broken)
+    try:
+        recover_bag(broken, bag)
+    except Exception as exc:  # noqa: BLE001 - keep the raw file for a manual `mcap recover`
+        print(f"[run_ros] bag recovery failed: {exc}; the unclosed bag is {broken}", file=sys.stderr)
+        return False
+    for f in broken.iterdir():
+        f.unlink()
+    broken.rmdir()
+    return True
+
+
+def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | Path, pwm_mode: str = "switched",
+            external_plant: bool = False, progress: bool = True, timeout_s: float | None = None, *,
+            stop_tick: int | None = None, domain_id: int | None = None, summarize: bool = True,
+            stall_timeout_s: float = STALL_TIMEOUT_S, handle_signals: bool = True,
+            tick_stats: bool = False, node_params: Mapping[str, Mapping[str, Any]] | None = None) -> RosRunResult:
+    """Run ``job_path`` on the ROS graph into ``out_dir`` (``bag/``, ``logs/``, ``summary.json``).
+
+    ``timeout_s`` (wall): default 60 s + 20x the simulated length. ``stop_tick``: end earlier
+    than the plan (tests). ``external_plant``: start everything but the plant and wait for a
+    driver on the contract topics (docs/ros.md). ``stall_timeout_s``: wall time without a new
+    recorded message, once every node is past its start-up gate (a message on each control-path
+    topic), after which the lockstep counts as stalled. ``handle_signals`` (main thread only):
+    SIGINT/SIGTERM stop the run cleanly (``stop_signal``). ``tick_stats``: every process writes
+    ``out_dir/tickstats/<node>.json`` at shutdown (``scara_ros.tickstats``, wall time per phase).
+    Returns :class:`RosRunResult`; never
+    raises for a node failure (``returncode`` 1, ``failed_node``). ``node_params``: extra node
+    parameters, ``{node: {name: value}}`` (e.g. ``{"servo": {"watchdog_timeout_s": 1.0}}``).
+    """
+    from scara_main.controller import from_job_file
+    from scara_main.job import load_job_params
+
+    job_path = Path(job_path)
+    params: RobotParams = load_robot(robot_path) if robot_path is not None else load_job_params(job_path)
+    _, _, main = from_job_file(job_path, params)
+    end_tick = main.end_tick
+    stop = end_tick if stop_tick is None else int(stop_tick)
+    t = params.timing
+    expected = expected_counts(stop, end_tick, main_ticks=t.main_ticks, position_ticks=t.position_ticks,
+                               speed_ticks=t.speed_ticks, external_plant=external_plant)
+    timeout = 60.0 + 20.0 * tick_s(stop) if timeout_s is None else float(timeout_s)
+    if not stall_timeout_s > 0:
+        raise ValueError(f"stall_timeout_s must be > 0, got {stall_timeout_s}")
+
+    run_dir = Path(out_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    bag = run_dir / "bag"
+    if bag.exists():
+        raise RosRunError(f"{bag} already exists")
+    logs = run_dir / "logs"
+    logs.mkdir(exist_ok=True)
+    progress_file = run_dir / "recorder_progress.json"
+    progress_file.unlink(missing_ok=True)
+
+    lock = DomainLock(domain_id)
+    env = ros_env(lock.id)
+    if tick_stats:
+        env["SCARA_TICK_STATS"] = str((run_dir / "tickstats").resolve())   # scara_ros.tickstats.ENV
+    procs: dict[str, subprocess.Popen] = {}
+    files: list[IO[bytes]] = []
+    atexit_hook = lambda: stop_processes(procs, 1.0)  # noqa: E731
+    atexit.register(atexit_hook)
+    common = [*_p("use_sim_time", True), *_p("record", True)]
+    if robot_path is not None:
+        common += _p("robot_file", Path(robot_path).resolve())
+    node_args = {
+        "main": common + _p("job", job_path.resolve()) + _p("stop_tick", stop),
+        "axis": common + _p("job", job_path.resolve()),
+        "servo": list(common),
+        "plant": common + _p("job", job_path.resolve()) + _p("pwm_mode", pwm_mode) + _p("stop_tick", stop),
+    }
+    for name, extra_params in (node_params or {}).items():
+        if name not in node_args:
+            raise ValueError(f"node_params: unknown node {name!r} (one of {sorted(node_args)})")
+        for k, v in extra_params.items():
+            node_args[name] += _p(k, repr(float(v)) if isinstance(v, float) else v)
+    bar = Progress(tick_s(stop), label="ros", enabled=progress)
+    failed, message, interrupted, kind = None, "", False, ""
+    t0 = time.perf_counter()
+    t_fail = math.nan
+    t_complete: float | None = None
+    t_first_clock: float | None = None
+    last_tick = -1
+    cpu: dict[int, float] = {}
+    got_signal: dict[str, int | None] = {"sig": None}
+
+    def on_signal(signum: int, frame: Any) -> None:  # noqa: ARG001
+        got_signal["sig"] = got_signal["sig"] or signum
+
+    previous: dict[int, Any] = {}
+    if handle_signals:
+        try:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                previous[sig] = signal.signal(sig, on_signal)
+        except ValueError:   # not the main thread
+            previous = {}
+
+    def started(counts: dict[str, int]) -> bool:
+        """Every node past its start-up gate (one message on each control-path topic): from then on
+        silence is a stall; before, the nodes' own ``start_timeout_s`` bounds the wait."""
+        return all(counts.get(k, 0) > 0 for k in CONTROL_TOPICS)
+
+    def dead_node() -> str | None:
+        dead = [n for n, p in procs.items() if _reap(p, cpu)]
+        return dead[0] if dead else None
+
+    try:
+        def launch(which: str, args: list[str]) -> None:
+            f = open(logs / f"{which}.log", "wb")  # noqa: SIM115 (closed in finally)
+            files.append(f)
+            procs[which] = start_node(which, args, env, f)
+
+        launch("recorder", _p("out", bag.resolve()) + _p("progress_file", progress_file.resolve()))
+        deadline = time.monotonic() + 30.0
+        while _read_progress(progress_file) is None and got_signal["sig"] is None:
+            if procs["recorder"].poll() is not None or time.monotonic() > deadline:
+                raise RosRunError("the recorder did not start (see logs/recorder.log)")
+            time.sleep(POLL_S)
+        if got_signal["sig"] is None:
+            for name in NODES:
+                if name == "plant" and external_plant:
+                    continue
+                launch(name, node_args[name])
+        pids_file = run_dir / PIDS_FILE
+        pids_file.write_text(json.dumps({n: p.pid for n, p in procs.items()}) + "\n")
+        deadline = time.monotonic() + timeout
+        total, t_change, t_done = -1, time.monotonic(), None
+        while True:
+            now = time.monotonic()
+            if got_signal["sig"] is not None:
+                interrupted, kind = True, "interrupted"
+                message = f"interrupted by {signal.Signals(got_signal['sig']).name}"
+                break
+            dead = dead_node()
+            if dead is not None:
+                t_fail = time.perf_counter()
+                failed, kind = dead, "node_exited"
+                message = (f"node {dead} {_exit_text(procs[dead].returncode)} during the run "
+                           f"(see {logs / (dead + '.log')})")
+                break
+            prog = _read_progress(progress_file)
+            if prog is not None:
+                last_tick = max(last_tick, int(prog.get("clock_tick", -1)))
+                if last_tick >= 0 and t_first_clock is None:
+                    t_first_clock = time.perf_counter()
+                bar.update(tick_s(max(last_tick, 0)))
+                counts = prog.get("counts", {})
+                n = sum(counts.values())
+                if n != total:
+                    total, t_change = n, now
+                if all(counts.get(k, 0) >= v for k, v in expected.items()):
+                    if t_done is None:
+                        t_complete = time.perf_counter()
+                    t_done = now if t_done is None or t_change > t_done else t_done
+                    if now - t_done >= QUIET_S:   # every expected message in, and nothing more coming
+                        break
+                elif started(counts) and now - t_change > stall_timeout_s:
+                    t_fail = time.perf_counter()
+                    stopped = [name for name, p in procs.items() if _proc_state(p.pid) in ("T", "t")]
+                    if stopped:
+                        failed, why = stopped[0], "its process is stopped (SIGSTOP)"
+                    else:
+                        failed, why = stalled_node(prog.get("last", {}), main_ticks=t.main_ticks,
+                                                   position_ticks=t.position_ticks, speed_ticks=t.speed_ticks)
+                    kind = "stalled"
+                    message = (f"lockstep stalled: no message for {stall_timeout_s:g} s at simulated tick "
+                               f"{last_tick}; waiting for node {failed}: {why}")
+                    break
+            if now > deadline:
+                interrupted, kind = True, "timeout"
+                message = f"timeout after {timeout:.0f} s at simulated tick {last_tick}"
+                break
+            time.sleep(POLL_S)
+    finally:
+        # the run itself: up to the moment every expected message was in (not the quiet wait, not the stop)
+        wall = (t_complete if t_complete is not None and failed is None and not interrupted
+                else time.perf_counter()) - t0
+        rec = procs.pop("recorder", None)
+        codes = stop_processes(procs, cpu=cpu)
+        if rec is not None:
+            codes["recorder"] = stop_processes({"recorder": rec}, GRACE_S, cpu=cpu)["recorder"]
+            procs["recorder"] = rec
+        stop_latency = time.perf_counter() - t_fail
+        atexit.unregister(atexit_hook)
+        for f in files:
+            f.close()
+        lock.release()
+        bar.close(tick_s(max(last_tick, 0)))
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if failed is None and not interrupted and codes.get("recorder", 0) != 0:
+        if (bag / "metadata.yaml").is_file() and (_read_progress(progress_file) or {}).get("closed"):
+            # the bag was closed completely (metadata.yaml is its last write), then the process
+            # died in the ROS teardown: nothing is lost, say so and go on
+            print(f"[run_ros] warning: recorder {_exit_text(codes['recorder'])} after closing the bag "
+                  "(in the ROS teardown); the bag is complete", file=sys.stderr)
+        else:
+            failed, kind = "recorder", "node_exited"
+            message = f"recorder {_exit_text(codes['recorder'])} while closing the bag"
+    recovered = _recover(bag)
+    if recovered:
+        message += "; bag recovered from its complete chunks (scara_record.bag.recover_bag)"
+    ok = failed is None and not interrupted
+    if failed is not None:
+        took = f" (every process stopped {stop_latency:.2f} s later)" if math.isfinite(stop_latency) else ""
+        print(f"[run_ros] FAILED: {message}{took}", file=sys.stderr)
+    elif interrupted:
+        print(f"[run_ros] {message}", file=sys.stderr)
+    result = RosRunResult(run_dir, bag, 0 if ok else 1, wall, stop, not ok, failed, message,
+                          domain_id=lock.id,
+                          cpu_s={n: round(cpu[p.pid], 3) for n, p in procs.items() if p.pid in cpu},
+                          pids={n: p.pid for n, p in procs.items()}, last_tick=last_tick,
+                          stop_signal=got_signal["sig"], recovered=recovered, stop_latency_s=stop_latency,
+                          ticking_wall_s=(t_complete - t_first_clock) if t_complete is not None
+                          and t_first_clock is not None else math.nan)
+    if summarize and (bag / "metadata.yaml").exists():
+        from scara_design.summary import summarize as _summarize
+
+        faults = []
+        if failed is not None or kind == "timeout":
+            tick = max(last_tick, 0)
+            faults = [{"tick": tick, "time_s": tick_s(tick), "unit": failed or "launcher", "axis": None,
+                       "kind": kind, "values": {}, "message": message}]
+        extra = {"failure": {"node": failed, "kind": kind, "message": message}} if kind else None
+        result.summary = _summarize(run_dir, "ros", job_path, wall, params=params, robot_file=robot_path,
+                                    pwm_mode=pwm_mode, interrupted=result.interrupted, faults=faults, extra=extra)
+    return result

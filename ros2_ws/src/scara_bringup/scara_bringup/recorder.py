@@ -1,0 +1,134 @@
+"""Recorder node: raw subscriptions to the contract topics, written unchanged into a rosbag2.
+
+Each message is appended with ``BagWriter.write_raw``; its log time is read from the CDR
+bytes (header stamp; ``/clock``: the clock; ``/robot_description``: 0), so the bag equals the
+in-process engine's message by message. Reliable keep-all subscriptions: nothing dropped.
+
+Fast DDS pads every serialized payload with zeros to a multiple of 4 bytes; the engine's
+``scara_record.cdr.fields_to_cdr`` does not. Only types that can end unaligned
+(strings last: ``/diagnostics``, ``/robot_description``, 10 Hz and once) are re-encoded
+canonically (rosbags deserialize -> ``fields_to_cdr``); every other topic is written as
+received (its CDR always ends on a 4-byte boundary, so the bytes are already equal).
+
+Checkpoints: with every progress write the pending MCAP chunk is closed and the file flushed,
+so a recorder killed with SIGKILL loses at most the messages since the last checkpoint (about
+100 ticks, 0.3 s of wall time); :func:`scara_record.bag.recover_bag` rebuilds a readable bag from
+the flushed chunks (the launcher does it when the recorder dies).
+
+Parameters: ``out`` (bag directory, must not exist), ``topics`` (default: every topic of
+docs/interfaces.md), ``progress_file`` (JSON written atomically every ``progress_every``
+/clock messages, after 0.1 s without messages and at close: ``{"clock_tick", "counts", "last",
+"closed"}``, ``last`` = the highest tick recorded per topic; read by the launcher, which
+tells from it which node a stalled lockstep waits for).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from rclpy.node import Node
+from scara_common.msgfields import DIAGNOSTIC_ARRAY, STRING, TOPIC_TYPES
+from scara_common.records import TOPIC_CLOCK, TOPIC_ROBOT_DESCRIPTION
+from scara_common.timebase import TICK_NS
+from scara_record import cdr as messages
+from scara_record.bag import BagWriter, log_time_from_cdr
+from scara_ros.node_base import run_node
+from scara_ros.params import NodeParameterError, Param, declare_params
+from scara_ros.qos import CONTROL, LATCHED
+from scara_ros.rclpy_msgs import msg_class
+
+
+def _topics_check(v: list[str]) -> str | None:
+    bad = [t for t in v if t not in TOPIC_TYPES]
+    return f"unknown topics {bad} (known: {sorted(TOPIC_TYPES)})" if bad else None
+
+
+class RecorderNode(Node):
+    wake_period_s = 0.1   # progress is refreshed after 0.1 s without messages
+
+    def __init__(self) -> None:
+        super().__init__("scara_recorder", start_parameter_services=False)
+        self.p = declare_params(self, [
+            Param("out", "", "bag directory to create", required=True),
+            Param("topics", list(TOPIC_TYPES), "topics to record", _topics_check),
+            Param("progress_file", "", "JSON progress file (empty: none)"),
+            Param("progress_every", 20, "write progress every N /clock messages",
+                  lambda v: None if v > 0 else "must be > 0"),
+        ])
+        if Path(self.p["out"]).exists():
+            raise NodeParameterError(self.get_name(), "out", f"{self.p['out']} already exists")
+        topics = {t: TOPIC_TYPES[t] for t in self.p["topics"]}
+        self.bag = BagWriter(self.p["out"], topics)
+        self.clock_tick = -1
+        self.last: dict[str, int] = {}
+        self._n_clock = 0
+        for topic, msgtype in topics.items():
+            qos = LATCHED if topic == TOPIC_ROBOT_DESCRIPTION else CONTROL
+            self.create_subscription(msg_class(msgtype), topic, self._writer(topic, msgtype), qos, raw=True)
+        self._progress(closed=False)
+        self.get_logger().info(f"recording {len(topics)} topics into {self.p['out']}")
+
+    def _writer(self, topic: str, msgtype: str) -> Any:
+        write = self.bag.write_raw
+        last = self.last
+
+        canonical = msgtype in (STRING, DIAGNOSTIC_ARRAY)
+
+        def on_raw(data: bytes) -> None:
+            if canonical:
+                data = messages.fields_to_cdr(msgtype, messages.from_rosbags(messages.deserialize(data, msgtype)))
+            stamp = log_time_from_cdr(msgtype, data)
+            write(topic, stamp, data)
+            tick = stamp // TICK_NS
+            if tick > last.get(topic, -1):
+                last[topic] = tick
+            if topic == TOPIC_CLOCK:
+                self.clock_tick = stamp // TICK_NS
+                self._n_clock += 1
+                if self._n_clock % self.p["progress_every"] == 0:
+                    self._progress(closed=False)
+
+        return on_raw
+
+    def on_idle(self) -> None:
+        if sum(self.bag.counts.values()) != self._written:
+            self._progress(closed=False)
+
+    def _checkpoint(self) -> None:
+        """Close the pending MCAP chunk and flush it to disk (recoverable after a SIGKILL)."""
+        storage = getattr(self.bag._writer, "storage", None)   # rosbags' McapWriter
+        chunk = getattr(storage, "chunk", None)
+        if chunk is not None and chunk.bio.tell() and hasattr(storage, "close_chunk"):
+            storage.close_chunk()
+            storage.bio.flush()
+
+    def _progress(self, *, closed: bool) -> None:
+        if not closed:
+            self._checkpoint()
+        self._written = sum(self.bag.counts.values())
+        path = self.p["progress_file"]
+        if not path:
+            return
+        tmp = f"{path}.tmp"
+        with open(tmp, "w") as f:
+            json.dump({"clock_tick": self.clock_tick, "counts": self.bag.counts, "last": self.last,
+                       "closed": closed}, f)
+        os.replace(tmp, path)
+
+    def close(self) -> None:
+        """Finish the bag (MCAP summary, metadata.yaml) and the progress file."""
+        self.bag.close()
+        self._progress(closed=True)
+        print(f"[scara_recorder] bag closed: {sum(self.bag.counts.values())} messages", file=sys.stderr)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(RecorderNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

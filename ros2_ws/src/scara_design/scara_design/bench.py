@@ -1,0 +1,619 @@
+"""Benchmark of both engines and the cores: ``scripts/bench [--quick] [--out FILE] [--profile]``.
+
+Measures in one run, prints a table and writes JSON (default ``runs/bench.json``; keys below,
+numbers in docs/performance.md). RTF = simulated s / wall s.
+
+=========================================== ===================================================================
+``inprocess_switched_rtf``                  in-process engine on the default job (fig8), switched PWM (17 FTIs),
+                                            bag written; wall = ``RunResult.wall_time_s`` (tick loop + bag close)
+``inprocess_averaged_rtf``                  the same with averaged PWM; both the median of REPEATS = 3 runs
+                                            (both: the compiled engine ``fast_engine.run_fast``, byte-identical bags;
+                                            ``inprocess_reference_*_rtf``: the Python cores, ``run_inprocess``)
+``ros_switched_rtf``                        the same job on the ROS graph (``launcher.run_ros``), wall from first
+                                            tick to last (``RosRunResult.ticking_wall_s``, ``ros_timing_method``)
+``ros_startup_s``                           wall of the stop_tick 0 run: recorder and nodes up, tick 0 recorded
+``ros_hop_latency_us``                      {median, p99}: half the round trip of a 4-axis JointState between two
+                                            processes, CONTROL QoS, ``WaitSetLoop`` (scara_ros.bench_hop), with
+                                            3 extra idle subscribers (the readers of /scara/sensors)
+``plant_period_us``                         one ``Plant.advance`` of a 17-FTI schedule (validation + numba kernel)
+``reference_numpy_rtf``                     plant alone, numpy reference (scara_plant.model), same schedules
+``sweep_speedup``                           wall(8-run sweep, 1 worker) / wall(same sweep, 2 workers), averaged
+``cost_per_sim_s_ratio_long_vs_short``      wall per simulated s of a 4x longer job (21 fig8 moves, 19.5 s simulated)
+                                            / that of the short job (5 moves); compiled engine, bag written; the
+                                            least disturbed (min) of 3 interleaved child runs of each
+``peak_rss_mb``                             {"inprocess": MB of the child process that ran the long job,
+                                            "ros": {node: VmHWM MB}} (ROS: /proc of the launcher's children)
+``machine``                                 cores, CPU model, Python, numpy, numba, rclpy, rosbags versions
+=========================================== ===================================================================
+
+``--quick`` shortens every run (tests); ``--profile`` adds a cProfile table of the in-process
+tick loop grouped by core (plant, servo, axis, main, wire encoding, CDR, bag writing) and a ROS
+table (``ros.profile``: :func:`ros_profile` of a second, instrumented ROS run,
+``scara_ros.tickstats``): per node the median us per tick of wait / take / decode / glue / core /
+encode / convert / publish / write, its CPU, and the critical path (plant -> servo -> plant hops
+and turns, the axis tick every 8).
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import importlib.metadata
+import json
+import math
+import os
+import platform
+import pstats
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+__all__ = ["KEYS", "run_bench", "profile_table", "ros_profile", "print_ros_profile", "main"]
+
+KEYS = (
+    "inprocess_switched_rtf",
+    "inprocess_averaged_rtf",
+    "inprocess_reference_switched_rtf",
+    "inprocess_reference_averaged_rtf",
+    "ros_switched_rtf",
+    "ros_startup_s",
+    "ros_hop_latency_us",
+    "plant_period_us",
+    "reference_numpy_rtf",
+    "sweep_speedup",
+    "cost_per_sim_s_ratio_long_vs_short",
+    "peak_rss_mb",
+    "machine",
+)
+
+JOBS_DIR = Path(__file__).resolve().parents[2] / "scara_main" / "scara_main" / "jobs"
+DEFAULT_JOB = JOBS_DIR / "fig8.yaml"
+TICK_S = 2e-4
+
+# Fig. 8 move there and back twice (4 motions): about 4x the simulated length of fig8.yaml
+_LONG_JOB = """job: bench_long
+robot: null
+points:
+  home: {joints: [0.0, 0.0, 0.0, 0.0]}
+  a100: {joints: [100.0, 0.0, 0.0, 0.0]}
+start: home
+motions:
+  - {type: ptp, to: a100, speed: 90, accel: 100, payload: 0.0}
+  - {type: ptp, to: home, speed: 90, accel: 100, payload: 0.0}
+  - {type: ptp, to: a100, speed: 90, accel: 100, payload: 0.0}
+  - {type: ptp, to: home, speed: 90, accel: 100, payload: 0.0}
+  - {type: ptp, to: a100, speed: 90, accel: 100, payload: 0.0}
+settle: 0.3
+"""
+#: runs per in-process RTF and per job of the cost ratio (the median is reported)
+REPEATS = 3
+_SHORT_SWEEP_JOB = """job: bench_sweep
+robot: null
+points:
+  home: {joints: [0.0, 0.0, 0.0, 0.0]}
+  tgt: {joints: [{deg}, 0.0, 0.0, 0.0]}
+start: home
+motions:
+  - {type: ptp, to: tgt, speed: 90, accel: 100, payload: 0.0}
+settle: {settle}
+"""
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _machine() -> dict[str, Any]:
+    model = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    out: dict[str, Any] = {"cores": os.cpu_count(), "cpu_model": model or platform.processor(),
+                           "python": platform.python_version(), "platform": platform.platform()}
+    for pkg in ("numpy", "numba", "rclpy", "rosbags"):
+        try:
+            out[pkg] = importlib.metadata.version(pkg)
+        except importlib.metadata.PackageNotFoundError:
+            out[pkg] = None
+    try:
+        out["load_avg_1min"] = os.getloadavg()[0]
+    except OSError:
+        pass
+    return out
+
+
+def _child_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.setdefault("NUMBA_CACHE_DIR", str(Path(__file__).resolve().parents[4] / ".cache" / "numba"))
+    return env
+
+
+def _run_child(job: Path, out: Path, mode: str, end_tick: int | None) -> dict[str, Any]:
+    """Run the in-process engine in a child process; its timings plus its peak RSS (wait4)."""
+    cmd = [sys.executable, "-m", "scara_design.bench", "--child", str(job), str(out), mode,
+           str(-1 if end_tick is None else end_tick)]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, env=_child_env())
+    assert p.stdout is not None
+    data = p.stdout.read()
+    _, status, ru = os.wait4(p.pid, 0)
+    p.returncode = os.waitstatus_to_exitcode(status)
+    if p.returncode != 0:
+        raise RuntimeError(f"bench child failed ({p.returncode}): {' '.join(cmd)}")
+    res = json.loads(data.decode().strip().splitlines()[-1])
+    res["peak_rss_mb"] = ru.ru_maxrss / 1024.0   # Linux: KiB
+    return res
+
+
+def _child_main(job: str, out: str, mode: str, end_tick: int) -> int:
+    from scara_engine.compiled import run_fast
+
+    # load the numba kernels first (~0.3 s each from the cache) so the timed run is steady state
+    run_fast(job, out_dir=Path(out) / "warm", mode=mode, progress=False, end_tick=10)
+    r = run_fast(job, out_dir=Path(out) / "run", mode=mode, progress=False,
+                 end_tick=None if end_tick < 0 else end_tick)
+    print(json.dumps({"sim_s": r.last_tick * TICK_S, "wall_s": r.wall_time_s, "ticks": r.last_tick}))
+    return 0
+
+
+def _inprocess_rtf(job: Path, out: Path, mode: str, end_tick: int | None, impl: str = "fast") -> dict[str, Any]:
+    """RTF of the compiled engine (``impl="fast"``, scara_engine.compiled) or the core composition."""
+    from scara_engine.compiled import run_fast
+    from scara_engine.inprocess import run_inprocess
+
+    run = run_fast if impl == "fast" else run_inprocess
+    t0 = time.perf_counter()
+    r = run(str(job), out_dir=out, mode=mode, progress=False, end_tick=end_tick)
+    total = time.perf_counter() - t0
+    sim = r.last_tick * TICK_S
+    return {"rtf": sim / r.wall_time_s, "sim_s": sim, "wall_s": r.wall_time_s, "total_wall_s": total,
+            "us_per_tick": r.wall_time_s / max(r.last_tick, 1) * 1e6}
+
+
+def _schedules(n: int, tick0: int = 0) -> list[Any]:
+    """n consecutive 17-FTI schedules (four distinct duties) from the real PWM generator."""
+    from scara_common.params import load_robot
+    from scara_servo.pwm import PwmGenerator
+
+    gen = PwmGenerator(load_robot())
+    duty = (0.31, -0.22, 0.13, 0.47)
+    out = [gen.schedule(tick0 + k, duty) for k in range(n)]
+    assert len(out[0].starts_ns) == 17, len(out[0].starts_ns)
+    return out
+
+
+def _plant_costs(n: int) -> dict[str, Any]:
+    from scara_common.params import load_robot
+    from scara_plant.plant import Plant
+
+    prm = load_robot()
+    res: dict[str, Any] = {}
+    for impl, key in (("fast", "fast"), ("reference", "reference")):
+        m = n if impl == "fast" else max(n // 10, 20)
+        plant = Plant(prm, implementation=impl)
+        warm = _schedules(5)
+        for s in warm:
+            plant.advance(s.tick, s)
+        scheds = _schedules(m, tick0=plant.tick)
+        t0 = time.perf_counter()
+        for s in scheds:
+            plant.advance(s.tick, s)
+        dt = time.perf_counter() - t0
+        res[key] = {"us_per_period": dt / m * 1e6, "rtf": m * TICK_S / dt, "periods": m}
+    return res
+
+
+def _hop_latency(n: int) -> dict[str, Any]:
+    """Ping-pong with scara_ros.bench_hop (WaitSetLoop, CONTROL QoS) in a child process."""
+    from scara_bringup.launcher import DomainLock
+
+    code = ("import json,os,subprocess,sys,statistics\n"
+            "from scara_ros import bench_hop as b\n"
+            f"n={n}\n"
+            "p=subprocess.Popen([sys.executable,'-m','scara_ros.bench_hop','--role','pong','--mode','waitset',"
+            "'--n',str(n)])\n"
+            "try:\n    rtt=b._ping('waitset',n,3)\nfinally:\n"
+            "    try:\n        p.wait(timeout=10)\n    except subprocess.TimeoutExpired:\n        p.kill(); p.wait()\n"
+            "print(json.dumps(rtt))\n")
+    lock = DomainLock()
+    try:
+        env = _child_env()
+        env.update(ROS_DOMAIN_ID=str(lock.id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        env.pop("ROS_LOCALHOST_ONLY", None)
+        r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, timeout=120 + n * 0.01)
+    finally:
+        lock.release()
+    if r.returncode != 0:
+        raise RuntimeError(f"hop benchmark failed: {r.stderr.decode()[-500:]}")
+    rtt = json.loads(r.stdout.decode().strip().splitlines()[-1])
+    hop = sorted(x / 2.0 for x in rtt)
+    p99 = hop[min(len(hop) - 1, int(round(0.99 * (len(hop) - 1))))]
+    return {"median": statistics.median(hop), "p99": p99, "samples": len(hop),
+            "method": "round trip / 2, WaitSetLoop, CONTROL QoS, 3 extra idle subscribers"}
+
+
+class _RssWatch:
+    """Poll VmHWM of this process's child processes (the launcher's nodes) by module name."""
+
+    def __init__(self, period_s: float = 0.2) -> None:
+        self.peak: dict[str, float] = {}
+        self._stop = threading.Event()
+        self._period = period_s
+        self._t = threading.Thread(target=self._loop, daemon=True)
+
+    def __enter__(self) -> _RssWatch:
+        self._t.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._t.join()
+
+    def _loop(self) -> None:
+        me = str(os.getpid())
+        while not self._stop.is_set():
+            for d in Path("/proc").iterdir():
+                if not d.name.isdigit():
+                    continue
+                try:
+                    status = (d / "status").read_text()
+                    fields = dict(line.split(":", 1) for line in status.splitlines() if ":" in line)
+                    if fields.get("PPid", "").strip() != me:
+                        continue
+                    argv = (d / "cmdline").read_bytes().split(b"\0")
+                    name = next((a.decode() for i, a in enumerate(argv) if i > 0 and argv[i - 1] == b"-m"), "")
+                    hwm = float(fields.get("VmHWM", "0 kB").split()[0]) / 1024.0
+                except (OSError, ValueError):
+                    continue
+                if name:
+                    self.peak[name] = max(self.peak.get(name, 0.0), hwm)
+            self._stop.wait(self._period)
+
+
+def _ros(job: Path, out: Path, stop_tick: int | None, profile: bool = False) -> dict[str, Any]:
+    try:
+        from scara_bringup.launcher import run_ros
+    except ImportError as exc:
+        return {"rtf": None, "reason": f"scara_bringup.launcher.run_ros not importable: {exc}"}
+    short = run_ros(job, None, out / "startup", "switched", progress=False, stop_tick=0, summarize=False)
+    if short.returncode != 0:
+        return {"rtf": None, "reason": f"start-up run failed: {short.message}"}
+    with _RssWatch() as watch:
+        full = run_ros(job, None, out / "full", "switched", progress=False, stop_tick=stop_tick, summarize=False)
+    if full.returncode != 0:
+        return {"rtf": None, "reason": f"run failed: {full.message}", "startup_s": short.wall_time_s}
+    sim = full.end_tick * TICK_S
+    # wall from the first /clock to the last expected message, measured by the launcher
+    run_wall = getattr(full, "ticking_wall_s", math.nan)
+    if not math.isfinite(run_wall):
+        run_wall = full.wall_time_s - short.wall_time_s
+    from scara_bringup.launcher import MODULES
+
+    names = {mod: name for name, mod in MODULES.items()}
+    rss = {names.get(k, k): round(v, 1) for k, v in watch.peak.items()}
+    res = {"rtf": sim / run_wall if run_wall > 0 else None, "startup_s": short.wall_time_s, "sim_s": sim,
+           "wall_s": full.wall_time_s, "tick_wall_s": run_wall, "cpu_s": full.cpu_s, "rss_mb": rss}
+    if profile:   # a second, instrumented run (scara_ros.tickstats): the timed run above stays plain
+        pr = run_ros(job, None, out / "profiled", "switched", progress=False, stop_tick=stop_tick, summarize=False,
+                     tick_stats=True)
+        if pr.returncode == 0:
+            res["profile"] = ros_profile(out / "profiled" / "tickstats", pr.cpu_s)
+            res["profile"]["us_per_tick"] = pr.ticking_wall_s / max(pr.end_tick, 1) * 1e6
+    return res
+
+
+def _sweep_speedup(tmp: Path, quick: bool) -> dict[str, Any]:
+    from scara_design.sweep import run_sweep
+
+    job = tmp / "sweep_job.yaml"
+    deg, settle = ("2.0", "0.0") if quick else ("100.0", "0.3")   # full run: the fig8 move
+    job.write_text(_SHORT_SWEEP_JOB.replace("{deg}", deg).replace("{settle}", settle))
+    spec = tmp / "sweep.yaml"
+    spec.write_text(f"job: {job}\nrobot: null\nmode: averaged\nkeep_bags: false\n"
+                    "grid:\n  gains_si.speed_kp_A_s_per_rad[0]: [0.6, 0.7, 0.84, 1.0]\n  speed_pct: [60, 90]\n")
+    walls = {}
+    for w in (1, 2):
+        t0 = time.perf_counter()
+        res = run_sweep(spec, tmp / f"sweep_w{w}", workers=w, progress=False)
+        walls[w] = time.perf_counter() - t0
+        bad = [r for r in res["rows"] if r["status"] != "ok"]
+        if bad:
+            raise RuntimeError(f"sweep run failed: {bad[0]['error']}")
+    return {"speedup": walls[1] / walls[2], "wall_1_worker_s": walls[1], "wall_2_workers_s": walls[2], "runs": 8}
+
+
+# --------------------------------------------------------------------------- profile
+
+
+_GROUPS = (
+    ("plant", ("scara_plant",)),
+    ("servo", ("scara_servo",)),
+    ("axis", ("scara_axis",)),
+    ("main", ("scara_main",)),
+    ("pi/converters", ("scara_common/pi.py", "scara_common/converters.py")),
+    ("wire encoding", ("scara_common/msgfields.py",)),
+    ("CDR serialisation", ("scara_record/cdr.py",)),
+    ("bag writing", ("scara_record/bag.py", "rosbags")),
+    ("engine loop", ("scara_engine/inprocess.py",)),
+    ("numpy", ("numpy",)),
+)
+
+
+def profile_table(end_tick: int, mode: str = "switched") -> list[tuple[str, float, float]]:
+    """cProfile of the in-process tick loop: [(group, tottime s, share)] sorted by time."""
+    from scara_engine.inprocess import build_cores, run_cores
+    from scara_main.controller import from_job_file
+    from scara_record.bag import BagWriter
+
+    prm, plan, _ = from_job_file(DEFAULT_JOB, None)
+    with tempfile.TemporaryDirectory() as tmp:
+        warm = build_cores(prm, plan, mode=mode)
+        with BagWriter(Path(tmp) / "warm") as w:
+            run_cores(warm, w.write, end_tick=10)
+        cores = build_cores(prm, plan, mode=mode)
+        prof = cProfile.Profile()
+        with BagWriter(Path(tmp) / "bag") as w:
+            prof.enable()
+            run_cores(cores, w.write, end_tick=end_tick)
+            prof.disable()
+    st = pstats.Stats(prof)
+    sums: dict[str, float] = {}
+    total = 0.0
+    for (fname, _, _), (_, _, tt, _, _) in st.stats.items():  # type: ignore[attr-defined]
+        total += tt
+        group = "other (builtins, struct, ...)"
+        for g, keys in _GROUPS:
+            if any(k in fname for k in keys):
+                group = g
+                break
+        sums[group] = sums.get(group, 0.0) + tt
+    rows = sorted(((g, t, t / total if total else 0.0) for g, t in sums.items()), key=lambda r: -r[1])
+    top = sorted(st.stats.items(), key=lambda kv: -kv[1][2])[:15]  # type: ignore[attr-defined]
+    print(f"\ncProfile of run_cores, {mode}, {end_tick} ticks (profiled: ~2x slower than unprofiled)")
+    print(f"{'group':32s} {'tottime s':>10s} {'share':>7s} {'us/tick':>8s}")
+    for g, t, s in rows:
+        print(f"{g:32s} {t:10.3f} {s:7.1%} {t / end_tick * 1e6:8.1f}")
+    print(f"\n{'top functions by tottime':70s} {'calls':>8s} {'tottime s':>10s}")
+    for (fname, line, func), (_, nc, tt, _, _) in top:
+        where = f"{Path(fname).parent.name}/{Path(fname).name}:{line}({func})"
+        print(f"{where[-70:]:70s} {nc:8d} {tt:10.3f}")
+    return rows
+
+
+# --------------------------------------------------------------------------- ROS profile
+
+_ROS_NODES = ("scara_plant", "scara_servo", "scara_axis", "scara_main", "scara_recorder")
+_ROS_COLS = ("wait", "take", "decode", "glue", "core", "encode", "convert", "publish", "write")
+
+
+def _pairs(d: dict[str, Any], kind: str, topic: str) -> dict[int, int]:
+    """tick -> first timestamp (ns) of ``kind`` (pub/arr) of ``topic`` in one node's tick stats."""
+    out: dict[int, int] = {}
+    for k, t in d.get(kind, {}).get(topic, []):
+        out.setdefault(k, t)
+    return out
+
+
+def _med(xs: list[float]) -> float:
+    return statistics.median(xs) if xs else math.nan
+
+
+def ros_profile(stats_dir: Path, cpu_s: dict[str, float] | None = None) -> dict[str, Any]:
+    """Per-node us per tick by phase and the critical path from ``run_ros(..., tick_stats=True)`` files.
+
+    Critical path per tick k (monotonic timestamps, system-wide): plant publishes sensors k ->
+    servo wakes with it (hop) -> servo publishes pwm k -> plant wakes with it (hop) -> plant
+    publishes sensors k+1; on k % 8 == 0 the axis (sensors k -> speed command k -> servo) joins
+    when the servo receives its speed command after the sensors.
+    """
+    from scara_common import records as c
+    from scara_ros.tickstats import load_dir
+
+    d = load_dir(stats_dir)
+    nodes: dict[str, Any] = {}
+    for n in _ROS_NODES:
+        if n in d:
+            s = d[n]
+            nodes[n] = {"ticks": s["ticks"], **{p: s["per_tick"][p]["p50_us"] for p in _ROS_COLS},
+                        "mean_busy_us": sum(s["per_tick"][p]["mean_us"] for p in _ROS_COLS if p != "wait"),
+                        "cpu_s_run": round(s["cpu_s"]["user"] + s["cpu_s"]["system"], 3),
+                        "involuntary_ctx": s["ctx_switches"]["involuntary"]}
+    crit: dict[str, Any] = {}
+    pl, sv, ax = d.get("scara_plant"), d.get("scara_servo"), d.get("scara_axis")
+    if pl and sv:
+        p_sens = _pairs(pl, "pub", c.TOPIC_SENSORS)
+        s_sens = _pairs(sv, "arr", c.TOPIC_SENSORS)
+        s_pwm = _pairs(sv, "pub", c.TOPIC_PWM)
+        p_pwm = _pairs(pl, "arr", c.TOPIC_PWM)
+        s_speed = _pairs(sv, "arr", c.TOPIC_SPEED_COMMAND)
+        rows: dict[str, list[float]] = {k: [] for k in ("hop_sensors", "servo_turn", "hop_pwm", "plant_turn",
+                                                         "period", "period_axis_tick", "axis_wait")}
+        for k in sorted(p_sens):
+            if k < 10 or k + 1 not in p_sens or k not in s_pwm or k not in p_pwm or k not in s_sens:
+                continue   # start-up ticks are not steady state
+            start = max(s_sens[k], s_speed.get(k, 0) if k % 8 == 0 else 0)
+            rows["hop_sensors"].append((s_sens[k] - p_sens[k]) / 1e3)
+            rows["servo_turn"].append((s_pwm[k] - start) / 1e3)
+            rows["hop_pwm"].append((p_pwm[k] - s_pwm[k]) / 1e3)
+            rows["plant_turn"].append((p_sens[k + 1] - p_pwm[k]) / 1e3)
+            per = (p_sens[k + 1] - p_sens[k]) / 1e3
+            rows["period"].append(per)
+            if k % 8 == 0:
+                rows["period_axis_tick"].append(per)
+                rows["axis_wait"].append(max(0, start - s_sens[k]) / 1e3)
+        crit = {f"{k}_us": _med(v) for k, v in rows.items()}
+        crit["mean_period_us"] = statistics.fmean(rows["period"]) if rows["period"] else math.nan
+        if ax:
+            a_sens, a_pub = _pairs(ax, "arr", c.TOPIC_SENSORS), _pairs(ax, "pub", c.TOPIC_SPEED_COMMAND)
+            crit["axis_hop_sensors_us"] = _med([(a_sens[k] - p_sens[k]) / 1e3 for k in a_sens if k in p_sens])
+            crit["axis_turn_us"] = _med([(a_pub[k] - a_sens[k]) / 1e3 for k in a_pub if k in a_sens])
+            crit["axis_hop_speed_us"] = _med([(s_speed[k] - a_pub[k]) / 1e3 for k in s_speed if k in a_pub])
+    return {"nodes": nodes, "critical_path": crit, "cpu_s": cpu_s or {}}
+
+
+def print_ros_profile(prof: dict[str, Any]) -> None:
+    print("\nROS graph, us per tick of each node (median over its ticks; tick = one primary output)")
+    print(f"{'node':15s} {'ticks':>6s} " + " ".join(f"{c:>8s}" for c in _ROS_COLS) + f" {'busy':>7s} {'cpu s':>6s}")
+    for n, r in prof["nodes"].items():
+        print(f"{n:15s} {r['ticks']:6d} " + " ".join(f"{r[c]:8.1f}" for c in _ROS_COLS)
+              + f" {r['mean_busy_us']:7.1f} {r['cpu_s_run']:6.2f}")
+    cp = prof["critical_path"]
+    if cp:
+        print("\ncritical path (median us): plant sensors k -> servo wake {hop_sensors_us:.0f}, servo turn "
+              "{servo_turn_us:.0f}, -> plant wake {hop_pwm_us:.0f}, plant turn {plant_turn_us:.0f}; period "
+              "{period_us:.0f} (mean {mean_period_us:.0f}), at k % 8 == 0 {period_axis_tick_us:.0f} "
+              "(servo waits {axis_wait_us:.0f} for the axis)".format(**cp))
+        if "axis_turn_us" in cp:
+            print("axis at k % 8 == 0: sensors hop {axis_hop_sensors_us:.0f}, turn {axis_turn_us:.0f}, speed command "
+                  "hop {axis_hop_speed_us:.0f}".format(**cp))
+    if prof.get("cpu_s"):
+        print("CPU s per process (whole run incl. imports): "
+              + ", ".join(f"{k} {v:.2f}" for k, v in prof["cpu_s"].items()))
+
+
+# --------------------------------------------------------------------------- main
+
+
+def run_bench(out: Path, *, quick: bool = False, ros: bool = True, profile: bool = False) -> dict[str, Any]:
+    """Run every measurement; return the JSON dict (also written to ``out``)."""
+    res: dict[str, Any] = {"quick": quick, "job": str(DEFAULT_JOB)}
+    end = 400 if quick else None
+    reps = 1 if quick else REPEATS
+    with tempfile.TemporaryDirectory(prefix="scara_bench_") as tmpd:
+        tmp = Path(tmpd)
+        # load the numba kernels of both modes first: the first call of each costs ~0.3 s (cache load)
+        for impl in ("fast", "reference"):
+            _inprocess_rtf(DEFAULT_JOB, tmp / f"warm_s_{impl}", "switched", 20, impl)
+            _inprocess_rtf(DEFAULT_JOB, tmp / f"warm_a_{impl}", "averaged", 20, impl)
+        for mode in ("switched", "averaged"):
+            # median of REPEATS runs: single runs on the shared 2-core VM scatter by +-30 %
+            runs = [_inprocess_rtf(DEFAULT_JOB, tmp / f"inproc_{mode}_{i}", mode, end, "fast") for i in range(reps)]
+            r = sorted(runs, key=lambda x: x["rtf"])[len(runs) // 2]
+            r["rtf_samples"] = [x["rtf"] for x in runs]
+            res[f"inprocess_{mode}_rtf"] = r["rtf"]
+            res[f"inprocess_{mode}"] = r
+            r = _inprocess_rtf(DEFAULT_JOB, tmp / f"inproc_ref_{mode}", mode, end, "reference")
+            res[f"inprocess_reference_{mode}_rtf"] = r["rtf"]
+            res[f"inprocess_reference_{mode}"] = r
+
+        pc = _plant_costs(200 if quick else 5000)
+        res["plant_period_us"] = pc["fast"]["us_per_period"]
+        res["plant_fast_rtf"] = pc["fast"]["rtf"]
+        res["reference_numpy_rtf"] = pc["reference"]["rtf"]
+        res["reference_numpy_period_us"] = pc["reference"]["us_per_period"]
+
+        # short: five fig8 moves (4.9 s simulated), long: 21 (19.5 s): long enough that the
+        # per-run fixed cost (bag open, URDF) does not hide how the cost grows with duration
+        short_job, long_job = tmp / "short_job.yaml", tmp / "long_job.yaml"
+        short_job.write_text(_LONG_JOB)
+        moves = _LONG_JOB[_LONG_JOB.index("motions:\n") + len("motions:\n"):_LONG_JOB.index("settle:")]
+        there_and_back = "".join(moves.splitlines(keepends=True)[:4])   # a100, home, a100, home
+        long_job.write_text(_LONG_JOB.replace(moves, there_and_back * 5 + moves.splitlines(keepends=True)[0]))
+        shorts, longs = [], []
+        for i in range(reps):   # interleaved, so a slow spell of the machine hits both
+            if quick:
+                shorts.append(_run_child(DEFAULT_JOB, tmp / f"short{i}", "switched", 200))
+                longs.append(_run_child(DEFAULT_JOB, tmp / f"long{i}", "switched", 800))
+            else:
+                shorts.append(_run_child(short_job, tmp / f"short{i}", "switched", None))
+                longs.append(_run_child(long_job, tmp / f"long{i}", "switched", None))
+
+        def cost(rs: list[dict[str, Any]], stat: Any = min) -> float:
+            # min: the machine's noise only ever adds time, so the least disturbed run of each job
+            # is the best estimate of its own cost (the median is kept in the JSON too)
+            return stat([r["wall_s"] / r["sim_s"] for r in rs])
+
+        short, long = (max(rs, key=lambda r: r["peak_rss_mb"]) for rs in (shorts, longs))
+        res["cost_per_sim_s_ratio_long_vs_short"] = cost(longs) / cost(shorts)
+        res["long_vs_short"] = {"short": shorts, "long": longs, "short_wall_per_sim_s": cost(shorts),
+                                "long_wall_per_sim_s": cost(longs), "statistic": f"min of {reps}",
+                                "ratio_of_medians": cost(longs, _med) / cost(shorts, _med)}
+
+        res["sweep_speedup"] = None
+        try:
+            sw = _sweep_speedup(tmp, quick)
+            res["sweep_speedup"] = sw["speedup"]
+            res["sweep"] = sw
+        except Exception as exc:  # report, keep measuring
+            res["sweep_speedup_reason"] = f"{type(exc).__name__}: {exc}"
+
+        res["peak_rss_mb"] = {"inprocess": long["peak_rss_mb"], "inprocess_short_job": short["peak_rss_mb"],
+                              "ros": None}
+        res["ros_switched_rtf"] = None
+        res["ros_startup_s"] = None
+        res["ros_hop_latency_us"] = None
+        if ros:
+            try:
+                res["ros_hop_latency_us"] = _hop_latency(200 if quick else 2000)
+            except Exception as exc:
+                res["ros_hop_latency_us_reason"] = f"{type(exc).__name__}: {exc}"
+            try:
+                rr = _ros(DEFAULT_JOB, tmp / "ros", 100 if quick else None, profile=profile)
+                res["ros_switched_rtf"] = rr.pop("rtf")
+                res["ros_startup_s"] = rr.get("startup_s")
+                res["peak_rss_mb"]["ros"] = rr.get("rss_mb")
+                res["ros"] = rr
+                res["ros_timing_method"] = ("tick wall = RosRunResult.ticking_wall_s (first /clock to the last "
+                                            "expected message); start-up = wall of a stop_tick 0 run")
+                if res["ros_switched_rtf"] is None:
+                    res["ros_switched_rtf_reason"] = rr.get("reason", "")
+            except Exception as exc:
+                res["ros_switched_rtf_reason"] = f"{type(exc).__name__}: {exc}"
+        else:
+            res["ros_switched_rtf_reason"] = "skipped (--no-ros)"
+    res["machine"] = _machine()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(res, indent=2, default=str) + "\n")
+    return res
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "null"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, dict):
+        return ", ".join(f"{k}={_fmt(x)}" for k, x in v.items() if not isinstance(x, (dict, list)) and k != "method")
+    return str(v)
+
+
+def print_table(res: dict[str, Any]) -> None:
+    print(f"\n{'measurement':38s} value")
+    for k in KEYS:
+        print(f"{k:38s} {_fmt(res.get(k))}")
+        reason = res.get(f"{k}_reason")
+        if reason:
+            print(f"{'':38s} ({reason})")
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "--child":
+        return _child_main(argv[1], argv[2], argv[3], int(argv[4]))
+    ap = argparse.ArgumentParser(prog="scripts/bench", description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="short runs (seconds, for tests)")
+    ap.add_argument("--out", default="runs/bench.json", help="JSON output (default runs/bench.json)")
+    ap.add_argument("--profile", action="store_true", help="cProfile table of the in-process tick loop")
+    ap.add_argument("--no-ros", action="store_true", help="skip the ROS graph measurements")
+    a = ap.parse_args(argv)
+    res = run_bench(Path(a.out), quick=a.quick, ros=not a.no_ros, profile=a.profile)
+    print_table(res)
+    if a.profile and res.get("ros", {}).get("profile"):
+        print_ros_profile(res["ros"]["profile"])
+    if a.profile:
+        res["profile"] = [{"group": g, "tottime_s": t, "share": s}
+                          for g, t, s in profile_table(400 if a.quick else 3000)]
+        Path(a.out).write_text(json.dumps(res, indent=2, default=str) + "\n")
+    print(f"\n{a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

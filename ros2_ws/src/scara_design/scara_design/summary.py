@@ -1,0 +1,266 @@
+"""summary.json of a run, computed FROM THE BAG (both engines share it unchanged).
+
+Keys (documented in docs/interfaces.md, "summary.json"). Per-axis values are objects keyed
+``A``, ``B``, ``Z``, ``W``.
+
+=============================== ===================================================================
+engine, job, robot_file, bag    strings (paths as given)
+pwm_mode                        "switched" | "averaged"
+interrupted                     bool: the run stopped before its planned end tick
+sim_time_s                      stamp of the last /scara/sensors sample (s)
+end_tick                        its tick
+wall_time_s, real_time_factor   wall time of the run (s), sim_time_s / wall_time_s
+final_tcp_error_mm              |P(q_final) - P(q_target)| (Eq. 1, x y z) in mm: q_final = the last
+                                /scara/joint_states, q_target = the last /scara/desired_joint_states
+final_joint_error               per axis, q_target - q_final (deg; Z mm)
+max_following_error_pulses      per axis, max |r_k - counts(k)| over the axis samples (k % 8 == 0):
+                                r_k re-derived from the recorded setpoints with the axis
+                                controller's interpolation rule (docs/architecture.md, step 3),
+                                S_-1 = the start position (first desired state) in counts
+peak_motor_torque_nm            per axis, max |K_t I_a| of /scara/motor_states (N m)
+rms_motor_torque_nm             per axis, RMS of K_t I_a over the run (N m)
+rated_motor_torque_nm           per axis, the motor's rated torque (Table 3, N m)
+peak_joint_speed                per axis, max |qd| of /scara/joint_states (deg/s; Z mm/s)
+faults                          list of fault objects {tick, time_s, unit, axis, kind, values{},
+                                message}: the ``fault[i].*`` entries of the LAST /diagnostics status
+                                of each node (each status carries all of its node's faults,
+                                docs/faults.md), nodes in the order main, axis, servo, plant,
+                                sorted by tick (stable); then graph failures given by the caller
+tripped                         bool: a protection tripped (``faults`` from the bag not empty)
+message_counts                  topic -> number of messages in the bag
+=============================== ===================================================================
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rosbags.rosbag2 import Reader
+from scara_common.converters import round_half_away_div
+from scara_common.faults import faults_from_status
+from scara_common.kinematics import forward_kinematics, joint_to_counts
+from scara_common.params import AXES, RobotParams, load_robot
+from scara_common.records import (
+    TOPIC_DESIRED,
+    TOPIC_DIAGNOSTICS,
+    TOPIC_JOINT_STATES,
+    TOPIC_MOTOR_STATES,
+    TOPIC_SENSORS,
+    TOPIC_SETPOINT,
+)
+from scara_common.timebase import INTERP_POINTS, POSITION_TICKS, TICK_NS
+from scara_record import cdr as messages
+
+__all__ = ["summarize", "summarize_run", "per_axis", "following_error_pulses", "faults_from_diagnostics",
+           "SUMMARY_FILE", "NODE_ORDER"]
+
+SUMMARY_FILE = "summary.json"
+NODE_ORDER = ("scara_main", "scara_axis", "scara_servo", "scara_plant")
+_RAD_TO_DEG = 180.0 / math.pi
+
+
+def per_axis(values: Sequence[float] | np.ndarray, ndigits: int | None = None) -> dict[str, Any]:
+    """{"A": v0, "B": v1, "Z": v2, "W": v3} with Python numbers."""
+    out = {}
+    for name, v in zip(AXES, values, strict=True):
+        v = v.item() if hasattr(v, "item") else v
+        out[name] = round(v, ndigits) if ndigits is not None and isinstance(v, float) else v
+    return out
+
+
+def _display_units(values: np.ndarray) -> np.ndarray:
+    """rad -> deg for A, B, W; m -> mm for Z."""
+    return np.asarray(values, float) * np.array([_RAD_TO_DEG, _RAD_TO_DEG, 1e3, _RAD_TO_DEG])
+
+
+def following_error_pulses(sensor_ticks: Sequence[int], sensor_counts: np.ndarray,
+                           setpoints: dict[int, tuple[int, ...]],
+                           initial_counts: Sequence[int] | None = None) -> np.ndarray:
+    """Max |r_k - counts(k)| per axis over the axis ticks (k % 8 == 0) that have a setpoint.
+
+    ``sensor_ticks``/``sensor_counts`` (N, 4): the recorded encoder counts at axis ticks;
+    ``setpoints``: tick -> S_n. ``initial_counts``: S_{-1} (the start position in counts);
+    default: the counts of the first sample.
+    """
+    idx = {int(k): i for i, k in enumerate(sensor_ticks)}
+    if not idx:
+        return np.zeros(4)
+    if initial_counts is None:
+        prev = tuple(int(c) for c in sensor_counts[idx[min(idx)]])
+    else:
+        prev = tuple(int(c) for c in initial_counts)
+    worst = [0, 0, 0, 0]
+    for n_tick in sorted(setpoints):
+        sp = setpoints[n_tick]
+        for j in range(INTERP_POINTS):
+            k = n_tick + j * POSITION_TICKS
+            i = idx.get(k)
+            if i is None:
+                continue
+            c = sensor_counts[i]
+            for a in range(4):
+                r = prev[a] + round_half_away_div((j + 1) * (sp[a] - prev[a]), INTERP_POINTS)
+                worst[a] = max(worst[a], abs(r - int(c[a])))
+        prev = sp
+    return np.array(worst)
+
+
+def faults_from_diagnostics(last_status: dict[str, tuple[int, list[tuple[str, str]]]]) -> list[dict[str, Any]]:
+    """summary ``faults`` from the last /diagnostics status of each node ({name: (log ns, key/values)})."""
+    faults = []
+    for name in (*NODE_ORDER, *sorted(set(last_status) - set(NODE_ORDER))):
+        if name in last_status:
+            faults.extend(faults_from_status(last_status[name][1]))
+    faults.sort(key=lambda f: f.tick)   # stable: node order within a tick
+    return [f.to_dict() for f in faults]
+
+
+def _read(bag: Path) -> dict[str, Any]:
+    """The arrays the summary needs, streaming through the bag once."""
+    ts = messages.typestore()
+    axis_grid = POSITION_TICKS * TICK_NS
+    sens_t: list[int] = []
+    sens_axis_t: list[int] = []
+    sens_axis_c: list[Any] = []
+    setpoints: dict[int, tuple[int, ...]] = {}
+    js_q: list[Any] = []
+    js_qd: list[Any] = []
+    ms_tau: list[Any] = []
+    desired: list[Any] = []
+    counts: dict[str, int] = {}
+    last_status: dict[str, tuple[int, list[tuple[str, str]]]] = {}
+    with Reader(bag) as reader:
+        for c in reader.connections:
+            counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
+        wanted = {TOPIC_SENSORS, TOPIC_SETPOINT, TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DESIRED,
+                  TOPIC_DIAGNOSTICS}
+        conns = [c for c in reader.connections if c.topic in wanted]
+        for conn, t, raw in reader.messages(connections=conns):
+            topic = conn.topic
+            if topic == TOPIC_SENSORS:
+                sens_t.append(t)
+                if t % axis_grid == 0:  # only axis samples are deserialised
+                    m = ts.deserialize_cdr(raw, conn.msgtype)
+                    sens_axis_t.append(t // TICK_NS)
+                    sens_axis_c.append(m.position)
+                continue
+            m = ts.deserialize_cdr(raw, conn.msgtype)
+            if topic == TOPIC_SETPOINT:
+                setpoints[t // TICK_NS] = tuple(int(x) for x in m.position)
+            elif topic == TOPIC_JOINT_STATES:
+                js_q.append(m.position)
+                js_qd.append(m.velocity)
+            elif topic == TOPIC_MOTOR_STATES:
+                ms_tau.append(m.effort)
+            elif topic == TOPIC_DIAGNOSTICS:
+                for st in m.status:   # a core status (has "faults"; not a dying node's last word)
+                    kv = [(v.key, v.value) for v in st.values]
+                    if any(k == "faults" for k, _ in kv) and (st.name not in last_status
+                                                              or t >= last_status[st.name][0]):
+                        last_status[st.name] = (t, kv)
+            else:
+                desired.append(m.position)
+    return {
+        "last_sensor_ns": max(sens_t) if sens_t else 0,
+        "axis_ticks": sens_axis_t,
+        "axis_counts": np.array(sens_axis_c, dtype=float).reshape(-1, 4),
+        "setpoints": setpoints,
+        "q": np.array(js_q, dtype=float).reshape(-1, 4),
+        "qd": np.array(js_qd, dtype=float).reshape(-1, 4),
+        "tau_m": np.array(ms_tau, dtype=float).reshape(-1, 4),
+        "q_des": np.array(desired, dtype=float).reshape(-1, 4),
+        "counts": counts,
+        "faults": faults_from_diagnostics(last_status),
+    }
+
+
+def summarize(
+    run_dir: str | Path,
+    engine: str,
+    job_path: str | Path | None,
+    wall_time_s: float,
+    *,
+    params: RobotParams | None = None,
+    robot_file: str | Path | None = None,
+    pwm_mode: str = "switched",
+    interrupted: bool = False,
+    faults: Sequence[dict[str, Any]] = (),   # graph failures (run_ros), appended after the bag's
+    extra: dict[str, Any] | None = None,
+    write: bool = True,
+) -> dict[str, Any]:
+    """Compute the summary of ``run_dir/bag`` and write ``run_dir/summary.json`` (returned as a dict)."""
+    run_dir = Path(run_dir)
+    bag = run_dir / "bag"
+    if params is None:
+        params = load_robot(robot_file) if robot_file is not None else load_robot()
+    d = _read(bag)
+    sim_s = d["last_sensor_ns"] / 1e9
+    rated = [m.rated_torque_Nm for m in params.motors]
+    tau = d["tau_m"]
+    if len(tau):
+        peak = np.abs(tau).max(axis=0)
+        rms = np.sqrt(np.mean(tau * tau, axis=0))
+    else:
+        peak = rms = np.full(4, math.nan)
+    if len(d["q"]) and len(d["q_des"]):
+        q_final, q_target = d["q"][-1], d["q_des"][-1]
+        p_final = np.array(forward_kinematics(params, q_final)[:3])
+        p_target = np.array(forward_kinematics(params, q_target)[:3])
+        tcp_mm = float(np.linalg.norm(p_final - p_target) * 1e3)
+        joint_err = _display_units(q_target - q_final)
+    else:
+        tcp_mm, joint_err = math.nan, np.full(4, math.nan)
+    s_minus_1 = joint_to_counts(params, d["q_des"][0], rounding="nearest") if len(d["q_des"]) else None
+    fe = following_error_pulses(d["axis_ticks"], d["axis_counts"], d["setpoints"], s_minus_1)
+    peak_speed = _display_units(np.abs(d["qd"]).max(axis=0)) if len(d["qd"]) else np.full(4, math.nan)
+    summary: dict[str, Any] = {
+        "engine": engine,
+        "job": str(job_path) if job_path is not None else None,
+        "robot_file": str(robot_file) if robot_file is not None else params.source,
+        "bag": str(bag),
+        "pwm_mode": pwm_mode,
+        "interrupted": bool(interrupted),
+        "sim_time_s": sim_s,
+        "end_tick": d["last_sensor_ns"] // TICK_NS,
+        "wall_time_s": float(wall_time_s),
+        "real_time_factor": sim_s / wall_time_s if wall_time_s > 0 else math.nan,
+        "final_tcp_error_mm": tcp_mm,
+        "final_joint_error": per_axis(joint_err),
+        "max_following_error_pulses": per_axis([int(x) for x in fe]),
+        "peak_motor_torque_nm": per_axis(peak),
+        "rms_motor_torque_nm": per_axis(rms),
+        "rated_motor_torque_nm": per_axis(rated),
+        "peak_joint_speed": per_axis(peak_speed),
+        "faults": d["faults"] + list(faults),
+        "tripped": bool(d["faults"]),
+        "message_counts": d["counts"],
+    }
+    if extra:
+        summary.update(extra)
+    if write:
+        (run_dir / SUMMARY_FILE).write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
+    return summary
+
+
+def summarize_run(result: Any, **kw: Any) -> dict[str, Any]:
+    """:func:`summarize` of an in-process run (``scara_engine.inprocess.RunResult``): writes summary.json,
+    keeps it as ``result.summary`` and returns it."""
+    result.summary = summarize(result.run_dir, result.engine, result.job_path, result.wall_time_s, params=result.params,
+                     robot_file=result.robot_file, pwm_mode=result.pwm_mode, interrupted=result.interrupted, **kw)
+    return result.summary
+
+
+def _jsonable(x: Any) -> Any:
+    """NaN/inf -> None (strict JSON)."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    return x

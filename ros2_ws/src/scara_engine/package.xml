@@ -1,0 +1,29 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>scara_engine</name>
+  <version>0.1.0</version>
+  <description>ROS-free engines: the blocks composed in one process, step by step and compiled, on the one schedule.</description>
+  <maintainer email="scara-sim@example.com">SCARA simulator team</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>scara_common</exec_depend>
+  <exec_depend>scara_ros</exec_depend>
+  <exec_depend>scara_main</exec_depend>
+  <exec_depend>scara_axis</exec_depend>
+  <exec_depend>scara_servo</exec_depend>
+  <exec_depend>scara_plant</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
