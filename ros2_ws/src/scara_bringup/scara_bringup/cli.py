@@ -162,10 +162,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: ROS run failed: node {res.failed_node or '-'}: {res.message}", file=sys.stderr)
     else:
         from scara_design.summary import summarize_run
-        from scara_engine.compiled import run_fast
+        from scara_engine.compiled import run_compiled
         from scara_engine.inprocess import run_inprocess
 
-        run = run_fast if args.fast else run_inprocess
+        run = run_compiled if args.fast else run_inprocess
         res = run(job, params=params, out_dir=out, mode=args.pwm, progress=progress, robot_file=args.robot)
         summary, ok, interrupted = summarize_run(res), True, res.interrupted
         stop_signal = getattr(res, "stop_signal", None)

@@ -7,7 +7,7 @@ numbers in docs/performance.md). RTF = simulated s / wall s.
 ``inprocess_switched_rtf``                  in-process engine on the default job (fig8), switched PWM (17 FTIs),
                                             bag written; wall = ``RunResult.wall_time_s`` (tick loop + bag close)
 ``inprocess_averaged_rtf``                  the same with averaged PWM; both the median of REPEATS = 3 runs
-                                            (both: the compiled engine ``fast_engine.run_fast``, byte-identical bags;
+                                            (both: the compiled engine ``compiled.run_compiled``, byte-identical bags;
                                             ``inprocess_reference_*_rtf``: the Python cores, ``run_inprocess``)
 ``ros_switched_rtf``                        the same job on the ROS graph (``launcher.run_ros``), wall from first
                                             tick to last (``RosRunResult.ticking_wall_s``, ``ros_timing_method``)
@@ -153,11 +153,11 @@ def _run_child(job: Path, out: Path, mode: str, end_tick: int | None) -> dict[st
 
 
 def _child_main(job: str, out: str, mode: str, end_tick: int) -> int:
-    from scara_engine.compiled import run_fast
+    from scara_engine.compiled import run_compiled
 
     # load the numba kernels first (~0.3 s each from the cache) so the timed run is steady state
-    run_fast(job, out_dir=Path(out) / "warm", mode=mode, progress=False, end_tick=10)
-    r = run_fast(job, out_dir=Path(out) / "run", mode=mode, progress=False,
+    run_compiled(job, out_dir=Path(out) / "warm", mode=mode, progress=False, end_tick=10)
+    r = run_compiled(job, out_dir=Path(out) / "run", mode=mode, progress=False,
                  end_tick=None if end_tick < 0 else end_tick)
     print(json.dumps({"sim_s": r.last_tick * TICK_S, "wall_s": r.wall_time_s, "ticks": r.last_tick}))
     return 0
@@ -165,10 +165,10 @@ def _child_main(job: str, out: str, mode: str, end_tick: int) -> int:
 
 def _inprocess_rtf(job: Path, out: Path, mode: str, end_tick: int | None, impl: str = "fast") -> dict[str, Any]:
     """RTF of the compiled engine (``impl="fast"``, scara_engine.compiled) or the core composition."""
-    from scara_engine.compiled import run_fast
+    from scara_engine.compiled import run_compiled
     from scara_engine.inprocess import run_inprocess
 
-    run = run_fast if impl == "fast" else run_inprocess
+    run = run_compiled if impl == "fast" else run_inprocess
     t0 = time.perf_counter()
     r = run(str(job), out_dir=out, mode=mode, progress=False, end_tick=end_tick)
     total = time.perf_counter() - t0

@@ -301,11 +301,11 @@ def run_metrics(run_dir: str | Path, params, plan, band_mm: float = DEFAULT_BAND
 def _engine_run(plan, run_dir: Path, mode: str) -> None:
     # the compiled twin of the in-process engine: byte-identical bags, reruns the reference
     # engine on any protection trip (scara_engine.compiled)
-    from scara_engine.compiled import run_fast
+    from scara_engine.compiled import run_compiled
 
     from scara_design.summary import summarize_run
 
-    summarize_run(run_fast(plan, out_dir=run_dir, mode=mode, progress=False))
+    summarize_run(run_compiled(plan, out_dir=run_dir, mode=mode, progress=False))
 
 
 def execute_run(task: dict[str, Any], engine: Callable[..., None] | None = None) -> dict[str, Any]:

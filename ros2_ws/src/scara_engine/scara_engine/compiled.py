@@ -1,6 +1,6 @@
 """Fast in-process engine: the reference engine's bag, byte for byte, from one compiled loop.
 
-``run_fast`` writes the same messages (topic, log time, CDR bytes, publication order) as
+``run_compiled`` writes the same messages (topic, log time, CDR bytes, publication order) as
 :func:`scara_engine.inprocess.run_inprocess` and lets :func:`scara_design.summary.summarize` build
 summary.json from the bag, as the reference does. How:
 
@@ -19,7 +19,7 @@ summary.json from the bag, as the reference does. How:
 Faults: the kernel evaluates every protection (following error with its filter, overcurrent,
 I^2t, measured soft limits on every tick, non-finite state) and the main controller's commanded
 soft limit is known from step 1. On the first trip the fast run is abandoned and the whole job is
-rerun by the reference engine (``FastRunResult.fallback`` says why): faulted runs get the
+rerun by the reference engine (``CompiledRunResult.fallback`` says why): faulted runs get the
 reference's fault handling exactly, at the reference's speed. SIGINT/SIGTERM are not handled
 (a run is short); use the reference engine for interruptible runs.
 """
@@ -51,7 +51,8 @@ from scara_engine import compiled_loop as fk
 from scara_engine.inprocess import ENGINE, RunResult, _prepare_run, build_cores, plant_status, run_inprocess
 from scara_engine.progress import Progress
 
-__all__ = ["FastRunResult", "run_fast", "BLOCK_TICKS", "Templates", "templates", "FastLoop", "scratch", "warm_up"]
+__all__ = ["CompiledRunResult", "run_compiled", "BLOCK_TICKS", "Templates", "templates", "FastLoop", "scratch",
+           "warm_up"]
 
 #: ticks per compiled block: a multiple of lcm(5, 8, 80, 500) = 2000 so every block starts on
 #: every grid; about 0.6 MB of per-tick arrays and 5 MB of records per block
@@ -60,7 +61,7 @@ BAG_DIR = "bag"
 
 
 @dataclass
-class FastRunResult(RunResult):
+class CompiledRunResult(RunResult):
     """:class:`scara_engine.inprocess.RunResult` plus ``fallback`` (None, or why the reference engine ran)
     and ``timings`` (s): ``kernel``, ``python`` (tau, diagnostics), ``encode``, ``write``, ``setup``."""
 
@@ -315,9 +316,9 @@ def _diag_blobs(cores: Any, k0: int, k1: int, out: dict[str, np.ndarray], main_d
 # --------------------------------------------------------------------------- run
 
 
-def run_fast(job: Any, *, params: RobotParams | None = None, out_dir: str | Path, mode: str = "switched",
+def run_compiled(job: Any, *, params: RobotParams | None = None, out_dir: str | Path, mode: str = "switched",
              progress: bool = True, robot_file: str | Path | None = None, end_tick: int | None = None,
-             ) -> FastRunResult:
+             ) -> CompiledRunResult:
     """Run a job (job YAML path or :class:`Plan`) like :func:`scara_engine.inprocess.run_inprocess`, compiled.
 
     Same arguments and outputs (``out_dir/bag``, robot.yaml, job.yaml, summary.json with engine
@@ -330,12 +331,12 @@ def run_fast(job: Any, *, params: RobotParams | None = None, out_dir: str | Path
     main = cores.main
     end = main.end_tick if end_tick is None else int(end_tick)
 
-    def fallback(why: str) -> FastRunResult:
+    def fallback(why: str) -> CompiledRunResult:
         if bag_path.exists():
             shutil.rmtree(bag_path)
         r = run_inprocess(job, params=params, out_dir=out, mode=mode, progress=progress, end_tick=end_tick,
                           robot_file=robot_file)
-        return FastRunResult(r.run_dir, r.bag, r.end_tick, r.last_tick, r.wall_time_s, r.interrupted, r.params,
+        return CompiledRunResult(r.run_dir, r.bag, r.end_tick, r.last_tick, r.wall_time_s, r.interrupted, r.params,
                              r.job_path, r.robot_file, r.pwm_mode, stop_signal=r.stop_signal, fallback=why)
 
     t0 = time.perf_counter()
@@ -445,7 +446,7 @@ def run_fast(job: Any, *, params: RobotParams | None = None, out_dir: str | Path
     finally:
         wall = time.perf_counter() - t0
     bar.close(max(last, 0) * TICK_NS * 1e-9)
-    return FastRunResult(out, bag_path, end, last, wall, last < end, prm, job_path, robot_file or prm.source, mode,
+    return CompiledRunResult(out, bag_path, end, last, wall, last < end, prm, job_path, robot_file or prm.source, mode,
                          fallback=None, timings=timings)
 
 
@@ -461,4 +462,4 @@ def warm_up() -> None:
 
     job = Path(scara_main.__file__).resolve().parent / "jobs" / "fig8.yaml"
     with tempfile.TemporaryDirectory(prefix="scara_warm_") as tmp:
-        run_fast(job, out_dir=tmp, progress=False, end_tick=10)
+        run_compiled(job, out_dir=tmp, progress=False, end_tick=10)

@@ -11,7 +11,7 @@ from scara_common.params import DEFAULT_PATH, load_robot
 from scara_common.records import Sensors
 from scara_common.timebase import MAIN_TICKS, POSITION_TICKS
 from scara_design.summary import summarize_run
-from scara_engine.compiled import FastLoop, run_fast
+from scara_engine.compiled import FastLoop, run_compiled
 from scara_engine.inprocess import build_cores, run_inprocess
 from scara_main.controller import from_job_file
 from scara_record import bag
@@ -31,7 +31,7 @@ def _messages(path: Path) -> list[tuple[str, int, bytes]]:
 
 def _same_run(tmp_path: Path, job, mode: str, **kw) -> object:
     ref = run_inprocess(job, out_dir=tmp_path / "ref", mode=mode, progress=False, **kw)
-    fast = run_fast(job, out_dir=tmp_path / "fast", mode=mode, progress=False, **kw)
+    fast = run_compiled(job, out_dir=tmp_path / "fast", mode=mode, progress=False, **kw)
     a, b = _messages(ref.bag), _messages(fast.bag)
     assert len(a) == len(b)
     for i, (x, y) in enumerate(zip(a, b, strict=True)):
