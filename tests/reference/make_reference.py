@@ -6,13 +6,16 @@ Run once, before a change that must not alter any recorded data:
 
 Each case runs ``scripts/simulate`` (the user's command) and stores the digest of its bag
 (tests/reference/bagdigest.py) and its summary.json without the wall-clock keys. The reference
-set was made at commit 8e1cb68 (before the architecture change of issue 10); test_reference_bags.py
-checks that today's code records the same bytes.
+set was made before the architecture change of issue 10 (commit 8e1cb68 plus the determinism fix
+that took the BLAS matrix-vector products out of the recorded path: tau_link, the planner's
+circle geometry); test_reference_bags.py checks that today's code records the same bytes.
+Run it through scripts/env.sh's environment (numpy's AVX2 code paths on every machine).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -26,7 +29,10 @@ from cases import CASES, WALL_KEYS, robot_file  # noqa: E402
 
 
 def main() -> int:
+    import numpy as np
+
     out = {}
+    platform = {"numpy": np.__version__, "NPY_DISABLE_CPU_FEATURES": os.environ.get("NPY_DISABLE_CPU_FEATURES")}
     commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     with tempfile.TemporaryDirectory(prefix="scara_ref_") as tmp:
         for name, case in CASES.items():
@@ -42,7 +48,8 @@ def main() -> int:
             summary = json.loads((run / "summary.json").read_text())
             out[name] = {"digest": digest(run / "bag"),
                          "summary": {k: v for k, v in summary.items() if k not in WALL_KEYS}}
-    (HERE / "bags.json").write_text(json.dumps({"commit": commit, "cases": out}, indent=1, sort_keys=True) + "\n")
+    doc = {"commit": commit, "platform": platform, "cases": out}
+    (HERE / "bags.json").write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
     return 0
 
 

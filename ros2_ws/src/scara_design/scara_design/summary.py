@@ -211,7 +211,8 @@ def summarize(
         q_final, q_target = d["q"][-1], d["q_des"][-1]
         p_final = np.array(forward_kinematics(params, q_final)[:3])
         p_target = np.array(forward_kinematics(params, q_target)[:3])
-        tcp_mm = float(np.linalg.norm(p_final - p_target) * 1e3)
+        dp = p_final - p_target
+        tcp_mm = math.sqrt(float(dp[0] * dp[0] + dp[1] * dp[1] + dp[2] * dp[2])) * 1e3   # no BLAS: same bits anywhere
         joint_err = _display_units(q_target - q_final)
     else:
         tcp_mm, joint_err = math.nan, np.full(4, math.nan)

@@ -11,7 +11,7 @@ summary.json from the bag, as the reference does. How:
    closed loop (sense, axis, servo, PWM, RK4 with the numba functions of ``scara_plant.fast``),
    the same operations in the same order as the Python cores; every constant is read from the
    cores built by ``scara_engine.inprocess.build_cores`` (so a retuned robot file is followed).
-3. Per block: ``tau_link`` of /scara/joint_states with numpy's matmul (as ``link_torque``),
+3. Per block: ``tau_link`` of /scara/joint_states element-wise (the formula of ``link_torque``),
    /diagnostics through the cores' own ``status()`` with the captured state injected,
    :func:`~scara_engine.compiled_loop.serialize_block` (CDR templates from ``scara_record.cdr``
    filled in place, MCAP records), :meth:`scara_record.bag.BagWriter.write_records`.
@@ -255,23 +255,11 @@ def _kidx(tick: int) -> int:
 
 
 def _link_torque(js: np.ndarray, ticks: np.ndarray, kdyn: np.ndarray, b_joint: np.ndarray) -> np.ndarray:
-    """tau_link of each sample as scara_plant.actuator.link_torque: (D qdd + H) + G, + b_joint qd."""
-    n = len(ticks)
-    kk = kdyn[np.array([_kidx(int(t)) for t in ticks], np.int64)]
-    d = np.zeros((n, 4, 4))
-    d[:, 0, 0] = js[:, 24]
-    d[:, 0, 1] = d[:, 1, 0] = js[:, 25]
-    d[:, 1, 1] = kk[:, 2]
-    d[:, 2, 2] = kk[:, 4]
-    d[:, 0, 3] = d[:, 1, 3] = d[:, 3, 0] = d[:, 3, 1] = d[:, 3, 3] = kk[:, 3]
-    h = np.zeros((n, 4))
-    h[:, 0] = js[:, 26]
-    h[:, 1] = js[:, 27]
-    g = np.zeros((n, 4))
-    g[:, 2] = -kk[:, 4] * kk[:, 5]
-    qdd = np.ascontiguousarray(js[:, 8:12])
-    tau = np.matmul(d, qdd[:, :, None])[:, :, 0] + h + g
-    return tau + b_joint * js[:, 4:8]
+    """tau_link of each sample as scara_plant.actuator.link_torque (the same formula,
+    ``dynamics.inverse_dynamics_terms``, element-wise over the samples) + b_joint qd."""
+    kk = kdyn[np.array([_kidx(int(t)) for t in ticks], np.int64)].T
+    tau = dynamics.inverse_dynamics_terms(js[:, 1], js[:, 4], js[:, 5], js[:, 8], js[:, 9], js[:, 10], js[:, 11], kk)
+    return np.column_stack(tau) + b_joint * js[:, 4:8]
 
 
 def _diag_blobs(cores: Any, k0: int, k1: int, out: dict[str, np.ndarray], main_diag: dict[int, bytes],

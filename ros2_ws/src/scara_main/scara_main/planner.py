@@ -153,12 +153,17 @@ class _PtpSegment(_Segment):
         return (self.q0 + np.outer(s, self.dq), np.outer(sd, self.dq), np.outer(sdd, self.dq))
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """a . b of two 3-vectors in a fixed order (a BLAS dot sums in a CPU-dependent order)."""
+    return float(a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
+
+
 class _Line:
     """p(s) = p0 + s (p1 - p0), s in [0, 1] (m)."""
 
     def __init__(self, p0: np.ndarray, p1: np.ndarray) -> None:
         self.p0, self.d = p0, p1 - p0
-        self.length = float(np.linalg.norm(self.d))
+        self.length = math.sqrt(_dot(self.d, self.d))
         self.radius = math.inf
 
     def at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -173,19 +178,20 @@ class _Arc:
     def __init__(self, p0: np.ndarray, pv: np.ndarray, p1: np.ndarray) -> None:
         a, b = pv - p0, p1 - p0
         n = np.cross(a, b)
-        nn = float(n @ n)
-        scale = max(float(a @ a), float(b @ b), 1e-30)
-        if nn <= (1e-9 * scale) or min(float(a @ a), float(b @ b), float((p1 - pv) @ (p1 - pv))) < 1e-18:
+        nn = _dot(n, n)
+        aa, bb = _dot(a, a), _dot(b, b)
+        scale = max(aa, bb, 1e-30)
+        if nn <= (1e-9 * scale) or min(aa, bb, _dot(p1 - pv, p1 - pv)) < 1e-18:
             raise ValueError("start, via and target are (nearly) collinear or coincide: no unique circle")
-        self.center = p0 + np.cross(float(a @ a) * b - float(b @ b) * a, n) / (2.0 * nn)
+        self.center = p0 + np.cross(aa * b - bb * a, n) / (2.0 * nn)
         r0 = p0 - self.center
-        self.radius = float(np.linalg.norm(r0))
+        self.radius = math.sqrt(_dot(r0, r0))
         self.u = r0 / self.radius
         self.w = np.cross(n / math.sqrt(nn), self.u)
         rel = p1 - self.center
-        self.angle = math.atan2(float(rel @ self.w), float(rel @ self.u)) % TWO_PI
+        self.angle = math.atan2(_dot(rel, self.w), _dot(rel, self.u)) % TWO_PI
         relv = pv - self.center
-        self.via_angle = math.atan2(float(relv @ self.w), float(relv @ self.u)) % TWO_PI
+        self.via_angle = math.atan2(_dot(relv, self.w), _dot(relv, self.u)) % TWO_PI
         self.length = self.radius * self.angle
         self.p0 = p0
 

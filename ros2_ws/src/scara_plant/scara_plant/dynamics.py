@@ -23,8 +23,8 @@ D14 = D24 = D44 = I4,  D33 = M;
 H = [-beta sin(theta2) (2 qd1 qd2 + qd2^2),  beta sin(theta2) qd1^2,  0,  0];
 G = [0, 0, -M g, 0]  (Z positive down: potential -M g d3).
 
-The functions take and return plain floats/arrays and use only ``math``, so the same
-source can be compiled by numba (scara_plant.fast).
+The functions take and return plain floats/arrays; :func:`inverse_dynamics_terms` is plain
+float arithmetic that numba compiles as it stands and numpy evaluates element-wise.
 """
 
 from __future__ import annotations
@@ -92,6 +92,29 @@ def christoffel_h(q: np.ndarray, k: np.ndarray) -> np.ndarray:
     return out
 
 
+def inverse_dynamics_terms(q1, qd0, qd1, qdd0, qdd1, qdd2, qdd3, k):  # noqa: ANN001, ANN201 (numba-compilable)
+    """tau = D(q) qdd + H(q, qd) + G(q) of Eq. (7) written out (floats in, four floats out).
+
+    The one formula of the inverse dynamics (``inverse_dynamics`` and the compiled plant kernel
+    evaluate this very source): plain float arithmetic in a fixed order, so the result is the same
+    bits on every machine (a BLAS matrix-vector product sums in a CPU-dependent order).
+    ``q1`` = theta2 (rad), ``qd*`` rad/s (Z m/s), ``qdd*`` rad/s^2 (Z m/s^2), ``k`` of :func:`constants`.
+    """
+    c2 = np.cos(q1)     # np.cos/np.sin: also element-wise over arrays of samples (same values as math's)
+    h = k[1] * np.sin(q1)
+    d11 = k[0] + 2.0 * k[1] * c2
+    d12 = k[2] + k[1] * c2
+    i4 = k[3]
+    tau0 = d11 * qdd0 + d12 * qdd1 + i4 * qdd3 - h * (2.0 * qd0 * qd1 + qd1 * qd1)
+    tau1 = d12 * qdd0 + k[2] * qdd1 + i4 * qdd3 + h * qd0 * qd0
+    tau2 = k[4] * qdd2 - k[4] * k[5]
+    tau3 = i4 * qdd0 + i4 * qdd1 + i4 * qdd3
+    return tau0, tau1, tau2, tau3
+
+
 def inverse_dynamics(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """tau = D(q) qdd + H(q, qd) + G(q), Eq. (7)."""
-    return mass_matrix(q, k) @ np.asarray(qdd, float) + coriolis_centrifugal(q, qd, k) + gravity(q, k)
+    """tau = D(q) qdd + H(q, qd) + G(q), Eq. (7) (N m; Z N), shape (4,)."""
+    qd = np.asarray(qd, float)
+    qdd = np.asarray(qdd, float)
+    return np.array([float(x) for x in inverse_dynamics_terms(
+        float(q[1]), float(qd[0]), float(qd[1]), float(qdd[0]), float(qdd[1]), float(qdd[2]), float(qdd[3]), k)])
