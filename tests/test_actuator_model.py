@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 from scara_common.params import load_robot
 from scara_common.records import PwmSchedule
-from scara_plant import dynamics, fast, model
+from scara_plant import dynamics, kernel, model
 from scara_plant.actuator import ActuatorArrays, effective_inertia, link_torque, motor_torque, t_d
+from scara_plant.plant import Plant
 
 TICK_NS = 200_000
 DCV = 60.0
@@ -273,7 +274,21 @@ def test_rk4_converges_at_fourth_order(params):
     assert all(13.0 < r < 19.0 for r in ratios), (errs, ratios)
 
 
-# --------------------------------------------------------------------------- numba twin
+# --------------------------------------------------------------------------- compiled kernel
+
+
+def _kernel_period(params, arr, averaged):
+    """The plant kernel's advance as a function of (y, schedule, dcv, tick_ns, arr, k), like the model's."""
+
+    def run(y, sched, dcv, tick_ns, arr_, k):
+        assert dcv == params.drive.bus_voltage_V and tick_ns == TICK_NS and arr_ is arr
+        pa = kernel.make_params(params, arr, averaged=averaged)
+        sa = kernel.new_state(pa, y, k, 0.0)
+        starts, codes = Plant._coded(sched)
+        assert kernel.advance(pa, sa, len(starts), starts, codes) == kernel.OK
+        return sa[0]["y"].copy()
+
+    return run
 
 
 @pytest.mark.parametrize("locked", [(), (1,), (0, 3), (2,), (0, 1, 2, 3)])
@@ -286,8 +301,8 @@ def test_fast_matches_reference(params, locked):
         sched = _random_schedule(rng)
         scale = np.repeat([np.abs(y[b:b + 4]).max() + 1.0 for b in (0, 4, 8)], 4)
         for ref_fn, fast_fn in (
-            (model.integrate_schedule, fast.integrate_schedule_fast),
-            (model.integrate_averaged, fast.integrate_averaged_fast),
+            (model.integrate_schedule, _kernel_period(params, arr, averaged=False)),
+            (model.integrate_averaged, _kernel_period(params, arr, averaged=True)),
         ):
             ref = ref_fn(y, sched, DCV, TICK_NS, arr, k)
             got = fast_fn(y, sched, DCV, TICK_NS, arr, k)

@@ -18,6 +18,7 @@ from scara_common.records import (
     TOPIC_PWM,
     TOPIC_ROBOT_DESCRIPTION,
     TOPIC_SENSORS,
+    Payload,
     PwmSchedule,
     Sensors,
     Setpoint,
@@ -34,7 +35,7 @@ def one_of_each(tick: int) -> list[wire.WireMsg]:
     sched = PwmSchedule(tick, (0, 4_050, 55_000, 104_050), ((1, 0, 0, -1), (0, 0, 0, 0), (1, 1, -1, 0), (0,) * 4),
                         (0.45, 0.1, -0.2, 0.0))
     return [
-        wire.encode_setpoint(sp), wire.encode_payload(sp), wire.encode_desired(sp),
+        wire.encode_setpoint(sp), wire.encode_payload(Payload(sp.tick, sp.payload_kg)), wire.encode_desired(sp),
         wire.encode_speed_command(SpeedCommand(tick, (100, -2048, 2047, 0), (0.48828125, -10.0, 9.9951171875, 0.0))),
         wire.encode_pwm(sched),
         wire.encode_sensors(Sensors(tick, (1, 2, 3, 4), (-5, 6, 7, 2047))),

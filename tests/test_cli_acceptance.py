@@ -167,7 +167,7 @@ def test_wait_subscribers_after_sigint_is_a_clean_shutdown():
     """SIGINT during the start-up wait shuts the context down: rclpy's graph query then raises
     RCLError; the node must stop as on any other SIGINT (exit 0), not report a FATAL error."""
     from rclpy.executors import ExternalShutdownException
-    from scara_ros.node_base import ScaraNode
+    from scara_ros.host import Host
 
     class RCLError(RuntimeError):
         pass
@@ -175,11 +175,12 @@ def test_wait_subscribers_after_sigint_is_a_clean_shutdown():
     def query(topic):
         raise RCLError("rcl node's context is invalid")
 
-    fake = SimpleNamespace(_pubs={"/t": None}, p={"start_timeout_s": 1.0, "record": False},
+    node = SimpleNamespace(p={"start_timeout_s": 1.0, "record": True}, get_name=lambda: "n",
                            context=SimpleNamespace(ok=lambda: False), get_subscriptions_info_by_topic=query)
+    host = SimpleNamespace(_pubs={("n", "/t"): None}, _need={"/t": ("scara_plant",)})
     with pytest.raises(ExternalShutdownException):
-        ScaraNode.wait_subscribers(fake, "/t")
+        Host.wait_subscribers(host, node, "/t")
     # a live context keeps the original error
-    fake.context = SimpleNamespace(ok=lambda: True)
+    node.context = SimpleNamespace(ok=lambda: True)
     with pytest.raises(RCLError):
-        ScaraNode.wait_subscribers(fake, "/t")
+        Host.wait_subscribers(host, node, "/t")

@@ -1,4 +1,4 @@
-"""Fast engine (scara_engine.compiled): the reference engine's bag byte for byte, kernels vs the cores."""
+"""Compiled engine (scara_engine.compiled): the step-by-step engine's bag byte for byte, on the blocks' own kernels."""
 
 from __future__ import annotations
 
@@ -7,15 +7,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
+from scara_common import msgfields as mf
 from scara_common.params import DEFAULT_PATH, load_robot
-from scara_common.records import Sensors
-from scara_common.timebase import MAIN_TICKS, POSITION_TICKS
+from scara_common.schedule import Phase, update_order
 from scara_design.summary import summarize_run
-from scara_engine.compiled import FastLoop, run_compiled
-from scara_engine.inprocess import build_cores, run_inprocess
-from scara_main.controller import from_job_file
-from scara_record import bag
-from scara_record import cdr as messages
+from scara_engine import compiled_loop
+from scara_engine.compiled import run_compiled
+from scara_engine.graph import GRAPH
+from scara_engine.inprocess import run_inprocess
+from scara_record import bag, cdr
+from scara_record.blockwriter import REC_HEADER, ROW_FLOATS, _pwm_msg, templates
+from scara_servo.pwm import PwmGenerator
 
 ROOT = Path(__file__).resolve().parents[1]
 JOBS = ROOT / "ros2_ws/src/scara_main/scara_main/jobs"
@@ -45,134 +47,64 @@ def _same_run(tmp_path: Path, job, mode: str, **kw) -> object:
 
 
 @pytest.mark.parametrize("mode", ["switched", "averaged"])
-def test_fig8_bag_identical_to_reference(tmp_path, mode):
-    fast = _same_run(tmp_path, FIG8, mode)
-    assert fast.fallback is None          # the compiled path made the bag, not the rerun
+def test_fig8_bag_identical_to_the_step_by_step_engine(tmp_path, mode):
+    _same_run(tmp_path, FIG8, mode)
 
 
 def test_short_job_identical_and_block_boundaries(tmp_path, monkeypatch):
-    # blocks of 2000 ticks: the loop state crosses block boundaries (the job has 1360 ticks -> one
-    # boundary only with a smaller block; 2000 is the smallest legal block, so also run fig8 partly)
-    import scara_engine.compiled as fe
+    # blocks of 2000 ticks: the loop state (marks, held measurement and setpoint) crosses block boundaries
+    import scara_engine.compiled as ce
 
-    monkeypatch.setattr(fe, "BLOCK_TICKS", 2000)
-    fast = _same_run(tmp_path / "short", SHORT, "switched")
-    assert fast.fallback is None
-    fast = _same_run(tmp_path / "part", FIG8, "switched", end_tick=4321)
-    assert fast.fallback is None
+    monkeypatch.setattr(ce, "BLOCK_TICKS", 2000)
+    _same_run(tmp_path / "short", SHORT, "switched")
+    _same_run(tmp_path / "part", FIG8, "switched", end_tick=4321)
 
 
-def test_faulted_run_falls_back_and_is_identical(tmp_path):
+def test_trips_run_compiled_and_identical(tmp_path):
+    """A following-error trip (axis), the servo disabled by the drive enable, all in the kernels."""
     text = DEFAULT_PATH.read_text()
     assert "following_error_limit_counts: [5600, 5600, 3200, 900]" in text
     robot = tmp_path / "tight.yaml"
     robot.write_text(text.replace("following_error_limit_counts: [5600, 5600, 3200, 900]",
                                   "following_error_limit_counts: [3, 3, 3, 3]"))
-    prm = load_robot(robot)
-    fast = _same_run(tmp_path, SHORT, "switched", params=prm, robot_file=robot)
-    assert fast.fallback is not None and fast.fallback.startswith("following_error")
+    fast = _same_run(tmp_path, SHORT, "switched", params=load_robot(robot), robot_file=robot)
+    faults = summarize_run(fast)["faults"]
+    assert faults and faults[0]["unit"] == "axis" and faults[0]["kind"] == "following_error"
 
 
-def test_templates_match_the_generic_serializer():
-    """The pwm writer of the kernel against scara_record.cdr on random schedules (incl. 17 FTIs)."""
-    from scara_common import msgfields as wire
-    from scara_engine import compiled_loop as fk
-    from scara_engine.compiled import templates
+def test_the_loop_follows_the_schedule(monkeypatch):
+    """The loop's fixed structure is checked against the update order the schedule derives."""
+    assert compiled_loop.check_order() == {"plant": 1, "main": 80, "axis": 8, "servo": 1}
+    order = update_order(GRAPH)
+    swapped = [order[0], order[2], order[1], *order[3:]]
+    monkeypatch.setattr(compiled_loop, "ORDER", swapped)
+    with pytest.raises(RuntimeError, match="compiled loop runs"):
+        compiled_loop.check_order()
+    assert all(isinstance(p, Phase) for p in order)
 
-    prm, plan, _ = from_job_file(FIG8)
-    cores = build_cores(prm, plan)
+
+def test_pwm_record_writer_matches_the_generic_serializer():
+    """The compiled /scara/pwm writer against scara_record.cdr on random schedules (up to 17 FTIs)."""
+    prm = load_robot()
+    gen = PwmGenerator(prm)
     tm = templates()
+    tmt = (tm.data, tm.offset, tm.length, tm.slots)
     rng = np.random.default_rng(3)
     fbuf = np.empty(1)
+    seen = set()
     for trial in range(300):
         duty = rng.uniform(-1.2, 1.2, 4) * (rng.random(4) < 0.9)
-        if trial == 0:
-            duty = np.array([0.3, -0.5, 0.7, -0.1])
-        sched = cores.servo.pwm.schedule(trial, duty.tolist())
+        if trial < 2:   # all bridges off (1 FTI) and four distinct pulses (17 FTIs)
+            duty = np.zeros(4) if trial == 0 else np.array([0.9, -0.6, 0.3, -0.15])
+        sched = gen.schedule(trial, duty.tolist())
         nf = len(sched.starts_ns)
+        seen.add(nf)
         starts = np.zeros(17, np.int64)
-        rows = np.zeros((17, 4), np.int64)
+        codes = np.zeros(17, np.int64)
         starts[:nf] = sched.starts_ns
-        rows[:nf] = sched.states
+        codes[:nf] = sched.codes
         buf = np.zeros(4096, np.uint8)
-        end = fk._pwm_msg(buf, 0, 7, trial * 200_000, tm.data, tm.offset, tm.length, nf, starts, rows,
-                          np.array(sched.duty), fbuf, fbuf.view(np.uint8))
-        want = messages.wire_to_cdr(wire.encode_pwm(sched))
-        assert bytes(buf[fk.REC_HEADER:end]) == want
-        # and the kernel's own PWM generator gives the same schedule
-        d_out, s_out, r_out = np.empty(4), np.zeros(17, np.int64), np.zeros((17, 4), np.int64)
-        n2 = fk._pwm(duty, _loop_constants(cores)[1], _loop_constants(cores)[2], d_out, s_out, r_out)
-        assert n2 == nf and tuple(s_out[:nf]) == sched.starts_ns
-        assert [tuple(r) for r in r_out[:nf].tolist()] == [tuple(r) for r in sched.states]
-        assert tuple(d_out) == sched.duty
-
-
-def _loop_constants(cores):
-    from scara_engine.compiled import _constants
-
-    return _constants(cores)
-
-
-def test_kernel_steps_equal_the_cores_on_random_inputs():
-    """Closed loop from a random plant state and random setpoints: every sensed value, D/A command,
-    current command and PWM schedule of the kernel equals the Python cores' (axis, servo, plant)."""
-    prm, plan, _ = from_job_file(FIG8)
-    rng = np.random.default_rng(11)
-    ticks = 480
-    cores = build_cores(prm, plan)
-    y = cores.plant.state
-    y[0:4] = rng.uniform(-3, 3, 4)             # currents A
-    lo = np.array([j.lower for j in prm.joints])
-    hi = np.array([j.upper for j in prm.joints])
-    y[4:8] = cores.plant.actuator.n * rng.uniform(0.7 * lo + 0.3 * hi, 0.3 * lo + 0.7 * hi)  # motor angles rad
-    y[8:12] = rng.uniform(-30, 30, 4)          # motor speeds rad/s
-    cores.plant.set_state(y)
-    cores.axis._start_counts = cores.plant.sense(0).counts   # S_-1 where the robot is
-    cores.axis.reset()
-    start = np.array(cores.axis._start_counts)
-    sp = start + np.cumsum(rng.integers(-400, 400, (ticks // MAIN_TICKS + 1, 4)), axis=0)
-    kdyn = np.array([cores.plant._k] * (len(sp) + 1))
-    loop = FastLoop(cores, sp, kdyn)
-    last, trip, _, out = loop.run(0, ticks, ticks)
-    assert trip == 0 and last == ticks - 1
-    axis, servo, plant = cores.axis, cores.servo, cores.plant
-    from scara_common.records import Setpoint
-
-    for k in range(ticks):
-        s = plant.sense(k)
-        assert s.counts == tuple(int(v) for v in out["sens"][k, :4])
-        assert s.current_adc == tuple(int(v) for v in out["sens"][k, 4:])
-        volts = None
-        if k % POSITION_TICKS == 0:
-            n = k // MAIN_TICKS
-            setp = Setpoint(k, tuple(int(v) for v in sp[n]), 0.0, (0.0,) * 4, (0.0,) * 4) \
-                if k % MAIN_TICKS == 0 else None
-            cmd = axis.step(k, s.counts, setp)
-            row = out["spd"][k // POSITION_TICKS]
-            assert cmd.da_code == tuple(int(v) for v in row[:4]) and tuple(cmd.volts) == tuple(row[4:])
-            volts = cmd.volts
-        sched = servo.step(k, Sensors(k, s.counts, s.current_adc), volts)
-        nf = int(out["nfti"][k])
-        assert sched.starts_ns == tuple(out["starts"][k, :nf].tolist())
-        assert sched.states == tuple(tuple(r) for r in out["rows"][k, :nf].tolist())
-        assert sched.duty == tuple(out["duty"][k].tolist())
-        if k % servo.speed_ticks == 0:
-            row = out["cc"][k // servo.speed_ticks]
-            assert servo.speed_rad_s.tolist() == row[:4].tolist()
-            assert servo.current_command_A.tolist() == row[4:].tolist()
-        plant.advance(k, sched)
-    assert plant.state.tolist() == loop.y.tolist()
-
-
-def test_scratch_reuses_pages_but_never_carries_contents_over():
-    from scara_engine.compiled import scratch
-
-    a = scratch("t_reuse", (100, 4))
-    a[:] = 7.0
-    b = scratch("t_reuse", (10, 4))          # smaller: the same memory, zeroed
-    assert np.shares_memory(a, b) and b.shape == (10, 4) and not b.any()
-    c = scratch("t_reuse", (200, 4))         # larger: new memory
-    assert not np.shares_memory(a, c) and not c.any()
-    raw = scratch("t_raw", (16,), np.uint8, zero=False)
-    assert raw.dtype == np.uint8 and raw.shape == (16,)
-    assert scratch("t_reuse", (3,), np.int64).dtype == np.int64   # one pool per dtype
+        end = _pwm_msg(buf, 0, 7, trial * 200_000, tmt, nf, starts, codes, np.array(sched.duty), ROW_FLOATS, fbuf,
+                       fbuf.view(np.uint8))
+        assert bytes(buf[REC_HEADER:end]) == cdr.wire_to_cdr(mf.encode_pwm(sched))
+    assert 17 in seen and 1 in seen

@@ -91,8 +91,7 @@ def test_geometry_limits_and_speeds(params):
 def test_transmission_loss_and_timing(params):
     # b_gear = (1 - eta) tau_rated / w_rated; A: 0.2 * 0.63743225 / (100 pi)
     assert params.motors[0].gear_loss_Nms == pytest.approx(0.2 * 0.63743225 / (100 * math.pi), rel=1e-12)
-    t = params.timing
-    assert (t.tick_ns, t.current_ticks, t.speed_ticks, t.position_ticks, t.main_ticks) == (200_000, 1, 5, 8, 80)
+    assert not hasattr(params, "timing")   # the schedule is fixed (scara_common.timebase), not a parameter
     d = params.drive
     assert d.pwm_carrier_period_ns == 100_000 and d.pwm_pulses_per_period == 2
     assert (d.dead_time_ns, d.storage_time_ns) == (4000, 2000)
@@ -210,3 +209,6 @@ def test_physically_inconsistent_values(tmp_path, default_dict):
     d = copy.deepcopy(default_dict)
     d["table4_control"]["sampling_time_ms"]["speed"] = 1.1  # not a multiple of 0.2 ms
     _expect_error(_write(tmp_path, d, "c.yaml"), "table4_control.sampling_time_ms.speed", "multiple")
+    d = copy.deepcopy(default_dict)
+    d["table4_control"]["sampling_time_ms"]["speed"] = 0.8  # on the tick grid, but not the paper's schedule
+    _expect_error(_write(tmp_path, d, "d.yaml"), "table4_control", "fixed")

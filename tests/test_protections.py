@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 from scara_axis.controller import AxisController
 from scara_common import msgfields as wire
+from scara_common.composition import Runner
 from scara_common.faults import Fault, Watchdog, check_soft_limits, faults_from_status, pwm_off_schedule, soft_limits
-from scara_common.kinematics import counts_to_joint, joint_to_counts
+from scara_common.kinematics import joint_to_counts
 from scara_common.params import load_robot
-from scara_common.pi import PI
-from scara_common.records import Setpoint
+from scara_common.records import TOPIC_PWM, TOPIC_SETPOINT, TOPIC_SPEED_COMMAND, Setpoint
 from scara_common.timebase import tick_s
 from scara_main.controller import MainController
 from scara_main.job import load_job
@@ -46,7 +46,8 @@ def _plan(params, tmp_path: Path, points: dict[str, list[float]], motions: str, 
 
 
 class Rig:
-    """Main, axis, servo and plant in the architecture's order, faults wired as docs/faults.md says."""
+    """Main, axis, servo and plant composed on their schedules (scara_common.composition.Runner, the
+    in-process engine's composition), recording what the faults tests look at."""
 
     def __init__(self, params, plan: Plan, plant: Plant) -> None:
         self.params = params
@@ -54,32 +55,24 @@ class Rig:
         self.axis = AxisController(params, start_counts=self.main.initial_counts)
         self.servo = ServoDriver(params)
         self.plant = plant
-        self.k = 0
         self.setpoints: dict[int, object] = {}
         self.commands: dict[int, object] = {}
         self.schedules: list = []
         self.currents: list[np.ndarray] = []
+        self.runner = Runner([self.plant, self.main, self.axis, self.servo], self._emit)
+
+    def _emit(self, topic: str, k: int, value: object) -> None:
+        if topic == TOPIC_SETPOINT:
+            self.setpoints[k] = value
+        elif topic == TOPIC_SPEED_COMMAND:
+            self.commands[k] = value
+        elif topic == TOPIC_PWM:
+            self.schedules.append(value)
+            self.currents.append(self.plant.joint_state().i_A)
 
     def run(self, end_tick: int) -> None:
-        main, axis, servo, plant = self.main, self.axis, self.servo, self.plant
-        sp = None
-        for k in range(self.k, end_tick):
-            sensors = plant.sense(k)                                   # 1. plant sense
-            if k % 80 == 0:                                            # 2. main (+ measured soft limits)
-                main.check_measured(k, counts_to_joint(self.params, sensors.counts))
-                sp = self.setpoints[k] = main.step(k)
-                plant.set_payload(sp.payload_kg)
-            volts = None
-            if k % 8 == 0:                                             # 3. axis
-                cmd = self.commands[k] = axis.step(k, sensors.counts, sp if k % 80 == 0 else None)
-                volts = cmd.volts
-                if not cmd.enabled and not servo.safe_state:
-                    servo.disable()
-            sched = servo.step(k, sensors, volts)                      # 4-5. servo
-            self.schedules.append(sched)
-            self.currents.append(plant.joint_state().i_A)
-            plant.advance(k, sched)                                    # 6. plant advance
-        self.k = end_tick
+        """Run every tick before ``end_tick``."""
+        self.runner.pump(until=end_tick)
 
 
 def _origin(tick: int) -> Setpoint:
@@ -233,10 +226,7 @@ def test_anti_windup_recovers_without_overshoot_after_current_limit(params):
     integrator. The current loop never exceeds the limit either (no overcurrent trip)."""
 
     def step_response(anti_windup: bool) -> tuple[float, int, ServoDriver]:
-        servo, plant = ServoDriver(params), Plant(params)
-        if not anti_windup:
-            servo.speed_pi = PI(params.gains.speed_kp, params.gains.speed_ki, servo.speed_period_s,
-                                servo.current_limit_A, anti_windup=False)
+        servo, plant = ServoDriver(params, speed_anti_windup=anti_windup), Plant(params)
         w_max, limited = 0.0, 0
         for k in range(2500):
             sched = servo.step(k, plant.sense(k), (5.0, 0.0, 0.0, 0.0) if k == 0 else None)
@@ -282,11 +272,13 @@ def test_measured_soft_limit_trips_main_which_holds(params, tmp_path):
     rig.plant.set_state(y)
     rig.run(1600)
     f = _only_fault(rig.main, "main", "A", "soft_limit")
+    # the main controller checks the sensors of 480 at its next step (560, its input is one period
+    # behind): the fault is stamped with the measurement, setpoint 480 was the last one moving on
     assert f.tick == 480 and dict(f.values)["limit"] == "121 deg"
-    held = rig.setpoints[400].counts
-    for k in range(480, 1600, 80):
+    held = rig.setpoints[480].counts
+    for k in range(560, 1600, 80):
         assert rig.setpoints[k].counts == held and rig.setpoints[k].qd_des == (0.0,) * 4
-    assert rig.setpoints[400].counts != joint_to_counts(params, plan.sample(tick_s(560))[0], rounding="nearest")
+    assert held != joint_to_counts(params, plan.sample(tick_s(640))[0], rounding="nearest")
     _reported(rig.main, f)
     assert rig.main.status()["phase"] == "stopped"
 
@@ -299,9 +291,8 @@ def test_commanded_soft_limit_trips_main(params, tmp_path):
 
     def rogue(t):
         q, qd, qdd = sample(t)
-        if t >= 0.05:
-            q = q + np.array([125 * DEG, 0, 0, 0])
-        return q, qd, qdd
+        late = (np.asarray(t) >= 0.05).reshape(-1, 1)
+        return q + late * np.array([125 * DEG, 0, 0, 0]), qd, qdd
 
     plan.sample = rogue
     main = MainController(params, plan)

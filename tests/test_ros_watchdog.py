@@ -19,16 +19,18 @@ import signal
 import threading
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 from rosbags.rosbag2 import Reader
 from scara_bringup.launcher import PIDS_FILE, run_ros
 from scara_common import msgfields as wire
 from scara_common import records as c
+from scara_common.composition import Runner
 from scara_common.faults import faults_from_status
+from scara_common.schedule import Input, Output, Schedule
 from scara_common.timebase import TICK_NS
 from scara_record import cdr as messages
-from scara_ros.lockstep import Input, Lockstep
 from scara_ros.watchdog import WallWatchdog, check_timeout
 
 SHORT = Path(__file__).parent / "data" / "ros_short.yaml"
@@ -96,26 +98,28 @@ def test_wall_watchdog_refuses_bad_timeouts(bad):
     assert check_timeout(0.0) is None and check_timeout(2.0) is None
 
 
-def test_lockstep_drop_runs_on_without_the_input():
-    lock = Lockstep([Input("sensors"), Input("speed", hold=8, when=5)])
+def test_dropping_an_input_runs_on_without_it():
+    sched = Schedule("servo", "n", 1, (Input("sensors", "/s"), Input("speed", "/c", hold=8, when=(5,))),
+                     (Output("/p", 1),), "/p", diagnostics=False)
     seen = []
-    lock.offer("speed", 0, "s0")
+    block = SimpleNamespace(SCHEDULE=sched, faults=[], disabled_by=None, status=dict,
+                            io=lambda k, inp: seen.append((k, dict(inp))) or [])
+    r = Runner([block], lambda *a: None)
+    r.offer("/c", 0, "s0")
     for k in range(6):
-        lock.offer("sensors", k, k)
-    lock.pump(lambda k, inp: seen.append((k, dict(inp))))
+        r.offer("/s", k, k)
+    r.pump()
     assert [k for k, _ in seen] == [0, 1, 2, 3, 4, 5]
-    lock.offer("sensors", 6, 6)
-    lock.offer("sensors", 10, 10)
-    for k in (7, 8, 9):
-        lock.offer("sensors", k, k)
-    lock.pump(lambda k, inp: seen.append((k, dict(inp))))
-    assert lock.missing() == [("speed", 8)]                       # tick 10 needs speed 8
-    lock.drop("speed")
-    assert lock.missing() == [] and lock.offer("speed", 8, "late") is False
-    lock.pump(lambda k, inp: seen.append((k, dict(inp))))
+    for k in range(6, 11):
+        r.offer("/s", k, k)
+    r.pump()
+    assert r.missing() == [("/c", 8)]                       # tick 10 needs speed 8
+    r.drop_input("servo", "speed")
+    assert r.missing() == [] and r.offer("/c", 8, "late") is False
+    r.pump()
     assert seen[-1] == (10, {"sensors": 10})
-    with pytest.raises(Exception, match="unknown input"):
-        lock.drop("nothing")
+    with pytest.raises(KeyError, match="no input"):
+        r.drop_input("servo", "nothing")
 
 
 # ------------------------------------------------------------------ the graph
@@ -283,12 +287,13 @@ def test_stopped_axis_disables_the_servo_which_runs_on_with_the_pwm_off(runs, lo
     v = dict(f.values)
     assert v["waiting_for_tick"] == str(f.tick) and v["timeout_s"] == f"{SERVO_S:g}"
     assert SERVO_S <= float(v["speed_command_wait_s"]) < SERVO_S + MARGIN_S
-    # tick k needed a speed command the axis never sent: k % 5 == 0 or k % 8 == 0, its stamp missing
-    # (the recorder may hold that command itself: the axis was frozen after delivering it to the
-    # recorder and before delivering it to the servo, so the last recorded one is need or need - 8)
+    # tick k needed a speed command the axis never sent: k % 5 == 0 or k % 8 == 0, its stamp missing.
+    # A publish reaches its readers one by one: frozen in between, the axis may have delivered its last
+    # command to the recorder only (the last recorded one is need) or to the servo only (need - 16)
     need = f.tick - f.tick % 8
     assert f.tick % 5 == 0 or f.tick % 8 == 0
-    assert ticks[c.TOPIC_SPEED_COMMAND][-1] in (need, need - 8) and need - 8 in ticks[c.TOPIC_SPEED_COMMAND]
+    assert ticks[c.TOPIC_SPEED_COMMAND][-1] in (need, need - 8, need - 16)
+    assert need - 16 in ticks[c.TOPIC_SPEED_COMMAND]
     # the servo ran on to the end of the run with every bridge off; the plant never tripped
     assert ticks[c.TOPIC_SENSORS][-1] == stop and ticks[c.TOPIC_PWM][-1] >= stop - 1
     off = [m for k, m in pwm if k >= f.tick]

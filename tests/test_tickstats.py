@@ -72,23 +72,32 @@ def test_phases_are_exclusive_and_closed_per_tick(tmp_path, monkeypatch):
     def advance(ns):
         now[0] += ns
 
-    s = tickstats.TickStats("n", tmp_path, None)
-    inner = s.wrap(lambda: advance(2000), "core")
-    outer = s.wrap(lambda: (advance(3000), inner(), advance(500)), "glue")
+    s = tickstats.TickStats("n", tmp_path)
+    step, convert = tickstats.PHASE["step"], tickstats.PHASE["convert"]
     for k in range(3):
         advance(100 * (k + 1))      # in the initial phase (take)
-        outer()
-        s.close_tick()
+        old = s.switch(step)
+        advance(3000)
+        inner = s.switch(convert)   # nested: charged to the inner phase
+        advance(2000)
+        s.switch(inner)
+        advance(500)
+        s.switch(old)
+        s.close_ticks(k + 1)
+    s.close_ticks(3)                # no tick completed since: nothing closed
     d = s.summary()
     assert d["ticks"] == 3
-    assert list(s.ticks[tickstats.PHASES.index("core")]) == [2000] * 3
-    assert list(s.ticks[tickstats.PHASES.index("glue")]) == [3500] * 3
+    assert list(s.ticks[tickstats.PHASES.index("convert")]) == [2000] * 3
+    assert list(s.ticks[tickstats.PHASES.index("step")]) == [3500] * 3
     assert list(s.ticks[tickstats.PHASES.index("take")]) == [100, 200, 300]
-    assert d["per_tick"]["glue"]["mean_us"] == 3.5
+    assert d["per_tick"]["step"]["mean_us"] == 3.5
     assert sum(d["total_ns"].values()) == now[0]
     assert tickstats.load_dir(tmp_path) == {} and s.dump().exists()
     assert set(tickstats.load_dir(tmp_path)) == {"n"}
 
 
-def test_attach_is_off_without_the_environment_variable():
-    assert tickstats.attach(object(), object(), env={}) is None
+def test_stats_are_off_without_the_environment_variable(tmp_path):
+    assert tickstats.enabled("n", env={}) is None
+    assert tickstats.enabled("n", env={tickstats.ENV: ""}) is None
+    st = tickstats.enabled("n", env={tickstats.ENV: str(tmp_path)})
+    assert st is not None and st.out_dir == tmp_path

@@ -15,6 +15,7 @@ from scara_common.records import (
     TOPIC_PWM,
     TOPIC_ROBOT_DESCRIPTION,
     TOPIC_SENSORS,
+    Payload,
     PwmSchedule,
     Sensors,
     Setpoint,
@@ -115,10 +116,12 @@ def test_decode_accepts_rclpy_like_objects():
 @given(ticks.map(lambda n: n * 80), ints4, st.floats(0, 4), floats4, floats4)
 def test_setpoint_payload_desired_round_trip(tick, counts, kg, q, qd):
     sp = Setpoint(tick, counts, kg, q, qd)
-    m_sp, m_pl, m_de = wire.encode_setpoint(sp), wire.encode_payload(sp), wire.encode_desired(sp)
+    m_sp, m_de = wire.encode_setpoint(sp), wire.encode_desired(sp)
+    m_pl = wire.encode_payload(Payload(sp.tick, sp.payload_kg))
     assert {m.stamp_ns for m in (m_sp, m_pl, m_de)} == {tick * TICK_NS}
     assert m_pl.fields["name"] == ["payload"] and m_pl.fields["position"] == [kg]
-    t_pl, kg_back = wire.decode_payload(m_pl.fields)
+    pl_back = wire.decode_payload(m_pl.fields)
+    t_pl, kg_back = pl_back.tick, pl_back.kg
     t_de, q_back, qd_back = wire.decode_desired(m_de.fields)
     back = wire.decode_setpoint(m_sp.fields, payload_kg=kg_back, q_des=q_back, qd_des=qd_back)
     assert back == sp and t_pl == t_de == tick
@@ -132,7 +135,7 @@ def test_setpoint_alone_leaves_unknowns_nan():
 
 def test_payload_rejects_negative():
     with pytest.raises(ValueError, match="payload"):
-        wire.encode_payload(Setpoint(0, (0,) * 4, -1.0, (0.0,) * 4, (0.0,) * 4))
+        wire.encode_payload(Payload(0, -1.0))
 
 
 @given(ticks.map(lambda n: n * 8), st.tuples(*[st.integers(-2048, 2047)] * 4), floats4)

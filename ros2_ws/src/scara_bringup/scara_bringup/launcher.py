@@ -35,15 +35,10 @@ from pathlib import Path
 from typing import IO, Any
 
 from scara_common import records as c
+from scara_common import schedule
+from scara_common.graph import BLOCKS, GRAPH
 from scara_common.params import RobotParams, load_robot
-from scara_common.timebase import (
-    DIAGNOSTICS_TICKS,
-    JOINT_STATE_TICKS,
-    MAIN_TICKS,
-    POSITION_TICKS,
-    SPEED_TICKS,
-    tick_s,
-)
+from scara_common.timebase import tick_s
 from scara_engine.progress import Progress
 
 __all__ = ["RosRunResult", "RosRunError", "run_ros", "expected_counts", "stalled_node", "DomainLock", "stop_processes",
@@ -87,70 +82,26 @@ class RosRunResult:
     ticking_wall_s: float = math.nan      # wall from the first /clock seen (50 ms poll) to the last expected message
 
 
-def expected_counts(stop_tick: int, end_tick: int, *, main_ticks: int = MAIN_TICKS,
-                    position_ticks: int = POSITION_TICKS, speed_ticks: int = SPEED_TICKS,
-                    external_plant: bool = False) -> dict[str, int]:
+def expected_counts(stop_tick: int, end_tick: int, *, external_plant: bool = False) -> dict[str, int]:
     """Messages per topic of a complete run that ends at ``stop_tick`` (plan end ``end_tick``).
 
-    Every block runs at each tick of its grid in [0, stop_tick] (the in-process engine's
-    schedule). External plant: the plant-only topics are not counted.
+    Every block runs at each tick of its grid in [0, stop_tick] (scara_common.schedule.expected_counts
+    of the graph's declared schedules). External plant: the plant's topics are not counted.
     """
-    s = stop_tick
-    if not 0 <= s <= end_tick:
-        raise ValueError(f"stop_tick must be in [0, {end_tick}], got {s}")
-    n_main = s // main_ticks + 1
-    out = {
-        c.TOPIC_SENSORS: s + 1,
-        c.TOPIC_PWM: s + 1,
-        c.TOPIC_CURRENT_COMMAND: s // speed_ticks + 1,
-        c.TOPIC_SPEED_COMMAND: s // position_ticks + 1,
-        c.TOPIC_SETPOINT: n_main,
-        c.TOPIC_PAYLOAD: n_main,
-        c.TOPIC_DESIRED: n_main,
-    }
-    if not external_plant:
-        main_diag = math.lcm(main_ticks, DIAGNOSTICS_TICKS)
-        axis_diag = math.lcm(position_ticks, DIAGNOSTICS_TICKS)
-        out.update({
-            c.TOPIC_CLOCK: s // JOINT_STATE_TICKS + 1,
-            c.TOPIC_JOINT_STATES: s // JOINT_STATE_TICKS + 1,
-            c.TOPIC_MOTOR_STATES: s // JOINT_STATE_TICKS + 1,
-            c.TOPIC_ROBOT_DESCRIPTION: 1,
-            c.TOPIC_DIAGNOSTICS: 2 * (s // DIAGNOSTICS_TICKS + 1) + s // axis_diag + 1
-            + (n_main - 1) * main_ticks // main_diag + 1,
-        })
+    if not 0 <= stop_tick <= end_tick:
+        raise ValueError(f"stop_tick must be in [0, {end_tick}], got {stop_tick}")
+    blocks = [s.block for s in GRAPH if not (external_plant and s.block == "plant")]
+    out = schedule.expected_counts(GRAPH, stop_tick, blocks=blocks)
+    if external_plant:   # the driver's own: its sensors count (the lockstep needs them), the rest is its affair
+        out.pop(c.TOPIC_DIAGNOSTICS, None)
+        out[c.TOPIC_SENSORS] = stop_tick // BLOCKS["plant"].output(c.TOPIC_SENSORS).period + 1
     return out
 
 
-def stalled_node(last: dict[str, int], *, main_ticks: int = MAIN_TICKS, position_ticks: int = POSITION_TICKS,
-                 speed_ticks: int = SPEED_TICKS) -> tuple[str, str]:
-    """(node, reason): which node a stalled lockstep waits for, from the highest recorded tick per topic.
-
-    Follows the lockstep rules of docs/interfaces.md back from the plant (the tick source): the
-    plant at the last sensor tick k needs /scara/pwm k (and /scara/payload k when k % 80 == 0);
-    the servo at tick j needs the speed command 8 floor(j/8) when j % 5 == 0 or j % 8 == 0; the
-    axis at tick i needs setpoint 80 floor(i/80). The first node whose inputs are all in but whose
-    output is missing is the stalled one.
-    """
-    def at(topic: str) -> int:
-        return int(last.get(topic, -1))
-
-    ks, kp = at(c.TOPIC_SENSORS), at(c.TOPIC_PWM)
-    payload_needed = ks >= 0 and ks % main_ticks == 0
-    if ks < 0:
-        return "plant", "no /scara/sensors recorded"
-    if kp >= ks and (not payload_needed or at(c.TOPIC_PAYLOAD) >= ks):
-        return "plant", f"has /scara/pwm {ks} but published no /scara/sensors {ks + 1}"
-    if payload_needed and at(c.TOPIC_PAYLOAD) < ks:
-        return "main", f"the plant waits for /scara/payload {ks}"
-    j = kp + 1
-    need = j - j % position_ticks if (j % speed_ticks == 0 or j % position_ticks == 0) else None
-    if need is None or at(c.TOPIC_SPEED_COMMAND) >= need:
-        return "servo", f"has /scara/sensors {j} but published no /scara/pwm {j}"
-    sp = need - need % main_ticks
-    if at(c.TOPIC_SETPOINT) >= sp:
-        return "axis", f"has /scara/sensors {need} and setpoint {sp} but published no /scara/speed_command {need}"
-    return "main", f"the axis waits for /scara/position_setpoint {sp}"
+def stalled_node(last: dict[str, int]) -> tuple[str, str]:
+    """(node, reason): which node a stalled lockstep waits for, from the highest recorded tick per topic
+    (scara_common.schedule.stalled_block of the graph's declared schedules)."""
+    return schedule.stalled_block(GRAPH, last)
 
 
 def _proc_state(pid: int) -> str:
@@ -319,9 +270,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     _, _, main = from_job_file(job_path, params)
     end_tick = main.end_tick
     stop = end_tick if stop_tick is None else int(stop_tick)
-    t = params.timing
-    expected = expected_counts(stop, end_tick, main_ticks=t.main_ticks, position_ticks=t.position_ticks,
-                               speed_ticks=t.speed_ticks, external_plant=external_plant)
+    expected = expected_counts(stop, end_tick, external_plant=external_plant)
     timeout = 60.0 + 20.0 * tick_s(stop) if timeout_s is None else float(timeout_s)
     if not stall_timeout_s > 0:
         raise ValueError(f"stall_timeout_s must be > 0, got {stall_timeout_s}")
@@ -344,7 +293,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     files: list[IO[bytes]] = []
     atexit_hook = lambda: stop_processes(procs, 1.0)  # noqa: E731
     atexit.register(atexit_hook)
-    common = [*_p("use_sim_time", True), *_p("record", True)]
+    common = [*_p("record", True)]
     if robot_path is not None:
         common += _p("robot_file", Path(robot_path).resolve())
     node_args = {
@@ -444,8 +393,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
                     if stopped:
                         failed, why = stopped[0], "its process is stopped (SIGSTOP)"
                     else:
-                        failed, why = stalled_node(prog.get("last", {}), main_ticks=t.main_ticks,
-                                                   position_ticks=t.position_ticks, speed_ticks=t.speed_ticks)
+                        failed, why = stalled_node(prog.get("last", {}))
                     kind = "stalled"
                     message = (f"lockstep stalled: no message for {stall_timeout_s:g} s at simulated tick "
                                f"{last_tick}; waiting for node {failed}: {why}")

@@ -36,7 +36,7 @@ from scara_common.records import TOPIC_CLOCK, TOPIC_ROBOT_DESCRIPTION
 from scara_common.timebase import TICK_NS
 from scara_record import cdr as messages
 from scara_record.bag import BagWriter, log_time_from_cdr
-from scara_ros.node_base import run_node
+from scara_ros.host import run_nodes
 from scara_ros.params import NodeParameterError, Param, declare_params
 from scara_ros.qos import CONTROL, LATCHED
 from scara_ros.rclpy_msgs import msg_class
@@ -127,7 +127,7 @@ class RecorderNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(RecorderNode, args)
+    return run_nodes([RecorderNode], args)
 
 
 if __name__ == "__main__":

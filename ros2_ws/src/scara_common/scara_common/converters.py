@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numba
 import numpy as np
 
 from scara_common.params import N_AXES, RobotParams
@@ -31,7 +32,35 @@ __all__ = [
     "SpeedCommandDA",
     "SpeedCommandAD",
     "current_adc",
+    "rha",
+    "rha_div",
+    "clamp_code",
 ]
+
+
+def _round_half_away(x):  # noqa: ANN001, ANN202 - the law, for Python floats and numba alike
+    a = abs(x)
+    n = math.floor(a)
+    if a - n >= 0.5:
+        n += 1
+    return n if x >= 0 else -n
+
+
+def _round_half_away_div(num, den):  # noqa: ANN001, ANN202
+    q = (2 * abs(num) + den) // (2 * den)
+    return q if num >= 0 else -q
+
+
+def _clamp_code(code, half):  # noqa: ANN001, ANN202
+    lo = -half
+    hi = half - 1
+    return lo if code < lo else hi if code > hi else code
+
+
+#: the same laws compiled, for the block kernels (numba int64 results)
+rha = numba.njit(cache=True)(_round_half_away)
+rha_div = numba.njit(cache=True)(_round_half_away_div)
+clamp_code = numba.njit(cache=True)(_clamp_code)
 
 
 def round_half_away(x: float) -> int:
@@ -39,22 +68,18 @@ def round_half_away(x: float) -> int:
 
     Unlike ``floor(|x| + 0.5)`` this is exact for every float (``|x| - floor(|x|)`` has
     no rounding error), e.g. 0.49999999999999994 -> 0. Raises ValueError on NaN/inf.
+    The block kernels use the same source compiled (:data:`rha`).
     """
     if not math.isfinite(x):
         raise ValueError(f"cannot round {x!r} to an integer")
-    a = abs(x)
-    n = math.floor(a)
-    if a - n >= 0.5:
-        n += 1
-    return int(n) if x >= 0 else -int(n)
+    return int(_round_half_away(x))
 
 
 def round_half_away_div(num: int, den: int) -> int:
     """round_half_away(num / den) computed exactly in integers (den > 0)."""
     if den <= 0:
         raise ValueError(f"denominator must be positive, got {den}")
-    q = (2 * abs(num) + den) // (2 * den)
-    return q if num >= 0 else -q
+    return _round_half_away_div(num, den)
 
 
 def round_half_away_array(x: np.ndarray) -> np.ndarray:
@@ -86,8 +111,7 @@ class Quantizer:
 
     def code(self, x: float) -> int:
         """Converter code of ``x`` (clamped: saturation at both ends)."""
-        c = round_half_away(float(x) / self.full_scale * self.half)
-        return self.code_min if c < self.code_min else self.code_max if c > self.code_max else c
+        return _clamp_code(round_half_away(float(x) / self.full_scale * self.half), self.half)
 
     def value(self, code: int) -> float:
         """Value represented by ``code`` (not clamped: any int is accepted)."""
@@ -119,12 +143,9 @@ class QuantizerBank:
 
     def codes(self, x: Sequence[float] | np.ndarray) -> tuple[int, int, int, int]:
         """Codes of the four values ``x`` (clamped)."""
-        half, lo, hi = self.half, self.code_min, self.code_max
-        out = []
-        for v, fs in zip(x, self._fs, strict=True):
-            c = round_half_away(float(v) / fs * half)
-            out.append(lo if c < lo else hi if c > hi else c)
-        return tuple(out)  # type: ignore[return-value]
+        half = self.half
+        return tuple(_clamp_code(round_half_away(float(v) / fs * half), half)  # type: ignore[return-value]
+                     for v, fs in zip(x, self._fs, strict=True))
 
     def values(self, codes: Sequence[int]) -> np.ndarray:
         """Values of four codes, shape (4,)."""

@@ -41,9 +41,13 @@ __all__ = [
     "LEVEL_ERROR",
     "Fault",
     "FaultLatch",
+    "KernelFaults",
+    "fault_values",
     "Watchdog",
     "check_soft_limits",
     "soft_limits",
+    "soft_limit_violation",
+    "format_joint",
     "pwm_off_schedule",
     "faults_from_status",
 ]
@@ -129,22 +133,90 @@ class FaultLatch:
 
     def fault_status(self) -> dict[str, str]:
         """``level``, ``message``, ``state``, ``faults`` and ``fault[i].*`` for ``status()``."""
-        if self.tripped:
-            state, level, message = "tripped", LEVEL_ERROR, self.faults[-1].message if self.faults else "tripped"
-        elif self.disabled_by is not None:
-            state, level, message = "disabled", LEVEL_ERROR, f"disabled by {self.disabled_by.message}"
-        else:
-            state, level, message = "ok", LEVEL_OK, ""
-        out = {"level": str(level), "message": message, "state": state, "faults": str(len(self.faults))}
-        for i, f in enumerate(self.faults):
-            p = f"fault[{i}]."
-            out[p + "tick"] = str(f.tick)
-            out[p + "unit"] = f.unit
-            out[p + "axis"] = f.axis or "-"
-            out[p + "kind"] = f.kind
-            for k, v in f.values:
-                out[p + "value." + k] = v
-        return out
+        return fault_values(self.faults if self.tripped else [], self.disabled_by)
+
+
+def fault_values(faults: Sequence[Fault], disabled_by: Fault | None) -> dict[str, str]:
+    """The fault part of a core's ``status()``: ``level``, ``message``, ``state``, ``faults`` and every
+    fault as ``fault[i].<field>`` strings (tripped when ``faults`` is not empty)."""
+    if faults:
+        state, level, message = "tripped", LEVEL_ERROR, faults[-1].message
+    elif disabled_by is not None:
+        state, level, message = "disabled", LEVEL_ERROR, f"disabled by {disabled_by.message}"
+    else:
+        state, level, message = "ok", LEVEL_OK, ""
+    out = {"level": str(level), "message": message, "state": state, "faults": str(len(faults))}
+    for i, f in enumerate(faults):
+        p = f"fault[{i}]."
+        out[p + "tick"] = str(f.tick)
+        out[p + "unit"] = f.unit
+        out[p + "axis"] = f.axis or "-"
+        out[p + "kind"] = f.kind
+        for k, v in f.values:
+            out[p + "value." + k] = v
+    return out
+
+
+class KernelFaults:
+    """Fault bookkeeping of a core whose protections run in its compiled kernel.
+
+    The kernel latches a trip in its state record; :meth:`kernel_faults` turns that state into
+    Fault records (a pure function of parameters and state). A trip or disable from outside (a
+    node's watchdog, another unit) carries its own Fault, kept here. ``faults``, ``tripped``,
+    ``disabled_by``, ``safe_state`` and ``fault_status()`` as :class:`FaultLatch`.
+    """
+
+    UNIT = ""
+
+    def _reset_faults(self) -> None:
+        self._external: Fault | None = None      # external trip (unit == UNIT)
+        self._disabler: Fault | None = None      # external disable (another unit's fault)
+        self._latched: list[Fault] | None = None
+
+    def kernel_faults(self) -> list[Fault]:
+        """The faults of the trip latched in the kernel state ([] if none)."""
+        return []
+
+    def _disabled_fault(self) -> Fault | None:
+        """A disable the kernel latched itself (e.g. the servo's drive-enable input), as a Fault."""
+        return None
+
+    def _external_trip(self, fault: Fault) -> None:
+        if not self.faults:
+            self._external = fault
+
+    def _external_disable(self, fault: Fault | None) -> None:
+        self._disabler = fault
+
+    @property
+    def faults(self) -> list[Fault]:
+        """Faults of the (latched) trip, one per axis over its limit; [] before any trip."""
+        if self._latched is None:
+            found = self.kernel_faults()
+            if found:
+                self._latched = found
+            elif self._external is not None:
+                self._latched = [self._external]
+            else:
+                return []
+        return self._latched
+
+    @property
+    def tripped(self) -> bool:
+        return bool(self.faults)
+
+    @property
+    def disabled_by(self) -> Fault | None:
+        return self._disabler if self._disabler is not None else self._disabled_fault()
+
+    @property
+    def safe_state(self) -> bool:
+        """True once tripped or disabled from outside: the core is in its safe state."""
+        return self.tripped or self.disabled_by is not None
+
+    def fault_status(self) -> dict[str, str]:
+        """``level``, ``message``, ``state``, ``faults`` and ``fault[i].*`` for ``status()``."""
+        return fault_values(self.faults, self.disabled_by)
 
 
 def faults_from_status(values: Mapping[str, str] | Sequence[tuple[str, str]]) -> list[Fault]:
@@ -189,8 +261,22 @@ def soft_limits(params: RobotParams) -> tuple[tuple[float, float], ...]:
     return tuple((j.lower - m, j.upper + m) for j, m in zip(params.joints, pr.soft_limit_margin, strict=True))
 
 
-def _disp(params: RobotParams, i: int, v: float) -> str:
+def format_joint(params: RobotParams, i: int, v: float) -> str:
+    """A joint value for a fault message: ``"12.3 deg"`` (rad in), ``"4.5 mm"`` for Z (m in)."""
     return f"{v * 1e3:.6g} mm" if params.joints[i].prismatic else f"{math.degrees(v):.6g} deg"
+
+
+def soft_limit_violation(q, lo, hi):  # noqa: ANN001, ANN201 - numba-compatible (scara_main.kernel compiles it)
+    """(axis, limit) of the first joint of ``q`` outside [lo, hi] or not finite, else (-1, 0.0).
+
+    The limit is the one passed (the lower one only when q is below it; NaN reports the upper).
+    """
+    for i in range(4):
+        v = q[i]
+        if math.isfinite(v) and lo[i] <= v <= hi[i]:
+            continue
+        return i, (hi[i] if not (v < lo[i]) else lo[i])
+    return -1, 0.0
 
 
 def check_soft_limits(
@@ -201,16 +287,13 @@ def check_soft_limits(
     arr = np.asarray(q, dtype=float).reshape(-1)
     if arr.shape != (N_AXES,):
         raise ValueError(f"q must be {N_AXES} joint values, got {q!r}")
-    for i, (lo, hi) in enumerate(soft_limits(params)):
-        v = float(arr[i])
-        if math.isfinite(v) and lo <= v <= hi:
-            continue
-        limit = hi if not (v < lo) else lo
-        return Fault(
-            int(tick), "main", AXES[i], "soft_limit",
-            ((f"{what}_position", _disp(params, i, v)), ("limit", _disp(params, i, limit))),
-        )
-    return None
+    lim = soft_limits(params)
+    i, limit = soft_limit_violation([float(v) for v in arr], [lo for lo, _ in lim], [hi for _, hi in lim])
+    if i < 0:
+        return None
+    return Fault(int(tick), "main", AXES[i], "soft_limit",
+                 ((f"{what}_position", format_joint(params, i, float(arr[i]))),
+                  ("limit", format_joint(params, i, float(limit)))))
 
 
 # --------------------------------------------------------------------------- watchdog

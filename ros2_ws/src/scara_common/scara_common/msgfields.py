@@ -25,12 +25,12 @@ every recorded message is its header stamp; ``/clock``: its clock value;
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from scara_common.records import BRIDGE_ROWS as _ROWS
 from scara_common.records import (
     JOINT_NAMES,
     TOPIC_CLOCK,
@@ -45,6 +45,7 @@ from scara_common.records import (
     TOPIC_SENSORS,
     TOPIC_SETPOINT,
     TOPIC_SPEED_COMMAND,
+    Payload,
     PwmSchedule,
     Sensors,
     Setpoint,
@@ -102,6 +103,8 @@ __all__ = [
     "NODE_PLANT",
     "encode_robot_description",
     "decode_robot_description",
+    "encode",
+    "DECODERS",
 ]
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -141,9 +144,7 @@ LEVEL_OK, LEVEL_WARN, LEVEL_ERROR, LEVEL_STALE = 0, 1, 2, 3
 #: A producer that returns these very objects (scara_servo.pwm) lets consumers validate a row
 #: by identity (``BRIDGE_ROWS.get(row) is row``) instead of element by element; any other
 #: row (lists, numpy, bools, equal but distinct tuples) takes the full check.
-BRIDGE_ROWS: dict[tuple[int, ...], tuple[int, ...]] = {
-    r: r for r in (tuple(x) for x in itertools.product((-1, 0, 1), repeat=4))
-}
+BRIDGE_ROWS: dict[tuple[int, ...], tuple[int, ...]] = {r: r for r in _ROWS}
 _ROW_FLOATS: dict[int, list[float]] = {id(r): [float(b) for b in r] for r in BRIDGE_ROWS}
 
 
@@ -353,22 +354,22 @@ def decode_setpoint(fields: Mapping[str, Any], *, payload_kg: float = math.nan,
     )
 
 
-def encode_payload(sp: Setpoint) -> WireMsg:
+def encode_payload(pl: Payload) -> WireMsg:
     """/scara/payload: ``name = ["payload"]``, ``position = [mass_kg]``."""
-    kg = float(sp.payload_kg)
+    kg = float(pl.kg)
     if not (math.isfinite(kg) and kg >= 0.0):
         raise ValueError(f"{TOPIC_PAYLOAD}: payload must be a finite mass >= 0 kg, got {kg!r}")
-    return _joint_state(TOPIC_PAYLOAD, sp.tick, (PAYLOAD_NAME,), [kg])
+    return _joint_state(TOPIC_PAYLOAD, pl.tick, (PAYLOAD_NAME,), [kg])
 
 
-def decode_payload(fields: Mapping[str, Any]) -> tuple[int, float]:
-    """(tick, payload kg) from /scara/payload fields."""
+def decode_payload(fields: Mapping[str, Any]) -> Payload:
+    """Payload(tick, kg) from /scara/payload fields."""
     _check_names(fields, TOPIC_PAYLOAD, (PAYLOAD_NAME,))
     tick = _tick_of_header(fields, TOPIC_PAYLOAD)
     (kg,) = _floats(_get(fields, "position"), f"{TOPIC_PAYLOAD}.position", 1)
     if not (math.isfinite(kg) and kg >= 0.0):
         raise ValueError(f"{TOPIC_PAYLOAD}: payload must be a finite mass >= 0 kg, got {kg!r}")
-    return tick, kg
+    return Payload(tick, kg)
 
 
 def encode_desired(sp: Setpoint) -> WireMsg:
@@ -657,3 +658,37 @@ def decode_diagnostics(fields: Mapping[str, Any]) -> tuple[int, tuple[DiagStatus
         out.append(DiagStatus(str(_get(s, "name")), int(level), str(_get(s, "message")), str(_get(s, "hardware_id")),
                               tuple((str(_get(kv, "key")), str(_get(kv, "value"))) for kv in _get(s, "values"))))
     return tick, tuple(out)
+
+
+# --------------------------------------------------------------------------- by topic
+
+#: value of a topic -> its message, for the values the blocks publish (scara_common.composition)
+_ENCODERS: dict[str, Any] = {
+    TOPIC_SENSORS: lambda k, v: encode_sensors(v),
+    TOPIC_PWM: lambda k, v: encode_pwm(v),
+    TOPIC_CURRENT_COMMAND: lambda k, v: encode_current_command(*v),
+    TOPIC_SPEED_COMMAND: lambda k, v: encode_speed_command(v),
+    TOPIC_SETPOINT: lambda k, v: encode_setpoint(v),
+    TOPIC_PAYLOAD: lambda k, v: encode_payload(v),
+    TOPIC_DESIRED: lambda k, v: encode_desired(v),
+    TOPIC_JOINT_STATES: lambda k, v: encode_joint_states(k, v.q, v.qd, v.tau_link),
+    TOPIC_MOTOR_STATES: lambda k, v: encode_motor_states(k, v.theta_m, v.omega_m, v.tau_m),
+    TOPIC_CLOCK: lambda k, v: encode_clock(v),
+    TOPIC_ROBOT_DESCRIPTION: lambda k, v: encode_robot_description(v),
+    TOPIC_DIAGNOSTICS: lambda k, v: encode_node_diagnostics(v.tick, v.node, v.status),
+}
+
+#: message fields of an input topic -> the value a block takes (the inverse of :func:`encode`)
+DECODERS: dict[str, Any] = {
+    TOPIC_SENSORS: decode_sensors,
+    TOPIC_PWM: decode_pwm,
+    TOPIC_SPEED_COMMAND: decode_speed_command,
+    TOPIC_SETPOINT: decode_setpoint,
+    TOPIC_PAYLOAD: decode_payload,
+}
+
+
+def encode(topic: str, stamp: int, value: Any) -> WireMsg:
+    """The message of a block's output value on ``topic`` at tick ``stamp``
+    (values as scara_common.composition passes them: records, a JointSample, a tick, a URDF, ...)."""
+    return _ENCODERS[topic](stamp, value)

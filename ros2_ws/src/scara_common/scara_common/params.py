@@ -120,17 +120,6 @@ class GainsSI:
 
 
 @dataclass(frozen=True)
-class Timing:
-    """Loop periods as integer multiples of the 0.2 ms tick."""
-
-    tick_ns: int
-    current_ticks: int
-    speed_ticks: int
-    position_ticks: int
-    main_ticks: int
-
-
-@dataclass(frozen=True)
 class ProtectionParams:
     """Drive protections (``protection:`` of the robot file, docs/faults.md), SI, per axis.
 
@@ -162,7 +151,6 @@ class RobotParams:
     motors: tuple[MotorParams, ...]
     drive: DriveParams
     gains: GainsSI
-    timing: Timing
     a1_m: float
     a2_m: float
     d2_m: float
@@ -438,26 +426,21 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
 
     sampling = t4["sampling_time_ms"]
     tick_ns = _ns(path, "table4_control.sampling_time_ms.current", sampling["current"] * 1e-3)
-    timing = Timing(
-        tick_ns=tick_ns,
-        current_ticks=1,
-        speed_ticks=_ns(path, "table4_control.sampling_time_ms.speed", sampling["speed"] * 1e-3, tick_ns) // tick_ns,
-        position_ticks=_ns(path, "table4_control.sampling_time_ms.position", sampling["position"] * 1e-3, tick_ns)
-        // tick_ns,
-        main_ticks=_ns(path, "table4_control.main_period_ms", t4["main_period_ms"] * 1e-3, tick_ns) // tick_ns,
-    )
-    if timing.main_ticks % timing.position_ticks:
-        raise ParameterError(path, "table4_control.main_period_ms", "must be a whole multiple of the position period")
-    # The multirate schedule (scara_common.timebase) is the paper's; the cores and the
-    # topic contract are built on it, so a robot file may not silently differ.
+    # The multirate schedule is the paper's, fixed in scara_common.timebase (the blocks' declared
+    # schedules, scara_common.graph, and the topic contract are built on it): the robot file states
+    # Table 4's sampling times for the record, and they must be those.
     from scara_common import timebase as tb
 
-    fixed = Timing(tb.TICK_NS, tb.CURRENT_TICKS, tb.SPEED_TICKS, tb.POSITION_TICKS, tb.MAIN_TICKS)
-    if timing != fixed:
+    got = (tick_ns,
+           _ns(path, "table4_control.sampling_time_ms.speed", sampling["speed"] * 1e-3, tick_ns),
+           _ns(path, "table4_control.sampling_time_ms.position", sampling["position"] * 1e-3, tick_ns),
+           _ns(path, "table4_control.main_period_ms", t4["main_period_ms"] * 1e-3, tick_ns))
+    fixed = tuple(n * tb.TICK_NS for n in (tb.CURRENT_TICKS, tb.SPEED_TICKS, tb.POSITION_TICKS, tb.MAIN_TICKS))
+    if got != fixed:
         raise ParameterError(
             path, "table4_control",
-            f"sampling times must be the paper's 0.2/1.0/1.6/16 ms (got {timing}); "
-            "the schedule is fixed in timebase.py",
+            f"sampling times must be the paper's 0.2/1.0/1.6/16 ms (got {[g * 1e-6 for g in got]} ms); "
+            "the schedule is fixed in scara_common/timebase.py",
         )
 
     res_ns = int(asm["pwm_timer_resolution_ns"])
@@ -512,7 +495,6 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
         motors=tuple(motors),
         drive=drive,
         gains=gains,
-        timing=timing,
         a1_m=t1["arm_length_mm"]["first"] * MM,
         a2_m=t1["arm_length_mm"]["second"] * MM,
         d2_m=asm["d2_mm"] * MM,

@@ -28,10 +28,9 @@ T          sampling period (s)                            parameter, > 0
 u_max      output limit (output unit)                     parameter, > 0
 ========== ============================================= ========================
 
-The arithmetic is plain Python floats over the four axes (about 1 us per step, ten
-times faster than numpy on length-4 arrays); :meth:`step` accepts and returns numpy
-arrays, :meth:`step_list` is the list fast path. Both do the same operations in the
-same order, so results are bit-identical.
+The law is :func:`pi_law` (plain arithmetic over arrays of four); the block kernels call it
+compiled (:data:`pi_step`), and so does :class:`PI`, the stand-alone controller of the tests and
+tuning tools.
 """
 
 from __future__ import annotations
@@ -39,11 +38,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numba
 import numpy as np
 
 from scara_common.params import N_AXES
 
-__all__ = ["PI"]
+__all__ = ["PI", "pi_law", "pi_step"]
 
 
 def _four(name: str, v: float | Sequence[float] | np.ndarray, positive: bool) -> tuple[float, ...]:
@@ -52,6 +52,44 @@ def _four(name: str, v: float | Sequence[float] | np.ndarray, positive: bool) ->
         if not math.isfinite(x) or x < 0 or (positive and x == 0):
             raise ValueError(f"{name}[{i}] must be {'positive' if positive else 'non-negative'} and finite, got {x}")
     return tuple(float(x) for x in arr)
+
+
+def pi_law(e, x, sat, kp, kit, umax, anti_windup, y):  # noqa: ANN001, ANN201 - compiled as pi_step
+    """One sample of the four-axis PI (module docstring): ``y`` = limited output for error ``e``.
+
+    In place: ``x`` (integrator, output unit), ``sat`` (1 where the output was limited), ``y``.
+    ``kit`` = Ki T per axis. Returns the index of the first non-finite error (nothing is
+    changed then), or -1.
+    """
+    for i in range(4):
+        if not math.isfinite(e[i]):
+            return i
+    for i in range(4):
+        ei = e[i]
+        u = kp[i] * ei + x[i]
+        m = umax[i]
+        if u > m:
+            out = m
+            sat[i] = 1
+            push = ei > 0.0
+        elif u < -m:
+            out = -m
+            sat[i] = 1
+            push = ei < 0.0
+        else:
+            out = u
+            sat[i] = 0
+            push = False
+        if not anti_windup:
+            x[i] = x[i] + kit[i] * ei
+        elif not push:
+            xn = x[i] + kit[i] * ei
+            x[i] = m if xn > m else -m if xn < -m else xn
+        y[i] = out
+    return -1
+
+
+pi_step = numba.njit(cache=True)(pi_law)
 
 
 class PI:
@@ -73,24 +111,28 @@ class PI:
         self.u_max = _four("u_max", u_max, True)
         self.period_s = float(period_s)
         self.anti_windup = bool(anti_windup)
-        self._kit = tuple(k * self.period_s for k in self.ki)   # Ki T per axis
-        self._x = [0.0] * N_AXES
-        self._sat = [False] * N_AXES
+        self._kp = np.array(self.kp)
+        self._kit = np.array([k * self.period_s for k in self.ki])   # Ki T per axis
+        self._umax = np.array(self.u_max)
+        self._x = np.zeros(N_AXES)
+        self._sat = np.zeros(N_AXES, np.int64)
+        self._y = np.zeros(N_AXES)
+        self._e = np.zeros(N_AXES)
 
     def reset(self) -> None:
         """Integrator to zero, saturation flags cleared."""
-        self._x = [0.0] * N_AXES
-        self._sat = [False] * N_AXES
+        self._x[:] = 0.0
+        self._sat[:] = 0
 
     @property
     def integrator(self) -> np.ndarray:
         """x_k (output unit), shape (4,): the state used by the next step."""
-        return np.array(self._x)
+        return self._x.copy()
 
     @property
     def saturated(self) -> tuple[bool, ...]:
         """Per axis: was the last output at its limit (|u_k| > u_max)?"""
-        return tuple(self._sat)
+        return tuple(bool(v) for v in self._sat)
 
     def set_integrator(self, x: Sequence[float] | np.ndarray) -> None:
         """Preload the integrator (e.g. bumpless start); clamped to the output range if anti-windup is on."""
@@ -99,33 +141,16 @@ class PI:
             raise ValueError(f"integrator preload must be {N_AXES} finite values, got {x!r}")
         if self.anti_windup:
             vals = [max(-m, min(m, v)) for v, m in zip(vals, self.u_max, strict=True)]
-        self._x = vals
+        self._x[:] = vals
 
     def step(self, e: Sequence[float] | np.ndarray) -> np.ndarray:
         """One sample: limited output y_k for error e_k (shape (4,)); advances x."""
-        return np.array(self.step_list([float(v) for v in e]))
+        self._e[:] = e
+        bad = pi_step(self._e, self._x, self._sat, self._kp, self._kit, self._umax, self.anti_windup, self._y)
+        if bad >= 0:
+            raise ValueError(f"PI error input of axis {bad} is not finite: {self._e[bad]}")
+        return self._y.copy()
 
     def step_list(self, e: Sequence[float]) -> list[float]:
-        """:meth:`step` on Python floats (the per-tick fast path)."""
-        x, sat, aw, isfinite = self._x, self._sat, self.anti_windup, math.isfinite
-        out = []
-        for i in range(N_AXES):
-            ei = e[i]
-            if not isfinite(ei):
-                raise ValueError(f"PI error input of axis {i} is not finite: {ei}")
-            u = self.kp[i] * ei + x[i]
-            m = self.u_max[i]
-            if u > m:
-                y, s, push = m, True, ei > 0.0
-            elif u < -m:
-                y, s, push = -m, True, ei < 0.0
-            else:
-                y, s, push = u, False, False
-            sat[i] = s
-            if not aw:
-                x[i] = x[i] + self._kit[i] * ei
-            elif not push:
-                xn = x[i] + self._kit[i] * ei
-                x[i] = m if xn > m else -m if xn < -m else xn
-            out.append(y)
-        return out
+        """:meth:`step` with Python floats in and out."""
+        return self.step(e).tolist()

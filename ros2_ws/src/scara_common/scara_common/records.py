@@ -7,7 +7,8 @@ records them directly. Integer quantities are Python ints.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import itertools
+from dataclasses import dataclass, field
 
 from scara_common.params import JOINT_NAMES
 
@@ -17,6 +18,10 @@ __all__ = [
     "PwmSchedule",
     "SpeedCommand",
     "Setpoint",
+    "Payload",
+    "BRIDGE_ROWS",
+    "ROW_INDEX",
+    "row_code",
     "TOPIC_SETPOINT",
     "TOPIC_PAYLOAD",
     "TOPIC_SPEED_COMMAND",
@@ -54,6 +59,18 @@ class Sensors:
     current_adc: tuple[int, int, int, int]   # armature-current A/D codes
 
 
+#: The 81 bridge-state rows of four motors (each -1, 0, +1), in the order of their row code:
+#: ``row_code(r) = 27 (r0 + 1) + 9 (r1 + 1) + 3 (r2 + 1) + (r3 + 1)``.
+BRIDGE_ROWS: tuple[tuple[int, int, int, int], ...] = tuple(itertools.product((-1, 0, 1), repeat=4))  # type: ignore[assignment]
+#: row -> its code (raises KeyError for anything that is not a valid row)
+ROW_INDEX: dict[tuple[int, ...], int] = {r: j for j, r in enumerate(BRIDGE_ROWS)}
+
+
+def row_code(row: tuple[int, ...]) -> int:
+    """Code 0..80 of a bridge-state row (KeyError if it is not four states in -1, 0, +1)."""
+    return ROW_INDEX[row]
+
+
 @dataclass(frozen=True)
 class PwmSchedule:
     """Switching command of the 0.2 ms period starting at ``tick`` (servo -> plant).
@@ -62,12 +79,16 @@ class PwmSchedule:
     (``starts_ns[0] == 0``, strictly increasing, all < TICK_NS); ``states[j][i]`` is the
     H-bridge state of motor i during it: +1 (+DCV), 0 (freewheel, 0 V), -1 (-DCV).
     ``duty`` is the commanded duty per motor in [-1, 1] (analysis only).
+    ``codes``: the row code of each ``states[j]`` (:func:`row_code`) when the producer has
+    validated the schedule (the PWM generator, the message decoder); None otherwise. Not part of
+    the value (equality ignores it).
     """
 
     tick: int
     starts_ns: tuple[int, ...]
     states: tuple[tuple[int, int, int, int], ...]
     duty: tuple[float, float, float, float]
+    codes: tuple[int, ...] | None = field(default=None, compare=False)
 
 
 @dataclass(frozen=True)
@@ -97,3 +118,11 @@ class Setpoint:
     payload_kg: float
     q_des: tuple[float, float, float, float]
     qd_des: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class Payload:
+    """The payload (kg) held from ``tick`` on (main -> plant, every 16 ms)."""
+
+    tick: int
+    kg: float

@@ -1,33 +1,23 @@
-"""The in-process engine: the four units and the plant composed in one process.
+"""The in-process engine: the four units and the plant composed in one process, step by step.
 
-The reference the ROS graph reproduces message by message: every message a node publishes is
-produced here by the same scara_common.msgfields encoder from the same core output, and written to
-``out_dir/bag`` (MCAP) through :class:`scara_record.bag.BagWriter`.
+The reference the ROS graph reproduces message by message: the blocks run on their declared
+schedules in the derived update order (scara_engine.graph, scara_common.composition.Runner),
+every message is encoded by scara_common.msgfields from the block's output value and written to
+``out_dir/bag`` (MCAP) through :class:`scara_record.bag.BagWriter` in publication order:
 
-Schedule (docs/architecture.md, "Update order"), ticks k = 0 .. end_tick inclusive:
+1. plant outputs of Y(t_k): /robot_description (k = 0, log time 0), /scara/sensors; every 5 ticks
+   /scara/joint_states, /scara/motor_states, /clock
+2. main (k % 80 == 0, on the sensors of k - 80): /scara/position_setpoint, /scara/payload,
+   /scara/desired_joint_states
+3. axis (k % 8 == 0): /scara/speed_command
+4-5. servo (every tick): /scara/current_command (k % 5 == 0), /scara/pwm
+6. plant update: takes the payload and PWM of k, integrates [t_k, t_k+1) (not at the end tick)
 
-1. plant sense -> /scara/sensors (every tick); k % 5 == 0: /scara/joint_states,
-   /scara/motor_states, /clock of Y(t_k); k == 0: /robot_description (log time 0)
-2. main (k % 80 == 0) -> /scara/position_setpoint, /scara/payload, /scara/desired_joint_states;
-   the payload goes to the plant for [t_k, ...)
-3. axis (k % 8 == 0) on Sensors(k) and the setpoint of the period -> /scara/speed_command
-4-5. servo (every tick; speed loop k % 5 == 0) -> /scara/pwm; k % 5 == 0: /scara/current_command
-6. plant advance over the schedule's fine time intervals (not at end_tick: the run stops there)
-
-/diagnostics: each unit publishes one DiagnosticArray with its ``status()`` right after its own
-step at the ticks of its grid that are multiples of 500: servo and plant every 500 ticks,
-axis every lcm(8, 500) = 1000, main every lcm(80, 500) = 2000 ticks, and also at the tick of
-its own step on which a fault appeared (``faults`` grew or ``disabled_by`` was set).
-
-Faults (docs/faults.md, "Integration"): at main tick k > 0 the measured position of the
-previous main tick, counts_to_joint(sensors(k - 80)), is checked against the soft limits
-(``MainController.check_measured``) before ``main.step(k)`` (the ROS main node is one period
-ahead: it checks sensors 80n, then computes setpoint 80(n+1)); an axis command with
-``enabled`` False disables the servo before its step of the same tick (PWM off).
-
-Every block runs at end_tick, so each topic has exactly floor(end_tick / P) + 1 messages
-(``scara_bringup.launcher.expected_counts`` of the ROS graph gives the same numbers), /diagnostics
-plus one array per unit and tick at which a fault appeared.
+/diagnostics: each block publishes its ``status()`` right after its step on its grid
+(lcm(period, 500) ticks: servo and plant 500, axis 1000, main 2000) and on the step at which a
+fault appeared (scara_common.schedule.FaultMark); the plant's in its update phase, after taking
+the inputs of k. Every block runs at the end tick, so each topic has
+``scara_common.schedule.expected_counts`` messages (plus one /diagnostics per trip).
 """
 
 from __future__ import annotations
@@ -40,21 +30,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from scara_axis.controller import AxisController
-from scara_common import msgfields as wire
-from scara_common.kinematics import counts_to_joint
+from scara_common import msgfields
+from scara_common.composition import Runner
 from scara_common.params import RobotParams
-from scara_common.timebase import DIAGNOSTICS_TICKS, JOINT_STATE_TICKS, MAIN_TICKS, POSITION_TICKS, TICK_NS
-from scara_main.controller import MainController, from_job_file
+from scara_common.timebase import MAIN_TICKS, TICK_NS
+from scara_main.controller import from_job_file
 from scara_main.planner import Plan
-from scara_plant.plant import Plant
-from scara_plant.robot import Robot
 from scara_record.bag import BagWriter
-from scara_servo.driver import ServoDriver
 
+from scara_engine.graph import Cores, build_cores
 from scara_engine.progress import Progress
 
-__all__ = ["RunResult", "Cores", "build_cores", "plant_status", "fault_mark", "run_cores", "run_inprocess", "ENGINE"]
+__all__ = ["RunResult", "Cores", "build_cores", "run_cores", "run_inprocess", "ENGINE"]
 
 ENGINE = "inprocess"
 BAG_DIR = "bag"
@@ -82,132 +69,29 @@ class RunResult:
     summary: dict[str, Any] = field(default_factory=dict)   # set by scara_design.summary.summarize_run
 
 
-@dataclass
-class Cores:
-    """The composed blocks of one run."""
-
-    params: RobotParams
-    plan: Plan
-    main: MainController
-    axis: AxisController
-    servo: ServoDriver
-    plant: Plant
-
-
-def build_cores(params: RobotParams, plan: Plan, *, mode: str = "switched", implementation: str = "fast") -> Cores:
-    """Main, axis, servo and plant for a plan: plant at the plan's start, payload of t = 0.
-
-    The axis controller interpolates S_0 from S_-1 = the start position in counts
-    (``MainController.initial_counts``, docs/architecture.md step 3).
-    """
-    main = MainController(params, plan)
-    return Cores(
-        params=params,
-        plan=plan,
-        main=main,
-        axis=AxisController(params, start_counts=main.initial_counts),
-        servo=ServoDriver(params),
-        plant=Plant(params, q0=plan.q_start, payload_kg=plan.payload_at(0.0), mode=mode,
-                    implementation=implementation),
-    )
-
-
-def plant_status(plant: Plant) -> dict[str, str]:
-    """/diagnostics values of the plant unit (the Plant core has no ``status()`` of its own)."""
-    status = getattr(plant, "status", None)
-    if callable(status):
-        return status()
-    js = plant.joint_state()
-    return {
-        "tick": str(plant.tick),
-        "mode": plant.mode,
-        "payload_kg": f"{plant.payload_kg:g}",
-        "q": ", ".join(f"{v:.6g}" for v in js.q),
-        "current_A": ", ".join(f"{v:.6g}" for v in js.i_A),
-    }
-
-
-def fault_mark(core: Any) -> tuple[int, bool]:
-    """What makes a unit publish /diagnostics off its grid: (number of faults, disabled from outside)."""
-    return len(core.faults), core.disabled_by is not None
-
-
-def run_cores(cores: Cores, write: Callable[[wire.WireMsg], None], *, end_tick: int | None = None,
+def run_cores(cores: Cores, write: Callable[[msgfields.WireMsg], None], *, end_tick: int | None = None,
               progress: Progress | None = None, stop: Callable[[], bool] = lambda: False) -> int:
-    """Run ticks 0..end_tick (default: the plan's end) in the architecture's order; returns the last tick run.
+    """Run ticks 0..end_tick (default: the plan's end) on the schedule; returns the last tick run.
 
-    ``write`` receives every message in publication order. ``stop()`` is polled every
-    80 ticks; when true the run ends after the current tick (interrupted).
+    ``write`` receives every message in publication order. ``stop()`` is polled every 80 ticks;
+    when true the run ends after the current tick's outputs (interrupted).
     """
-    main, axis, servo, plant = cores.main, cores.axis, cores.servo, cores.plant
-    params = cores.params
-    end = main.end_tick if end_tick is None else int(end_tick)
-    enc_sensors, enc_pwm = wire.encode_sensors, wire.encode_pwm
-    setpoint = None
-    main_counts = None        # encoder counts of the previous main tick (measured soft-limit check)
-    marks = {u: fault_mark(core) for u, core in (("main", main), ("axis", axis), ("servo", servo), ("plant", plant))}
+    end = cores.main.end_tick if end_tick is None else int(end_tick)
+    encode = msgfields.encode
 
-    def changed(unit: str, core: Any) -> bool:
-        m = fault_mark(core)
-        if m != marks[unit]:
-            marks[unit] = m
-            return True
-        return False
+    def emit(topic: str, stamp: int, value: Any) -> None:
+        write(encode(topic, stamp, value))
 
-    k = 0
-    write(wire.encode_robot_description(Robot(params).urdf(cores.plan.payload_at(0.0))))
-    while True:
-        # 1. plant sense
-        sensors = plant.sense(k)
-        write(enc_sensors(sensors))
-        if k % JOINT_STATE_TICKS == 0:
-            js = plant.joint_state()
-            write(wire.encode_joint_states(k, js.q, js.qd, js.tau_link))
-            write(wire.encode_motor_states(k, js.theta_m, js.omega_m, js.tau_m))
-            write(wire.encode_clock(k))
-        diag = k % DIAGNOSTICS_TICKS == 0
-        # 2. main controller (measured soft limits of the previous main sample first)
-        if k % MAIN_TICKS == 0:
-            if main_counts is not None and not main.safe_state:
-                main.check_measured(k - MAIN_TICKS, counts_to_joint(params, main_counts))
-            main_counts = sensors.counts
-            setpoint = main.step(k)
-            write(wire.encode_setpoint(setpoint))
-            write(wire.encode_payload(setpoint))
-            write(wire.encode_desired(setpoint))
-            plant.set_payload(setpoint.payload_kg)
-            if changed("main", main) or diag:
-                write(wire.encode_node_diagnostics(k, wire.NODE_MAIN, main.status()))
-        # 3. axis controller; a tripped axis disables the servo from this tick on
-        volts = None
-        if k % POSITION_TICKS == 0:
-            cmd = axis.step(k, sensors.counts, setpoint if k % MAIN_TICKS == 0 else None)
-            write(wire.encode_speed_command(cmd))
-            volts = cmd.volts
-            if not cmd.enabled and not servo.safe_state:
-                servo.disable()
-            if changed("axis", axis) or diag:
-                write(wire.encode_node_diagnostics(k, wire.NODE_AXIS, axis.status()))
-        # 4-5. servo driver
-        sched = servo.step(k, sensors, volts)
-        if k % servo.speed_ticks == 0:
-            write(wire.encode_current_command(k, servo.speed_rad_s, servo.current_command_A))
-        write(enc_pwm(sched))
-        if changed("servo", servo) or diag:
-            write(wire.encode_node_diagnostics(k, wire.NODE_SERVO, servo.status()))
-        if changed("plant", plant) or diag:
-            write(wire.encode_node_diagnostics(k, wire.NODE_PLANT, plant_status(plant)))
-        if k >= end:
-            break
-        if k % MAIN_TICKS == 0:
-            if progress is not None:
-                progress.update(k * TICK_NS * 1e-9)
-            if stop():
-                break
-        # 6. plant advance
-        plant.advance(k, sched)
-        k += 1
-    return k
+    def stopping(k: int) -> bool:
+        if k % MAIN_TICKS:
+            return False
+        if progress is not None:
+            progress.update(k * TICK_NS * 1e-9)
+        return stop()
+
+    runner = Runner(cores.blocks, emit, last=end)
+    runner.pump(stopping)
+    return runner.last if runner.last is not None else end
 
 
 def _load(job: Any, params: RobotParams | None) -> tuple[RobotParams, Plan, str | None]:

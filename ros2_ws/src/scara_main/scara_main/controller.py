@@ -19,61 +19,62 @@ Stateless apart from the last tick stepped (for :meth:`status`): ``step`` is a p
 until a trip.
 
 Protection (docs/faults.md): soft joint limits (``scara_common.faults.soft_limits``, Table 1 range
-plus ``protection.soft_limit_margin``). ``step`` checks the commanded theta_d(t_{k+80}); the composer
-checks the MEASURED joint position with ``scara_common.faults.check_soft_limits`` and calls
-:meth:`trip`. Tripped, the controller holds its last setpoint (stop): every later ``step`` returns
-its counts with qd_des = 0. Latched until :meth:`reset`.
+plus ``protection.soft_limit_margin``). ``step`` checks the MEASURED joint position of the previous
+setpoint tick (its delayed sensors input) and the commanded theta_d(t_{k+80}). Tripped, the
+controller holds its last setpoint (stop): every later ``step`` returns its counts with
+qd_des = 0. Latched until :meth:`reset`. The law is :mod:`scara_main.kernel`, on a table of the
+plan sampled ahead (the plan has no feedback).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scara_common.converters import round_half_away_array
-from scara_common.faults import Fault, FaultLatch, check_soft_limits, soft_limits
-from scara_common.kinematics import TWO_PI, counts_per_rev, gear_ratios, joint_to_counts
-from scara_common.params import RobotParams
-from scara_common.records import Setpoint
-from scara_common.timebase import TICK_NS, tick_s
+from scara_common.faults import Fault, KernelFaults, check_soft_limits, fault_values
+from scara_common.graph import MAIN as SCHEDULE
+from scara_common.kinematics import counts_to_joint, joint_to_counts
+from scara_common.params import N_AXES, RobotParams
+from scara_common.records import (
+    TOPIC_DESIRED,
+    TOPIC_PAYLOAD,
+    TOPIC_SETPOINT,
+    Payload,
+    Sensors,
+    Setpoint,
+)
+from scara_common.timebase import MAIN_TICKS, tick_s
 
+from scara_main import kernel
 from scara_main.job import load_job, load_job_params
 from scara_main.planner import Plan
 
-__all__ = ["MainController", "SetpointTable", "from_job_file"]
+__all__ = ["MainController", "from_job_file", "SCHEDULE"]
 
 
-@dataclass(frozen=True)
-class SetpointTable:
-    """What :meth:`MainController.step` returns for N ticks, as arrays (row n: tick ``ticks[n]``).
 
-    ``counts`` int64 (N, 4) encoder counts; ``payload_kg`` (N,) kg; ``q_des`` (N, 4) rad, rad, m,
-    rad; ``qd_des`` (N, 4) rad/s, rad/s, m/s, rad/s.
-    """
-
-    ticks: np.ndarray
-    counts: np.ndarray
-    payload_kg: np.ndarray
-    q_des: np.ndarray
-    qd_des: np.ndarray
-
-
-class MainController(FaultLatch):
+class MainController(KernelFaults):
     """Setpoints every 16 ms from a :class:`~scara_main.planner.Plan` (see module docstring)."""
 
     UNIT = "main"
+    SCHEDULE = SCHEDULE
 
     def __init__(self, params: RobotParams, plan: Plan) -> None:
         if plan.params is not params and plan.params != params:
             raise ValueError("the plan was built for a different robot")
         self.params = params
         self.plan = plan
-        self.period_ticks = params.timing.main_ticks
+        self.period_ticks = MAIN_TICKS
         p = self.period_ticks
         total = plan.duration_ticks + plan.settle_ticks
         self._end_tick = -(-total // p) * p
         self.initial_counts: tuple[int, ...] = joint_to_counts(params, plan.q_start, rounding="nearest")
+        self.table = kernel.setpoint_table(params, plan, self._end_tick // p + 1)
+        self.kparams = kernel.make_params(params, self.initial_counts, np.asarray(plan.q_start, float))
+        self._measured = np.zeros(N_AXES, np.int64)
+        self._out_counts = np.zeros(N_AXES, np.int64)
+        self._out_q = np.zeros(N_AXES)
+        self._out_qd = np.zeros(N_AXES)
         self.reset()
 
     @property
@@ -83,10 +84,11 @@ class MainController(FaultLatch):
 
     def reset(self) -> None:
         """Forget the last tick stepped and any trip."""
-        self._last_tick: int | None = None
-        self._held: tuple[tuple[int, ...], tuple[float, ...]] = (
-            self.initial_counts, tuple(float(v) for v in self.plan.q_start))   # last setpoint: counts, q
+        self.state = kernel.new_state()
         self._reset_faults()
+
+    def kernel_faults(self) -> list[Fault]:
+        return kernel.trip_faults(self.params, self.state)
 
     def trip(self, fault: Fault) -> None:
         """Stop: hold the last setpoint from the next :meth:`step` on (e.g. a measured soft-limit fault).
@@ -95,108 +97,87 @@ class MainController(FaultLatch):
         """
         if fault.unit == self.UNIT:
             if not self.tripped:
-                self._trip([fault])
+                self._external_trip(fault)
+                self.state[0]["external"] = 1
+            self.state[0]["tripped"] = 1
         elif self.disabled_by is None:
-            self.disabled_by = fault
+            self._external_disable(fault)
+            self.state[0]["disabled"] = 1
 
     def check_measured(self, tick: int, q) -> Fault | None:
-        """Soft-limit check of the MEASURED joint position q (rad; Z m); trips on a violation."""
+        """Soft-limit check of a MEASURED joint position q (rad; Z m) outside a step; trips on a violation."""
         fault = check_soft_limits(self.params, q, tick, what="measured")
-        if fault is not None:
+        if fault is not None and not self.safe_state:
             self.trip(fault)
         return fault
 
-    def step(self, tick: int) -> Setpoint:
-        """Setpoint S_n for the 16 ms period starting at ``tick`` (``tick % 80 == 0``, ``tick >= 0``)."""
+    def step(self, tick: int, measured: Sensors | None = None) -> Setpoint:
+        """Setpoint S_n for the 16 ms period starting at ``tick`` (``tick % 80 == 0``, ``tick >= 0``).
+
+        ``measured``: the sensors of tick - 80 (the block's delayed input), checked against the soft
+        limits first (docs/faults.md).
+        """
         if isinstance(tick, bool) or not isinstance(tick, (int, np.integer)):
             raise ValueError(f"tick must be an integer, got {tick!r}")
         tick = int(tick)
         if tick < 0 or tick % self.period_ticks:
             raise ValueError(f"the main controller runs at ticks k >= 0 with k % {self.period_ticks} == 0, got {tick}")
-        self._last_tick = tick
-        if not self.safe_state:
-            q_next, _, _ = self.plan.sample(tick_s(tick + self.period_ticks))
-            fault = check_soft_limits(self.params, q_next, tick, what="commanded")
-            if fault is not None:
-                self.trip(fault)
-        if self.safe_state:   # hold the last setpoint: stop
-            counts, q_held = self._held
-            return Setpoint(tick=tick, counts=counts, payload_kg=self.plan.payload_at(tick_s(tick)),  # type: ignore[arg-type]
-                            q_des=q_held, qd_des=(0.0,) * 4)  # type: ignore[arg-type]
-        q_now, qd_now, _ = self.plan.sample(tick_s(tick))
-        counts = joint_to_counts(self.params, q_next, rounding="nearest")
-        self._held = (counts, tuple(float(v) for v in q_next))
-        return Setpoint(
-            tick=tick,
-            counts=counts,  # type: ignore[arg-type]
-            payload_kg=self.plan.payload_at(tick_s(tick)),
-            q_des=tuple(float(v) for v in q_now),  # type: ignore[arg-type]
-            qd_des=tuple(float(v) for v in qd_now),  # type: ignore[arg-type]
-        )
+        row = tick // self.period_ticks
+        if row >= self.table.rows:   # past the plan's end: the plan holds its final point
+            self.table = kernel.setpoint_table(self.params, self.plan, max(2 * self.table.rows, row + 1))
+        have = measured is not None
+        if have:
+            if measured.tick != tick - self.period_ticks:
+                raise ValueError(f"tick {tick}: the measurement must be of tick {tick - self.period_ticks}, "
+                                 f"got {measured.tick}")
+            self._measured[:] = measured.counts
+        t = self.table
+        kg = kernel.step(self.kparams, self.state, t.counts, t.q_next, t.q_des, t.qd_des, t.payload_kg, tick, have,
+                         tick - self.period_ticks, self._measured, self._out_counts, self._out_q, self._out_qd)
+        return Setpoint(tick, tuple(self._out_counts.tolist()), float(kg), tuple(self._out_q.tolist()),  # type: ignore[arg-type]
+                        tuple(self._out_qd.tolist()))  # type: ignore[arg-type]
 
-    def setpoints(self, n_periods: int) -> SetpointTable | None:
-        """The setpoints of ``step(0), step(80), ..., step(80 (n_periods - 1))`` in one pass.
+    def io(self, tick: int, inputs: dict[str, object]) -> list[tuple[str, object]]:
+        """The block on its schedule: the setpoint of ``tick`` (on the sensors of tick - 80, if any)
+        for /scara/position_setpoint, /scara/payload and /scara/desired_joint_states."""
+        sp = self.step(tick, inputs.get("sensors"))  # type: ignore[arg-type]
+        return [(TOPIC_SETPOINT, sp), (TOPIC_PAYLOAD, Payload(tick, sp.payload_kg)), (TOPIC_DESIRED, sp)]
 
-        Bit-identical to the repeated :meth:`step` (one :meth:`Plan.sample` of all the instants:
-        the plan is evaluated element by element; the counts as ``joint_to_counts``, the same
-        float operations, exact rounding) and leaves the controller as those steps would. None
-        (nothing changed) when the controller is not in its initial state, or when a commanded
-        position is outside the soft limits or not finite: step tick by tick then, which trips.
-        """
-        p = self.period_ticks
-        if n_periods < 1 or self._last_tick is not None or self.safe_state or self.params.protection is None:
-            return None
-        ticks = np.arange(n_periods + 1, dtype=np.int64) * p
-        q, qd, _ = self.plan.sample(ticks * TICK_NS * 1e-9)   # tick_s of every tick, t_k and t_{k+80}
-        q_next = q[1:]
-        lo, hi = np.array(soft_limits(self.params)).T
-        if not (np.isfinite(q_next).all() and ((lo <= q_next) & (q_next <= hi)).all()):
-            return None
-        c = gear_ratios(self.params) * q_next * counts_per_rev(self.params) / TWO_PI
-        if not np.isfinite(c).all():
-            return None
-        counts = round_half_away_array(c).astype(np.int64)
-        payload = np.array([self.plan.payload_at(tick_s(int(k))) for k in ticks[:-1]])
-        self._last_tick = int(ticks[-2])
-        self._held = (tuple(int(v) for v in counts[-1]), tuple(float(v) for v in q_next[-1]))
-        return SetpointTable(ticks[:-1], counts, payload, q[:-1].copy(), qd[:-1].copy())
-
-    def status_at(self, tick: int) -> dict[str, str]:
-        """:meth:`status` as it was right after ``step(tick)`` of an untripped run (see :meth:`setpoints`)."""
-        last = self._last_tick
-        self._last_tick = int(tick)
-        try:
-            return self.status()
-        finally:
-            self._last_tick = last
+    def measured_joints(self, sensors: Sensors) -> np.ndarray:
+        """Joint vector of a measurement (what the soft-limit check sees)."""
+        return counts_to_joint(self.params, sensors.counts)
 
     def status(self) -> dict[str, str]:
         """Key/value strings for /diagnostics (deterministic: a function of the last tick stepped)."""
-        plan = self.plan
-        tick = self._last_tick
-        out = {
-            "mode": "playback",
-            "job": plan.job.name,
-            "motions": str(len(plan.segments)),
-            "end_tick": str(self.end_tick),
-        }
-        if tick is None:
-            out.update(tick="-", motion="-", motion_type="-", phase="idle")
-            out.update(self.fault_status())
-            return out
-        t = tick_s(tick)
-        i = plan.motion_index_at(t)
-        out.update(
-            tick=str(tick),
-            motion=str(i) if i >= 0 else "-",
-            motion_type=plan.segments[i].kind if i >= 0 else "-",
-            phase=plan.phase_at(t) if tick < self.end_tick else "done",
-            payload_kg=f"{plan.payload_at(t):g}",
-        )
-        if self.safe_state:
-            out["phase"] = "stopped"
-        out.update(self.fault_status())
+        return status(self.plan, self.end_tick, self.state, self.fault_status())
+
+    def status_of(self, state: np.ndarray) -> dict[str, str]:
+        """:meth:`status` of another state record of this controller (its own trips only)."""
+        return status(self.plan, self.end_tick, state, fault_values(kernel.trip_faults(self.params, state), None))
+
+
+def status(plan: Plan, end_tick: int, sa: np.ndarray, fault_status: dict[str, str]) -> dict[str, str]:
+    """The main controller's /diagnostics values of a state record."""
+    s = sa[0]
+    tick = int(s["last_tick"])
+    out = {"mode": "playback", "job": plan.job.name, "motions": str(len(plan.segments)), "end_tick": str(end_tick)}
+    if tick < 0:
+        out.update(tick="-", motion="-", motion_type="-", phase="idle")
+        out.update(fault_status)
         return out
+    t = tick_s(tick)
+    i = plan.motion_index_at(t)
+    out.update(
+        tick=str(tick),
+        motion=str(i) if i >= 0 else "-",
+        motion_type=plan.segments[i].kind if i >= 0 else "-",
+        phase=plan.phase_at(t) if tick < end_tick else "done",
+        payload_kg=f"{plan.payload_at(t):g}",
+    )
+    if s["tripped"] or s["disabled"]:
+        out["phase"] = "stopped"
+    out.update(fault_status)
+    return out
 
 
 def from_job_file(path: str | Path, params: RobotParams | None = None) -> tuple[RobotParams, Plan, MainController]:

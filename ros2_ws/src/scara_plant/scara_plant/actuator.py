@@ -24,7 +24,6 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 from scara_common.params import N_AXES, RobotParams
@@ -100,16 +99,6 @@ class ActuatorArrays:
     def locked_axes(self) -> tuple[int, ...]:
         """Indices of the locked axes."""
         return tuple(int(i) for i in np.flatnonzero(self.free == 0.0))
-
-    @cached_property
-    def packed(self) -> np.ndarray:
-        """(9, 4) read-only array [n, jm, fm, kt, kb, r, l, b_joint, free] (rows in that order) for the
-        numba kernel (scara_plant.fast), built once per instance."""
-        out = np.ascontiguousarray(
-            np.stack([self.n, self.jm, self.fm, self.kt, self.kb, self.r, self.l, self.b_joint, self.free])
-        )
-        out.setflags(write=False)
-        return out
 
 
 def effective_inertia(arr: ActuatorArrays, q: np.ndarray, k: np.ndarray) -> np.ndarray:

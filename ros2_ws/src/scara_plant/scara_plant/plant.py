@@ -11,8 +11,8 @@ joint_state -> JointSample                           SI link side and motor side
 
 Update: switched mode integrates one classical RK4 step per fine time interval j of the schedule
 with V_a = states[j] * DCV (Section IV, Fig. 5); averaged mode one RK4 step over the period at
-the mean applied voltage. ``implementation="fast"`` runs the numba kernel (scara_plant.fast),
-``"reference"`` the numpy model (scara_plant.model); both agree to rounding.
+the mean applied voltage. ``implementation="fast"`` runs the compiled kernel (scara_plant.kernel),
+``"reference"`` the numpy model (scara_plant.model), the oracle; both agree to rounding.
 
 Current A/D at the tick instant:
 ``code = clamp(round_half_away(I / I_fs * 2^(bits-1)), -2^(bits-1), 2^(bits-1) - 1)``.
@@ -31,18 +31,30 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scara_common.faults import Fault, FaultLatch, pwm_off_schedule
-from scara_common.kinematics import TWO_PI, round_half_away
+from scara_common.faults import Fault, KernelFaults, fault_values, pwm_off_schedule
+from scara_common.graph import PLANT as SCHEDULE
 from scara_common.params import N_AXES, RobotParams
-from scara_common.records import PwmSchedule, Sensors
+from scara_common.records import (
+    ROW_INDEX,
+    TOPIC_CLOCK,
+    TOPIC_JOINT_STATES,
+    TOPIC_MOTOR_STATES,
+    TOPIC_ROBOT_DESCRIPTION,
+    TOPIC_SENSORS,
+    PwmSchedule,
+    Sensors,
+)
+from scara_common.timebase import JOINT_STATE_TICKS, TICK_NS
 
-from scara_plant import dynamics, fast, model
+from scara_plant import dynamics, kernel, model
 from scara_plant.actuator import ActuatorArrays, link_torque
+from scara_plant.robot import Robot
 
-__all__ = ["JointSample", "Plant", "MODES", "IMPLEMENTATIONS"]
+__all__ = ["JointSample", "Plant", "MODES", "IMPLEMENTATIONS", "SCHEDULE"]
 
 MODES = ("switched", "averaged")
 IMPLEMENTATIONS = ("fast", "reference")
+
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,17 +76,18 @@ class JointSample:
     i_A: np.ndarray
 
 
-class Plant(FaultLatch):
+class Plant(KernelFaults):
     """SCARA robot with its four DC servo motors, H-bridges and sensors (the emulated hardware).
 
     ``q0`` (4,) initial joint vector (rad; Z m), default joint zero; currents and speeds start at 0.
     ``payload_kg``: point mass at the flange (0..max_payload_kg). ``mode``: "switched" | "averaged".
-    ``implementation``: "fast" (numba) | "reference" (numpy). ``locked_axes``: indices of blocked
-    joints (brake/obstacle): their theta_m and w stay constant (w = 0), their current still obeys
-    Eq. (8) with zero back emf. Raises ``ValueError`` for any invalid option.
+    ``implementation``: "fast" (compiled kernel) | "reference" (numpy). ``locked_axes``: indices of
+    blocked joints (brake/obstacle): their theta_m and w stay constant (w = 0), their current still
+    obeys Eq. (8) with zero back emf. Raises ``ValueError`` for any invalid option.
     """
 
     UNIT = "plant"
+    SCHEDULE = SCHEDULE
 
     def __init__(
         self,
@@ -97,25 +110,32 @@ class Plant(FaultLatch):
         self.mode = mode
         self.implementation = implementation
         self._arr = ActuatorArrays.from_params(params, tuple(locked_axes))
+        self.kparams = kernel.make_params(params, self._arr, averaged=mode == "averaged")
         self._payload0 = float(payload_kg)
         self._k0 = dynamics.constants(params, self._payload0)  # validates the payload
-        self._dcv = float(params.drive.bus_voltage_V)
-        self._tick_ns = int(params.timing.tick_ns)
-        self._adc_half = 1 << (params.drive.current_adc_bits - 1)
-        self._adc_fs = tuple(params.drive.current_adc_full_scale_A)
-        self._cpr = tuple(float(m.counts_per_rev) for m in params.motors)
+        self._kcache: dict[float, np.ndarray] = {self._payload0: self._k0}
         self._y0 = np.concatenate([np.zeros(N_AXES), self._arr.n * q, np.zeros(N_AXES)])
+        self._counts = np.zeros(N_AXES, np.int64)
+        self._codes = np.zeros(N_AXES, np.int64)
+        self._js = np.zeros((len(kernel.JS_FIELDS), N_AXES))
         self.reset()
 
     # ------------------------------------------------------------------ state
 
     def reset(self) -> None:
         """Back to the initial state: tick 0, Y = [0, n q0, 0], the initial payload."""
-        self.tick = 0
-        self._y = self._y0.copy()
-        self._payload = self._payload0
-        self._k = self._k0.copy()
+        self.kstate = kernel.new_state(self.kparams, self._y0, self._k0, self._payload0)
         self._reset_faults()
+
+    @property
+    def tick(self) -> int:
+        """The state is Y(t_tick)."""
+        return int(self.kstate[0]["tick"])
+
+    @tick.setter
+    def tick(self, tick: int) -> None:
+        """Declare the current state to be Y(t_tick) (tests, fault injection: with :meth:`set_state`)."""
+        self.kstate[0]["tick"] = int(tick)
 
     def trip(self, fault: Fault) -> None:
         """Power stage off (PWM watchdog): every later ``advance`` freewheels all bridges.
@@ -123,22 +143,36 @@ class Plant(FaultLatch):
         A fault of unit "plant" is recorded in ``faults``; one of another unit only as ``disabled_by``.
         """
         if fault.unit == self.UNIT:
-            if not self.tripped:
-                self._trip([fault])
+            self._external_trip(fault)
         elif self.disabled_by is None:
-            self.disabled_by = fault
+            self._external_disable(fault)
+        self.kstate[0]["off"] = 1
 
     def status(self) -> dict[str, str]:
         """Deterministic key/value strings for /diagnostics (state at ``tick``, faults)."""
-        js = self.joint_state()
+        return {**self._status(self.joint_state(), self.payload_kg), **self.fault_status()}
+
+    def status_of(self, state: np.ndarray) -> dict[str, str]:
+        """:meth:`status` of another state record of this plant (no trips: the plant trips only from outside)."""
+        js = self._js
+        kernel.joint_sample(self.kparams, state, js)
+        s = state[0]
+        sample = JointSample(int(s["tick"]), js[0].copy(), js[1].copy(), js[6].copy(), js[3].copy(), js[4].copy(),
+                             js[5].copy(), s["y"][0:4].copy())
+        return {**self._status(sample, float(s["payload_kg"])), **fault_values([], None)}
+
+    def _status(self, js: JointSample, payload_kg: float) -> dict[str, str]:
         return {
-            "tick": str(self.tick),
+            "tick": str(js.tick),
             "mode": self.mode,
-            "payload_kg": f"{self.payload_kg:g}",
+            "payload_kg": f"{payload_kg:g}",
             "q": ", ".join(f"{v:.6g}" for v in js.q),
             "current_A": ", ".join(f"{v:.6g}" for v in js.i_A),
-            **self.fault_status(),
         }
+
+    def robot_description(self) -> str:
+        """The URDF of the robot with the initial payload (/robot_description)."""
+        return Robot(self.params).urdf(self._payload0)
 
     @property
     def locked_axes(self) -> tuple[int, ...]:
@@ -148,7 +182,7 @@ class Plant(FaultLatch):
     @property
     def payload_kg(self) -> float:
         """Payload (kg) used by the next ``advance``."""
-        return self._payload
+        return float(self.kstate[0]["payload_kg"])
 
     @property
     def actuator(self) -> ActuatorArrays:
@@ -156,9 +190,14 @@ class Plant(FaultLatch):
         return self._arr
 
     @property
+    def dynamic_constants(self) -> np.ndarray:
+        """The payload's dynamic constants k (scara_plant.dynamics.constants) in force."""
+        return self.kstate[0]["k"].copy()
+
+    @property
     def state(self) -> np.ndarray:
         """Copy of Y (12,) = [I_a (A), theta_m (rad), thetadot_m (rad/s)] at ``tick``."""
-        return self._y.copy()
+        return self.kstate[0]["y"].copy()
 
     def set_state(self, y: Sequence[float] | np.ndarray) -> None:
         """Overwrite Y (12,) at the current tick (tests, fault injection). Locked axes keep w = 0."""
@@ -166,50 +205,67 @@ class Plant(FaultLatch):
         if arr.shape != (model.N_STATE,) or not np.isfinite(arr).all():
             raise ValueError(f"state must be 12 finite numbers [I_a, theta_m, thetadot_m], got {y!r}")
         arr[8:12] *= self._arr.free
-        self._y = arr
+        self.kstate[0]["y"] = arr
+
+    def constants_for(self, kg: float) -> np.ndarray:
+        """dynamics.constants of a payload (validated; cached: a pure function of the payload)."""
+        k = self._kcache.get(kg)
+        if k is None:
+            k = self._kcache[kg] = dynamics.constants(self.params, kg)
+        return k
 
     def set_payload(self, kg: float) -> None:
         """Point mass at the flange (kg, 0..max_payload_kg) from the next ``advance`` on."""
-        self._k = dynamics.constants(self.params, float(kg))
-        self._payload = float(kg)
+        kg = float(kg)
+        kernel.set_constants(self.kparams, self.kstate, self.constants_for(kg), kg)
 
     # ------------------------------------------------------------------ sensing
 
     def sense(self, tick: int) -> Sensors:
         """Encoder counts and current A/D codes of Y(t_tick); ``tick`` must be the current tick."""
         self._check_tick(tick, "sense")
-        y = self._y.tolist()
-        # floor(theta_m * CPR / 2 pi), the same expression as kinematics.motor_to_counts
-        counts = tuple(math.floor(y[4 + i] * self._cpr[i] / TWO_PI) for i in range(N_AXES))
-        half = self._adc_half
-        codes = tuple(max(-half, min(half - 1, round_half_away(y[i] / self._adc_fs[i] * half))) for i in range(N_AXES))
-        return Sensors(tick, counts, codes)
+        kernel.sense(self.kparams, self.kstate, self._counts, self._codes)
+        return Sensors(tick, tuple(self._counts.tolist()), tuple(self._codes.tolist()))  # type: ignore[arg-type]
 
     def joint_state(self) -> JointSample:
         """The state at ``tick`` in SI (see :class:`JointSample`)."""
-        arr, y = self._arr, self._y
-        i_a = y[0:4].copy()
-        theta_m = y[4:8].copy()
-        omega_m = y[8:12] * arr.free
-        q = theta_m / arr.n
-        qd = omega_m / arr.n
-        # qdd from Eq. (20): independent of V_a, so any voltage gives the same acceleration
-        if self.implementation == "fast":
-            dy = np.empty(model.N_STATE)
-            fast.derivative_kernel(y, np.zeros(N_AXES), arr.packed, self._k, dy)
-        else:
-            dy = model.derivative(y, np.zeros(N_AXES), arr, self._k)
-        qdd = dy[8:12] / arr.n
-        return JointSample(
-            tick=self.tick,
-            q=q,
-            qd=qd,
-            tau_link=link_torque(arr, q, qd, qdd, self._k),
-            theta_m=theta_m,
-            omega_m=omega_m,
-            tau_m=arr.kt * i_a,
-            i_A=i_a,
-        )
+        y = self.state
+        if self.implementation == "reference":
+            arr, k = self._arr, self.kstate[0]["k"]
+            omega = y[8:12] * arr.free
+            q, qd = y[4:8] / arr.n, omega / arr.n
+            qdd = model.derivative(y, np.zeros(N_AXES), arr, k)[8:12] / arr.n
+            return JointSample(self.tick, q, qd, link_torque(arr, q, qd, qdd, k), y[4:8], omega, arr.kt * y[0:4],
+                               y[0:4])
+        js = self._js
+        kernel.joint_sample(self.kparams, self.kstate, js)
+        q, qd, _, theta_m, omega_m, tau_m, tau_link = (js[j].copy() for j in range(len(kernel.JS_FIELDS)))
+        return JointSample(self.tick, q, qd, tau_link, theta_m, omega_m, tau_m, y[0:4])
+
+    # ------------------------------------------------------------------ the block on the schedule
+
+    def publish(self, tick: int) -> list[tuple[str, object]]:
+        """The outputs of Y(t_tick) due at ``tick`` (SCHEDULE order): the URDF at 0, Sensors, and every
+        5 ticks the joint sample for /scara/joint_states and /scara/motor_states and the tick for /clock."""
+        out: list[tuple[str, object]] = []
+        if tick == 0:
+            out.append((TOPIC_ROBOT_DESCRIPTION, self.robot_description()))
+        out.append((TOPIC_SENSORS, self.sense(tick)))
+        if tick % JOINT_STATE_TICKS == 0:
+            js = self.joint_state()
+            out += [(TOPIC_JOINT_STATES, js), (TOPIC_MOTOR_STATES, js), (TOPIC_CLOCK, tick)]
+        return out
+
+    def take(self, tick: int, inputs: dict[str, object]) -> None:
+        """The inputs of ``tick``: the payload of the period (at k % 80 == 0) and the PWM schedule."""
+        pay = inputs.get("payload")
+        if pay is not None:
+            self.set_payload(pay.kg)   # type: ignore[attr-defined]
+        self._pwm_in = inputs.get("pwm")
+
+    def update(self, tick: int) -> None:
+        """Integrate [t_tick, t_tick+1) with the PWM schedule taken for ``tick``."""
+        self.advance(tick, self._pwm_in)  # type: ignore[arg-type]
 
     # ------------------------------------------------------------------ integration
 
@@ -225,66 +281,44 @@ class Plant(FaultLatch):
             raise ValueError(f"advance({tick}): a PWM schedule is required unless the plant is tripped")
         if schedule.tick != tick:
             raise ValueError(f"schedule is for tick {schedule.tick}, plant is at tick {tick}")
-        coded = self._coded(schedule) if self.implementation == "fast" else None
-        if coded is not None:   # the generator's own canonical schedule: validated by construction
-            kernel = fast.integrate_period_coded if self.mode == "switched" else fast.averaged_period_coded
-            y = kernel(self._y, coded, self._tick_ns, self._dcv, self._arr.packed, self._k, fast.ROW_TABLE)
-        else:
-            starts, states = self._schedule_arrays(schedule)
-            if self.implementation == "fast":
-                kernel = fast.integrate_period if self.mode == "switched" else fast.averaged_period
-                y = kernel(self._y, starts, states, self._tick_ns, self._dcv, self._arr.packed, self._k)
-            elif self.mode == "switched":
-                y = model.integrate_schedule(self._y, schedule, self._dcv, self._tick_ns, self._arr, self._k)
-            else:
-                y = model.integrate_averaged(self._y, schedule, self._dcv, self._tick_ns, self._arr, self._k)
-        if not math.isfinite(float(y.sum())):  # a NaN or inf anywhere propagates into the sum
-            raise FloatingPointError(f"plant state became non-finite at tick {tick}: {y}")
-        self._y = y
-        self.tick = tick + 1
+        starts, codes = self._coded(schedule)
+        if self.implementation == "reference":
+            s = self.kstate[0]
+            integrate = model.integrate_schedule if self.mode == "switched" else model.integrate_averaged
+            y = integrate(s["y"], schedule, float(self.kparams[0]["dcv"]), TICK_NS, self._arr, s["k"])
+            if not math.isfinite(float(y.sum())):
+                raise FloatingPointError(f"plant state became non-finite at tick {tick}: {y}")
+            s["y"] = y
+            s["tick"] = tick + 1
+            return
+        if kernel.advance(self.kparams, self.kstate, len(starts), starts, codes) != kernel.OK:
+            raise FloatingPointError(f"plant state became non-finite at tick {tick}: {self.state}")
 
     def _check_tick(self, tick: int, what: str) -> None:
         if tick != self.tick:
             raise ValueError(f"{what}({tick}): the plant is at tick {self.tick}")
 
-    def _coded(self, schedule: PwmSchedule) -> np.ndarray | None:
-        """Fast path of :meth:`_schedule_arrays`: the schedule coded for the kernels
-        (``fast.integrate_period_coded``) when its starts are Python ints, strictly increasing from 0
-        below the period, and every row is a canonical object of ``scara_common.msgfields.BRIDGE_ROWS``
-        (as scara_servo.pwm produces); None otherwise (then the full check runs)."""
+    @staticmethod
+    def _coded(schedule: PwmSchedule) -> tuple[np.ndarray, np.ndarray]:
+        """(starts_ns, row codes) int64 of a schedule, validated unless its producer coded it."""
         starts, states = schedule.starts_ns, schedule.states
-        n = len(starts)
-        if n == 0 or len(states) != n or starts[0] != 0:
-            return None
-        prev = -1
-        for t in starts:
-            if t.__class__ is not int or t <= prev:
-                return None
-            prev = t
-        if prev >= self._tick_ns:
-            return None
-        code = fast.ROW_CODE   # keyed by id() of the immortal canonical rows: no other live object has one
-        codes = [code.get(id(r), -1) for r in states]
-        if -1 in codes:
-            return None
-        return np.array([*starts, *codes], dtype=np.int64)
-
-    def _schedule_arrays(self, schedule: PwmSchedule) -> tuple[np.ndarray, np.ndarray]:
-        """Validated (starts_ns int64 (nfti,), states int64 (nfti, 4)) of a schedule."""
-        starts, states = schedule.starts_ns, schedule.states
+        if schedule.codes is not None and len(schedule.codes) == len(starts):
+            return np.array(starts, np.int64), np.array(schedule.codes, np.int64)
         where = f"schedule of tick {schedule.tick}"
         if len(starts) == 0 or len(states) != len(starts):
             raise ValueError(f"{where}: needs one state row per FTI, got {len(starts)} starts, {len(states)} rows")
-        s = np.array(starts)
-        if s.dtype.kind not in "iu" or s[0] != 0 or s[-1] >= self._tick_ns or (s.size > 1 and np.diff(s).min() <= 0):
+        ok = all(isinstance(t, (int, np.integer)) and not isinstance(t, bool) for t in starts)
+        s = np.array(starts, dtype=np.int64) if ok else np.zeros(0, np.int64)
+        if not ok or s[0] != 0 or s[-1] >= TICK_NS or (s.size > 1 and np.diff(s).min() <= 0):
             raise ValueError(
-                f"{where}: starts_ns must be strictly increasing integers from 0, below {self._tick_ns} ns, "
+                f"{where}: starts_ns must be strictly increasing integers from 0, below {TICK_NS} ns, "
                 f"got {starts!r}"
             )
         try:
-            st = np.array(states)
-        except ValueError:
-            st = np.empty(0)
-        if st.shape != (s.size, N_AXES) or st.dtype.kind not in "iu" or np.abs(st).max() > 1:
+            codes = [ROW_INDEX[tuple(r)] if all(type(b) is not bool and isinstance(b, (int, np.integer))
+                                                for b in r) else -1 for r in states]
+        except (KeyError, TypeError):
+            codes = [-1]
+        if -1 in codes:
             raise ValueError(f"{where}: bridge states must be rows of 4 integers in -1, 0, +1, got {states!r}")
-        return s.astype(np.int64, copy=False), st.astype(np.int64, copy=False)
+        return s, np.array(codes, np.int64)

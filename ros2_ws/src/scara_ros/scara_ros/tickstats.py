@@ -1,32 +1,25 @@
-"""Where each tick's wall time goes in a node (``scripts/bench --profile``): off unless asked for.
+"""Where each tick's wall time goes in a process (``scripts/bench --profile``): off unless asked for.
 
 Enabled by the environment variable ``SCARA_TICK_STATS`` = a directory (``run_ros(...,
-tick_stats=True)`` sets it to ``out_dir/tickstats``); unset or empty: :func:`attach` returns
-None and nothing is wrapped. When enabled, :func:`attach` wraps (no node code changes):
+tick_stats=True)`` sets it to ``out_dir/tickstats``); unset or empty: :func:`enabled` returns
+None and the hosts run without it. When enabled, the hosts charge their time to the phases
+through explicit hooks (:meth:`TickStats.switch`):
 
-- the loop's rcl wait set: time blocked in ``rcl_wait`` (``wait``); everything else in the
-  loop (``get_ready_entities``, ``take_message`` incl. rclpy's deserialisation) is ``take``;
-- each subscription callback: ``glue`` (lockstep, node logic) for a node, ``write`` for the
-  recorder's raw subscriptions (bag write, progress checkpoints);
-- ``scara_common.msgfields.decode_*`` (``decode``), ``wire.encode_*`` (``encode``), the core's
-  ``sense`` / ``advance`` / ``step`` / ``joint_state`` / ``status`` (``core``),
-  ``scara_ros.rclpy_msgs.*_from_cdr`` (``decode``), ``node_base.to_cdr`` / ``to_msg`` (``convert``:
-  wire fields -> CDR bytes / rclpy message) and the rest of
-  ``ScaraNode.send`` (``publish``: rcl serialisation + DDS write).
+- ``wait``: blocked in ``rcl_wait`` (scara_ros.node_base.WaitSetLoop); ``take``: the rest of the
+  loop (``get_ready_entities``, ``take_message``);
+- ``decode``: CDR -> the input value (scara_ros.rclpy_msgs parsers); ``step``: the runner with the
+  block kernels and the message layer (scara_common.composition, scara_common.msgfields);
+- ``convert``: message fields -> CDR bytes; ``publish``: rcl serialisation + DDS write;
+- ``write``: the recorder's bag writes.
 
-Phases are exclusive (a nested call's time is charged to the inner phase), measured with
-``time.perf_counter_ns`` (CLOCK_MONOTONIC, system-wide on Linux, so timestamps of different
-processes compare). A node's tick closes when it publishes its primary output (plant:
-``/scara/sensors``, servo: ``/scara/pwm``, axis: ``/scara/speed_command``, main:
-``/scara/position_setpoint``) or, for the recorder, when a ``/scara/sensors`` message is
-written: per closed tick one int64 per phase goes into an ``array`` (no logging per tick).
-Control-path timestamps (ns) are kept per topic: ``pub`` (publish start) and ``arr`` (the
-wake of the ``rcl_wait`` that delivered the message), keyed by tick, for hop latencies.
-
-:meth:`TickStats.dump` (called by ``run_node`` at shutdown) writes ``<dir>/<node>.json``:
-``{node, ticks, phases, total_ns, per_tick: {phase: {mean_us, p50_us, p90_us, p99_us}},
-cpu_s, ctx_switches, span_ns, pub: {topic: [[tick, ns], ...]}, arr: {...}}``.
-Overhead: two ``perf_counter_ns`` calls and one Python frame per wrapped call, ~0.3 us.
+Phases are exclusive, measured with ``time.perf_counter_ns`` (CLOCK_MONOTONIC, system-wide on
+Linux, so timestamps of different processes compare). A host's tick closes when its runner
+completes a tick; the recorder's when it writes a ``/scara/sensors`` message: per closed tick one
+int64 per phase goes into an ``array``. Control-path timestamps (ns) are kept per topic: ``pub``
+(publish start) and ``arr`` (the wake of the ``rcl_wait`` that delivered the message), keyed by
+tick, for hop latencies. :meth:`TickStats.dump` (at shutdown) writes ``<dir>/<process>.json``:
+``{node, ticks, phases, total_ns, per_tick: {phase: {mean_us, p50_us, p90_us, p99_us}}, cpu_s,
+ctx_switches, span_ns, pub: {topic: [[tick, ns], ...]}, arr: {...}}``.
 """
 
 from __future__ import annotations
@@ -36,26 +29,26 @@ import os
 import resource
 import time
 from array import array
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from scara_common import records as c
 from scara_common.timebase import TICK_NS
 
-__all__ = ["ENV", "PHASES", "TickStats", "attach", "load_dir", "percentile"]
+__all__ = ["ENV", "PHASES", "PHASE", "TickStats", "enabled", "load_dir", "percentile"]
 
 ENV = "SCARA_TICK_STATS"
-PHASES = ("wait", "take", "decode", "glue", "core", "encode", "convert", "publish", "write")
-_I = {p: i for i, p in enumerate(PHASES)}
-PRIMARY = {"scara_plant": c.TOPIC_SENSORS, "scara_servo": c.TOPIC_PWM, "scara_axis": c.TOPIC_SPEED_COMMAND,
-           "scara_main": c.TOPIC_SETPOINT, "scara_recorder": c.TOPIC_SENSORS}
+PHASES = ("wait", "take", "decode", "step", "convert", "publish", "write")
+PHASE = {p: i for i, p in enumerate(PHASES)}
+_I = PHASE
 TIMED_TOPICS = (c.TOPIC_SENSORS, c.TOPIC_PWM, c.TOPIC_SPEED_COMMAND, c.TOPIC_SETPOINT, c.TOPIC_PAYLOAD)
-_DECODED = {"decode_sensors": c.TOPIC_SENSORS, "decode_pwm": c.TOPIC_PWM,
-            "decode_speed_command": c.TOPIC_SPEED_COMMAND, "decode_setpoint": c.TOPIC_SETPOINT,
-            "decode_payload": c.TOPIC_PAYLOAD}
-CORE_METHODS = ("sense", "advance", "step", "joint_state", "status")
 _ns = time.perf_counter_ns
+
+
+def enabled(name: str, env: dict[str, str] | None = None) -> TickStats | None:
+    """A :class:`TickStats` for process ``name`` if ``SCARA_TICK_STATS`` is set, else None."""
+    out = (os.environ if env is None else env).get(ENV, "")
+    return TickStats(name, Path(out)) if out else None
 
 
 def percentile(sorted_values: list[int], q: float) -> float:
@@ -68,10 +61,10 @@ def percentile(sorted_values: list[int], q: float) -> float:
 class TickStats:
     """Exclusive per-phase wall-time accumulators of one process, closed per tick."""
 
-    def __init__(self, node: str, out_dir: Path, primary: str | None) -> None:
+    def __init__(self, node: str, out_dir: Path) -> None:
         self.node = node
         self.out_dir = out_dir
-        self.primary = primary
+        self._ticks_done = 0
         self.acc = [0] * len(PHASES)
         self._mark = [0] * len(PHASES)
         self.ticks = [array("q") for _ in PHASES]
@@ -103,19 +96,30 @@ class TickStats:
         if self.t_first is None:
             self.t_first = self.t
 
-    def wrap(self, fn: Callable[..., Any], phase: str) -> Callable[..., Any]:
-        """``fn`` with its time charged to ``phase``."""
-        p, sw = _I[phase], self.switch
+    def close_ticks(self, tick: int) -> None:
+        """The host's runner is at ``tick``: close one tick per tick completed since the last call."""
+        if tick > self._ticks_done:
+            self.close_tick()
+            self._ticks_done = tick
 
-        def timed(*a: Any, **k: Any) -> Any:
-            old = sw(p)
-            try:
-                return fn(*a, **k)
-            finally:
-                sw(old)
+    def published(self, topic: str, stamp_ns: int, t0: int) -> None:
+        """A control-path message of ``stamp_ns`` was published, starting at ``t0`` (ns)."""
+        a = self.pub.get(topic)
+        if a is not None:
+            a.append(stamp_ns // TICK_NS)
+            a.append(t0)
 
-        timed.__wrapped__ = fn  # type: ignore[attr-defined]
-        return timed
+    def arrived(self, topic: str, tick: int) -> None:
+        """A control-path message of ``tick`` arrived with the last wake of the loop."""
+        a = self.arr.get(topic)
+        if a is not None:
+            a.append(tick)
+            a.append(self.t_wake)
+
+    def woke(self) -> None:
+        """The loop's ``rcl_wait`` returned: the wait ends, the take begins."""
+        self.switch(_I["take"])
+        self.t_wake = self.t
 
     def summary(self) -> dict[str, Any]:
         self.switch(self.cur)
@@ -146,120 +150,6 @@ class TickStats:
         tmp.write_text(json.dumps(self.summary()))
         os.replace(tmp, path)
         return path
-
-
-class _TimedWaitSet:
-    """The loop's rcl wait set with ``wait`` charged to the wait phase (everything else delegated)."""
-
-    def __init__(self, ws: Any, st: TickStats) -> None:
-        self._ws, self._st = ws, st
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._ws, name)
-
-    def wait(self, timeout_ns: int) -> Any:
-        st = self._st
-        st.switch(_I["wait"])
-        try:
-            return self._ws.wait(timeout_ns)
-        finally:
-            st.switch(_I["take"])
-            st.t_wake = st.t
-
-
-def _timed_callback(st: TickStats, cb: Callable[[Any], None], phase: str, close: bool) -> Callable[[Any], None]:
-    p, take, sw = _I[phase], _I["take"], st.switch
-
-    def timed(msg: Any) -> None:
-        sw(p)
-        try:
-            cb(msg)
-        finally:
-            if close:
-                st.close_tick()
-            sw(take)
-
-    return timed
-
-
-def attach(node: Any, loop: Any, env: dict[str, str] | None = None) -> TickStats | None:
-    """Instrument ``node`` served by ``loop`` (a ``WaitSetLoop``) if ``SCARA_TICK_STATS`` is set; else None."""
-    out = (os.environ if env is None else env).get(ENV, "")
-    if not out:
-        return None
-    from scara_common import msgfields as wire
-
-    from scara_ros import node_base
-
-    name = node.get_name()
-    st = TickStats(name, Path(out), PRIMARY.get(name))
-    loop._ws = _TimedWaitSet(loop._ws, st)
-    recorder = name == "scara_recorder"
-    for sub in loop._subs:
-        close = recorder and sub.topic_name == st.primary
-        sub.callback = _timed_callback(st, sub.callback, "write" if recorder else "glue", close)
-    for fname in dir(wire):
-        fn = getattr(wire, fname)
-        if not callable(fn) or getattr(fn, "__wrapped__", None) is not None:
-            continue
-        if fname.startswith("encode_"):
-            setattr(wire, fname, st.wrap(fn, "encode"))
-        elif fname.startswith("decode_"):
-            setattr(wire, fname, _timed_decode(st, fn, _DECODED.get(fname)))
-    node_base.to_msg = st.wrap(node_base.to_msg, "convert")
-    node_base.to_cdr = st.wrap(node_base.to_cdr, "convert")
-    from scara_ros import rclpy_msgs as convert
-
-    convert.pwm_from_cdr = _timed_decode(st, convert.pwm_from_cdr, c.TOPIC_PWM)
-    convert.sensors_from_cdr = _timed_decode(st, convert.sensors_from_cdr, c.TOPIC_SENSORS)
-    core = getattr(node, "core", None)
-    for m in CORE_METHODS:
-        fn = getattr(core, m, None)
-        if core is not None and callable(fn):
-            setattr(core, m, st.wrap(fn, "core"))
-    send = getattr(node, "send", None)
-    if send is not None:
-        node.send = _timed_send(st, send)
-    return st
-
-
-def _timed_decode(st: TickStats, fn: Callable[..., Any], topic: str | None) -> Callable[..., Any]:
-    p, sw = _I["decode"], st.switch
-    arr = st.arr.get(topic) if topic else None
-
-    def timed(*a: Any, **k: Any) -> Any:
-        old = sw(p)
-        try:
-            rec = fn(*a, **k)
-        finally:
-            sw(old)
-        if arr is not None:
-            arr.append(rec[0] if isinstance(rec, tuple) and rec.__class__ is tuple else rec.tick)
-            arr.append(st.t_wake)
-        return rec
-
-    timed.__wrapped__ = fn  # type: ignore[attr-defined]
-    return timed
-
-
-def _timed_send(st: TickStats, send: Callable[[Any], None]) -> Callable[[Any], None]:
-    p, sw = _I["publish"], st.switch
-
-    def timed(w: Any) -> None:
-        old = sw(p)
-        t0 = st.t     # publish start: readers may wake before publish() returns
-        try:
-            send(w)
-        finally:
-            sw(old)
-        a = st.pub.get(w.topic)
-        if a is not None:
-            a.append(w.stamp_ns // TICK_NS)
-            a.append(t0)
-        if w.topic == st.primary:
-            st.close_tick()
-
-    return timed
 
 
 def load_dir(path: str | Path) -> dict[str, dict[str, Any]]:

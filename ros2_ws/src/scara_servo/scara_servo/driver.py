@@ -1,15 +1,8 @@
 """Servo driver (Section III.3): A/D, pulse-count speed, PI speed loop, PI current loop, PWM.
 
-Runs every 0.2 ms tick k (docs/architecture.md, update order steps 4-5):
-
-- speed loop, k % 5 == 0 (T2 = 1.0 ms):
-  w_cmd = A/D(latest speed-command voltage) (rad/s motor; 0 V before the first command);
-  w_meas = (counts(k) - counts(k-5)) * 2 pi / (CPR * T2) (pulse count; resolution 2 pi / (CPR T2));
-  I_d = PI_speed(w_cmd - w_meas), limited to +-current_limit_A with anti-windup;
-- current loop, every tick (T3 = 0.2 ms):
-  I = code * I_fs / 2^(bits-1) (current A/D of Sensors(k));
-  V_d = PI_current(I_d - I), limited to +-DCV with anti-windup; duty = V_d / DCV;
-  PWM generator -> PwmSchedule of [t_k, t_k+1).
+The block's law is :mod:`scara_servo.kernel` (compiled, run once per 0.2 ms tick); this class is
+its Python face: it validates inputs, keeps the parameter and state records, and turns the state
+into records (PwmSchedule), diagnostics (``status()``) and faults.
 
 Protections (docs/faults.md), every tick on the sensed current I (A/D) of each motor:
 
@@ -19,17 +12,19 @@ Protections (docs/faults.md), every tick on the sensed current I (A/D) of each m
   sqrt(X) exceeds the rated current; from X = 0 at a constant I the trip comes after
   t = -tau ln(1 - (I_rated / I)^2).
 
-A trip (one Fault per motor over its limit, in ``faults``) or :meth:`ServoDriver.disable` puts the
-driver in its safe state: PWM off (every bridge of every motor in freewheel, state 0, from then on;
-the motors brake dynamically through the shorted armature), speed and current loops stopped
-(I_d = V_d = 0, integrators cleared). Latched until :meth:`reset`.
+A trip (one Fault per motor over its limit, in ``faults``), a speed command with ``enabled``
+False (the axis controller tripped: the drive-enable input) or :meth:`ServoDriver.disable` puts
+the driver in its safe state: PWM off (every bridge of every motor in freewheel, state 0, from
+then on; the motors brake dynamically through the shorted armature), speed and current loops
+stopped (I_d = V_d = 0, integrators cleared). Latched until :meth:`reset`.
 
 I_d is held between speed samples. The counts of the first speed sample's window are
 ``start_counts`` (constructor) or, if not given, the counts of the first tick stepped.
 
 ========================= ================================== ==========
 sensors                   Sensors(k): counts, current codes   input
-speed_command_V           (4,) V, held analog command or None input
+speed_command             SpeedCommand (volts, enable), the   input
+                          one of tick 8 floor(k/8), or None
 PwmSchedule               switching command of the period     output
 current_command_A         I_d (4,) A                          diagnostic
 speed_rad_s               pulse-count speed (4,) rad/s motor  diagnostic
@@ -43,126 +38,115 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numba
 import numpy as np
-from scara_common.converters import SpeedCommandAD, current_adc
-from scara_common.faults import Fault, FaultLatch, pwm_off_schedule
-from scara_common.params import AXES, N_AXES, RobotParams
-from scara_common.pi import PI
-from scara_common.records import PwmSchedule, Sensors
+from scara_common.faults import Fault, KernelFaults, fault_values
+from scara_common.graph import SERVO as SCHEDULE
+from scara_common.params import N_AXES, RobotParams
+from scara_common.records import (
+    TOPIC_CURRENT_COMMAND,
+    TOPIC_PWM,
+    PwmSchedule,
+    Sensors,
+    SpeedCommand,
+)
+from scara_common.timebase import CURRENT_TICKS, SPEED_TICKS
 
-from scara_servo.pwm import PwmGenerator
+from scara_servo import kernel
+from scara_servo.pwm import schedule_record
 
-__all__ = ["ServoDriver"]
-
-
-def _fmt(values: Sequence[float]) -> str:
-    return ", ".join(f"{v:.6g}" for v in values)
+__all__ = ["ServoDriver", "SCHEDULE"]
 
 
-class ServoDriver(FaultLatch):
+
+@numba.njit(cache=True)
+def _stop(sa, tick, trip):  # pragma: no cover - compiled
+    """Latch an external trip (``trip``) or disable, at ``tick``: loops stopped, PWM off from the next step."""
+    s = sa[0]
+    if trip:
+        if s.tripped == 0:
+            s.tripped = 1
+            s.external_trip = 1
+            s.trip_tick = tick
+    elif s.disabled == 0:
+        s.disabled = 1
+        s.disabled_tick = tick
+    kernel._off(s)
+
+
+class _PIView:
+    """Read-only view of one PI loop of the state record (``integrator``, ``saturated``)."""
+
+    def __init__(self, state: np.ndarray, prefix: str) -> None:
+        self._s, self._p = state, prefix
+
+    @property
+    def integrator(self) -> np.ndarray:
+        return self._s[0][self._p + "_x"].copy()
+
+    @property
+    def saturated(self) -> tuple[bool, ...]:
+        return tuple(bool(v) for v in self._s[0][self._p + "_sat"])
+
+
+class ServoDriver(KernelFaults):
     """The four-axis servo driver; :meth:`step` is called once per tick, ticks consecutive."""
 
-    PERIOD_TICKS = 1
     UNIT = "servo"
+    SCHEDULE = SCHEDULE
+    PERIOD_TICKS = CURRENT_TICKS
 
-    def __init__(self, params: RobotParams, *, start_counts: Sequence[int] | None = None) -> None:
-        t = params.timing
-        d = params.drive
-        g = params.gains
+    def __init__(self, params: RobotParams, *, start_counts: Sequence[int] | None = None,
+                 speed_anti_windup: bool = True) -> None:
         self.params = params
-        self.speed_ticks = t.speed_ticks
-        self.speed_period_s = t.speed_ticks * t.tick_ns * 1e-9
-        self.current_period_s = t.current_ticks * t.tick_ns * 1e-9
-        self.bus_voltage_V = d.bus_voltage_V
-        self.current_limit_A = tuple(d.current_limit_A)
-        self.ad = SpeedCommandAD(params)
-        self.current_adc = current_adc(params)
-        self.pwm = PwmGenerator(params)
-        self.speed_pi = PI(g.speed_kp, g.speed_ki, self.speed_period_s, self.current_limit_A)
-        self.current_pi = PI(g.current_kp, g.current_ki, self.current_period_s, d.bus_voltage_V)
-        # rad/s per count of difference over one speed period: 2 pi / (CPR * T2)
-        self._speed_per_count = tuple(2.0 * math.pi / (m.counts_per_rev * self.speed_period_s) for m in params.motors)
-        self.speed_lsb_rad_s = np.array(self._speed_per_count)
-        self._start_counts = None if start_counts is None else self._check_counts(start_counts, "start_counts")
+        self.kparams = kernel.make_params(params, speed_anti_windup=speed_anti_windup)
+        p = self.kparams[0]
+        self.speed_ticks = SPEED_TICKS
+        self.bus_voltage_V = float(p["dcv"])
+        self.current_limit_A = tuple(params.drive.current_limit_A)
+        self.speed_lsb_rad_s = p["speed_per_count"].copy()
         pr = params.protection
-        self.overcurrent_A: tuple[float, ...] | None = None if pr is None else tuple(pr.overcurrent_A)
-        self.thermal_time_constant_s: tuple[float, ...] | None = (
-            None if pr is None else tuple(pr.thermal_time_constant_s)
-        )
+        self.overcurrent_A = None if pr is None else tuple(pr.overcurrent_A)
+        self.thermal_time_constant_s = None if pr is None else tuple(pr.thermal_time_constant_s)
         self.rated_current_A = tuple(m.rated_current_A for m in params.motors)
-        self._i2t_trip = tuple(i * i for i in self.rated_current_A)       # A^2
-        self._i2t_k = (
-            None if pr is None else tuple(self.current_period_s / tau for tau in pr.thermal_time_constant_s)
-        )
+        self._start_counts = None if start_counts is None else self._check_counts(start_counts, "start_counts")
+        self._counts = np.zeros(N_AXES, np.int64)
+        self._codes = np.zeros(N_AXES, np.int64)
+        self._volts = np.zeros(N_AXES)
         self.reset()
 
     # ------------------------------------------------------------------ state
 
     def reset(self) -> None:
         """Back to the state before the first tick."""
-        self.speed_pi.reset()
-        self.current_pi.reset()
-        self._last_tick: int | None = None
-        self._prev_counts: tuple[int, ...] | None = self._start_counts
-        self._volts = [0.0] * N_AXES
-        self._have_command = False
-        self._ad_codes: tuple[int, ...] = (0,) * N_AXES
-        self._w_cmd = [0.0] * N_AXES
-        self._w_meas = [0.0] * N_AXES
-        self._i_d = [0.0] * N_AXES
-        self._i_meas = [0.0] * N_AXES
-        self._v_d = [0.0] * N_AXES
-        self._duty = [0.0] * N_AXES
-        self._schedule: PwmSchedule | None = None
-        self._i2t = [0.0] * N_AXES    # X: low-passed I^2 (A^2)
+        self.state = kernel.new_state(self._start_counts)
+        self.speed_pi = _PIView(self.state, "sp")
+        self.current_pi = _PIView(self.state, "cu")
         self._reset_faults()
+
+    def kernel_faults(self) -> list[Fault]:
+        return kernel.trip_faults(self.params, self.kparams, self.state)
 
     def disable(self, fault: Fault | None = None) -> None:
         """Safe state from outside (axis trip, watchdog): PWM off from the next :meth:`step` on.
 
         A ``fault`` of unit "servo" (e.g. the servo node's watchdog) is recorded in ``faults`` and
-        trips the driver; any other fault is kept as ``disabled_by``; without one (the axis
-        controller's ``SpeedCommand.enabled`` went False) ``disabled_by`` is a "disabled" record
-        stamped with the next tick.
+        trips the driver; any other fault is kept as ``disabled_by``; without one ``disabled_by`` is
+        a "disabled" record stamped with the next tick.
         """
+        s = self.state[0]
+        nxt = int(s["last_tick"]) + 1
         if fault is not None and fault.unit == self.UNIT:
             if not self.tripped:
-                self._trip([fault])
-        elif self.disabled_by is None:
-            self.disabled_by = fault if fault is not None else Fault(   # from the next tick on
-                self._last_tick + 1 if self._last_tick is not None else 0, "servo", None, "disabled")
-        self._off()
+                self._external_trip(fault)
+            _stop(self.state, fault.tick, True)
+        else:
+            if self.disabled_by is None:
+                self._external_disable(fault)
+            _stop(self.state, nxt, False)
 
-    def _off(self) -> None:
-        self.speed_pi.reset()
-        self.current_pi.reset()
-        self._i_d = [0.0] * N_AXES
-        self._v_d = [0.0] * N_AXES
-        self._duty = [0.0] * N_AXES
-
-    def _protect(self, tick: int, i_meas: list[float]) -> None:
-        """Overcurrent and I^2t on the sensed currents of this tick; trips (latched)."""
-        oc, k = self.overcurrent_A, self._i2t_k
-        if oc is None or k is None:
-            return
-        x, trip = self._i2t, self._i2t_trip
-        over: list[Fault] = []
-        for i in range(N_AXES):
-            ii = i_meas[i]
-            x[i] += (ii * ii - x[i]) * k[i]
-            if self.tripped:
-                continue
-            if abs(ii) > oc[i]:
-                over.append(Fault(tick, "servo", AXES[i], "overcurrent",
-                                  (("current_A", _fmt([ii])), ("limit_A", _fmt([oc[i]])))))
-            elif x[i] > trip[i]:
-                over.append(Fault(tick, "servo", AXES[i], "i2t",
-                                  (("equivalent_current_A", _fmt([math.sqrt(x[i])])),
-                                   ("rated_current_A", _fmt([self.rated_current_A[i]])),
-                                   ("thermal_time_constant_s", _fmt([self.thermal_time_constant_s[i]])))))
-        if over:
-            self._trip(over)
-            self._off()
+    def _disabled_fault(self) -> Fault | None:
+        return _disabled(self.state)
 
     @staticmethod
     def _check_counts(counts: Sequence[int], what: str) -> tuple[int, ...]:
@@ -173,109 +157,101 @@ class ServoDriver(FaultLatch):
 
     # ------------------------------------------------------------------ step
 
-    def step(self, tick: int, sensors: Sensors, speed_command_V: Sequence[float] | np.ndarray | None) -> PwmSchedule:
-        """One 0.2 ms tick: speed loop if tick % 5 == 0, current loop and PWM always."""
-        if self._last_tick is not None and tick != self._last_tick + 1:
-            raise ValueError(f"servo driver ticks must be consecutive: got {tick} after {self._last_tick}")
+    def step(self, tick: int, sensors: Sensors,
+             speed_command: SpeedCommand | Sequence[float] | np.ndarray | None) -> PwmSchedule:
+        """One 0.2 ms tick: speed loop if tick % 5 == 0, current loop and PWM always.
+
+        ``speed_command``: the axis controller's command in force (a SpeedCommand: volts and drive
+        enable; or bare volts, enabled), or None to hold the last one.
+        """
+        last = int(self.state[0]["last_tick"])
+        if last >= 0 and tick != last + 1:
+            raise ValueError(f"servo driver ticks must be consecutive: got {tick} after {last}")
         if sensors.tick != tick:
             raise ValueError(f"sensors are of tick {sensors.tick}, stepping tick {tick}")
-        counts = sensors.counts
-        if len(counts) != N_AXES or len(sensors.current_adc) != N_AXES:
+        if len(sensors.counts) != N_AXES or len(sensors.current_adc) != N_AXES:
             raise ValueError(f"sensors must carry {N_AXES} counts and {N_AXES} current codes")
-        if speed_command_V is not None:
-            v = [float(x) for x in speed_command_V]
+        self._counts[:] = sensors.counts
+        self._codes[:] = sensors.current_adc
+        have, enabled = 0, 1
+        if speed_command is not None:
+            volts = speed_command.volts if isinstance(speed_command, SpeedCommand) else speed_command
+            v = [float(x) for x in volts]
             if len(v) != N_AXES or not all(math.isfinite(x) for x in v):
-                raise ValueError(f"speed command must be {N_AXES} finite voltages, got {speed_command_V!r}")
-            self._volts = v
-            self._have_command = True
-        if self._prev_counts is None:
-            self._prev_counts = tuple(counts)
+                raise ValueError(f"speed command must be {N_AXES} finite voltages, got {volts!r}")
+            self._volts[:] = v
+            have = 1
+            enabled = 0 if isinstance(speed_command, SpeedCommand) and not speed_command.enabled else 1
+        r = kernel.step(self.kparams, self.state, tick, self._counts, self._codes, have, self._volts, enabled)
+        if r < 0:
+            raise ValueError(f"servo loop error of axis {-1 - r} is not finite at tick {tick}")
+        return self.last_schedule  # type: ignore[return-value]
 
-        self._i_meas = i_meas = self.current_adc.values_list(sensors.current_adc)
-        self._protect(tick, i_meas)
-        if self.safe_state:   # PWM off; speed still measured for diagnostics
-            if tick % self.speed_ticks == 0:
-                prev, spc = self._prev_counts, self._speed_per_count
-                self._w_meas = [(counts[i] - prev[i]) * spc[i] for i in range(N_AXES)]
-                self._prev_counts = tuple(counts)
-            self._schedule = sched = pwm_off_schedule(tick)
-            self._last_tick = tick
-            return sched
-
-        if tick % self.speed_ticks == 0:
-            self._ad_codes = self.ad.codes(self._volts)
-            self._w_cmd = w_cmd = self.ad.speed(self._ad_codes)
-            prev, spc = self._prev_counts, self._speed_per_count
-            self._w_meas = w_meas = [(counts[i] - prev[i]) * spc[i] for i in range(N_AXES)]
-            self._prev_counts = tuple(counts)
-            self._i_d = self.speed_pi.step_list([w_cmd[i] - w_meas[i] for i in range(N_AXES)])
-
-        i_d = self._i_d
-        self._v_d = v_d = self.current_pi.step_list([i_d[i] - i_meas[i] for i in range(N_AXES)])
-        dcv = self.bus_voltage_V
-        self._duty = duty = [x / dcv for x in v_d]
-        self._schedule = sched = self.pwm.schedule(tick, duty)
-        self._last_tick = tick
-        return sched
+    def io(self, tick: int, inputs: dict[str, object]) -> list[tuple[str, object]]:
+        """The block on its schedule: /scara/current_command (speed samples) and /scara/pwm of ``tick``."""
+        sched = self.step(tick, inputs["sensors"], inputs.get("speed_command"))  # type: ignore[arg-type]
+        if tick % SPEED_TICKS == 0:
+            return [(TOPIC_CURRENT_COMMAND, (tick, self.speed_rad_s, self.current_command_A)), (TOPIC_PWM, sched)]
+        return [(TOPIC_PWM, sched)]
 
     # ------------------------------------------------------------------ outputs
+
+    def _arr(self, name: str) -> np.ndarray:
+        return self.state[0][name].copy()
 
     @property
     def current_command_A(self) -> np.ndarray:
         """I_d (A) of the last speed sample, shape (4,)."""
-        return np.array(self._i_d)
+        return self._arr("i_d")
 
     @property
     def speed_rad_s(self) -> np.ndarray:
         """Pulse-count motor speed (rad/s) of the last speed sample, shape (4,)."""
-        return np.array(self._w_meas)
+        return self._arr("w_meas")
 
     @property
     def speed_command_rad_s(self) -> np.ndarray:
         """A/D speed command w_cmd (rad/s motor) of the last speed sample, shape (4,)."""
-        return np.array(self._w_cmd)
+        return self._arr("w_cmd")
 
     @property
     def current_A(self) -> np.ndarray:
         """Current A/D reading (A) of the last tick, shape (4,)."""
-        return np.array(self._i_meas)
+        return self._arr("i_meas")
 
     @property
     def voltage_command_V(self) -> np.ndarray:
         """V_d (V) of the last tick, shape (4,)."""
-        return np.array(self._v_d)
+        return self._arr("v_d")
 
     @property
     def duty(self) -> np.ndarray:
         """V_d / DCV of the last tick (before the PWM duty limit), shape (4,)."""
-        return np.array(self._duty)
+        return self._arr("duty")
 
     @property
     def last_schedule(self) -> PwmSchedule | None:
-        return self._schedule
-
-    def status(self) -> dict[str, str]:
-        """Deterministic key/value strings for /diagnostics."""
-        sat_i = [AXES[i] for i, s in enumerate(self.speed_pi.saturated) if s]
-        sat_v = [AXES[i] for i, s in enumerate(self.current_pi.saturated) if s]
-        return {
-            "tick": str(self._last_tick if self._last_tick is not None else -1),
-            "speed_command_received": "true" if self._have_command else "false",
-            "speed_command_ad_code": ", ".join(str(c) for c in self._ad_codes),
-            "speed_command_rad_s": _fmt(self._w_cmd),
-            "speed_rad_s": _fmt(self._w_meas),
-            "current_command_A": _fmt(self._i_d),
-            "current_A": _fmt(self._i_meas),
-            "voltage_command_V": _fmt(self._v_d),
-            "duty": _fmt(self._duty),
-            "current_limited_axes": ",".join(sat_i) or "none",
-            "voltage_limited_axes": ",".join(sat_v) or "none",
-            "fine_time_intervals": str(len(self._schedule.starts_ns)) if self._schedule else "0",
-            "i2t_load": _fmt([x / t for x, t in zip(self._i2t, self._i2t_trip, strict=True)]),
-            **self.fault_status(),
-        }
+        s = self.state[0]
+        if s["last_tick"] < 0:
+            return None
+        return schedule_record(int(s["last_tick"]), int(s["nfti"]), s["starts"], s["codes"], s["pwm_duty"])
 
     @property
     def i2t_load(self) -> np.ndarray:
         """X / I_rated^2 per motor (1.0 = trip level), shape (4,)."""
-        return np.array([x / t for x, t in zip(self._i2t, self._i2t_trip, strict=True)])
+        return self.state[0]["i2t"] / self.kparams[0]["i2t_trip"]
+
+    def status(self) -> dict[str, str]:
+        """Deterministic key/value strings for /diagnostics."""
+        return {**kernel.status(self.kparams, self.state), **self.fault_status()}
+
+    def status_of(self, state: np.ndarray) -> dict[str, str]:
+        """:meth:`status` of another state record of this driver (its own trips and disables only)."""
+        faults = kernel.trip_faults(self.params, self.kparams, state)
+        return {**kernel.status(self.kparams, state), **fault_values(faults, _disabled(state))}
+
+
+def _disabled(state: np.ndarray) -> Fault | None:
+    """The disable the kernel latched (the drive-enable input went off), as a Fault."""
+    s = state[0]
+    return Fault(int(s["disabled_tick"]), "servo", None, "disabled") if s["disabled"] else None

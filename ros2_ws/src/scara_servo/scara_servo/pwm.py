@@ -12,30 +12,192 @@ Law (docs/architecture.md, "PWM"), per 0.2 ms current period and motor i with du
   (freewheel through the low side, 0 V): the intervals T1 off, T2 on, T3 off, T4 on, T5 off.
 
 The union of the four motors' edges gives at most 4n + 1 = 17 fine time intervals.
+
+The law is written once, as numba kernels over the record :data:`PWM_PARAMS`:
+:func:`motor_edges` (one motor's switching instants), :func:`merge_edges` (Fig. 5: stable time
+sort, one interval per change of any motor's state) and :func:`pwm_schedule` (both, for the four
+motors). The servo kernel calls them; :class:`PwmGenerator` and :func:`merge_fti` are their
+Python faces.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from operator import itemgetter
 
+import numba
 import numpy as np
-from scara_common.converters import round_half_away
-from scara_common.msgfields import BRIDGE_ROWS
+from scara_common.converters import rha
 from scara_common.params import N_AXES, RobotParams
-from scara_common.records import PwmSchedule
+from scara_common.records import BRIDGE_ROWS, PwmSchedule
 
-__all__ = ["PwmGenerator", "PwmSchedule", "merge_fti"]
+__all__ = ["PwmGenerator", "PwmSchedule", "merge_fti", "PWM_PARAMS", "pwm_params", "pwm_schedule", "MAX_EVENTS",
+           "MAX_FTI"]
 
-Edge = tuple[int, int]   # (t_ns from the tick, bridge state from t on)
-_BY_TIME = itemgetter(0)
+MAX_FTI = 4 * N_AXES + 1            # 17 fine time intervals (Fig. 5)
+MAX_EVENTS = 4 * N_AXES             # two pulses of two edges per motor and period
+
+#: PWM generator constants (ns unless noted)
+PWM_PARAMS = np.dtype([
+    ("tick_ns", "i8"),              # current period
+    ("res_ns", "i8"),               # timer resolution t_res
+    ("dead_ns", "i8"),              # turn-on delay t_dead
+    ("storage_ns", "i8"),           # turn-off delay t_storage
+    ("h_max", "i8"),                # largest half-width (timer steps) that ends inside its cycle
+    ("centres", "i8", (2,)),        # pulse centres c Tc + Tc/2 of the two carrier cycles
+    ("duty_max", "f8"),             # 1 - 2 t_storage / Tc
+    ("h_scale", "f8"),              # |d| -> half-width in timer steps: Tc / (2 t_res)
+], align=True)
+
+
+def pwm_params(params: RobotParams) -> np.ndarray:
+    """The :data:`PWM_PARAMS` record (shape (1,)) of a robot's drive; raises ValueError if the carrier
+    does not fit the current period (two whole cycles, edges on the timer grid)."""
+    d = params.drive
+    from scara_common.timebase import TICK_NS
+
+    carrier, cycles, res = d.pwm_carrier_period_ns, d.pwm_pulses_per_period, d.pwm_timer_resolution_ns
+    if cycles * carrier != TICK_NS:
+        raise ValueError("the current period must hold a whole number of carrier cycles")
+    if cycles != 2:
+        raise ValueError("the PWM generator has two carrier cycles per current period (17 fine intervals)")
+    half = carrier // 2
+    if (half - d.storage_time_ns) % res or half % res:
+        raise ValueError("half carrier and storage time must be whole timer steps")
+    rec = np.zeros(1, PWM_PARAMS)
+    p = rec[0]
+    p["tick_ns"], p["res_ns"], p["dead_ns"], p["storage_ns"] = TICK_NS, res, d.dead_time_ns, d.storage_time_ns
+    p["h_max"] = (half - d.storage_time_ns) // res
+    p["centres"] = [c * carrier + half for c in range(cycles)]
+    p["duty_max"] = 1.0 - 2.0 * d.storage_time_ns / carrier
+    p["h_scale"] = carrier / (2.0 * res)
+    return rec
+
+
+# --------------------------------------------------------------------------- the law (compiled)
+
+
+@numba.njit(cache=True)
+def motor_edges(x, p, motor, ev_t, ev_i, ev_s, ne, t_end):  # pragma: no cover - compiled
+    """Append motor ``motor``'s switching instants (t_ns, motor, state) for the limited duty ``x``
+    to the event arrays from index ``ne``; edges at or after ``t_end`` (ns) are dropped. Returns the
+    new event count. Order: per carrier cycle, the on edge, then the off edge."""
+    if x == 0.0:
+        return ne
+    sgn = 1 if x > 0 else -1
+    h = rha((-x if x < 0 else x) * p.h_scale)
+    if h > p.h_max:
+        h = p.h_max
+    w = h * p.res_ns
+    on_d = p.dead_ns - w
+    off_d = p.storage_ns + w
+    if off_d <= on_d:
+        return ne
+    for c in range(2):
+        t = p.centres[c]
+        if t + on_d < t_end:
+            ev_t[ne] = t + on_d
+            ev_i[ne] = motor
+            ev_s[ne] = sgn
+            ne += 1
+        if t + off_d < t_end:
+            ev_t[ne] = t + off_d
+            ev_i[ne] = motor
+            ev_s[ne] = 0
+            ne += 1
+    return ne
+
+
+@numba.njit(cache=True)
+def merge_edges(ev_t, ev_i, ev_s, ne, n_motors, starts, rows, st):  # pragma: no cover - compiled
+    """Fine time intervals (Fig. 5) of ``ne`` events (any order) of ``n_motors`` motors, all in state 0
+    at t = 0: a stable sort by time (a motor's own edges at one instant keep their order), then one
+    interval per instant at which some motor's state changes (``starts``, ``rows``); intervals of zero
+    length and boundaries where no state changes are dropped. ``st`` (n_motors,) scratch. Returns the
+    number of intervals."""
+    for a in range(1, ne):   # stable insertion sort by time
+        t, ii, ss = ev_t[a], ev_i[a], ev_s[a]
+        b = a - 1
+        while b >= 0 and ev_t[b] > t:
+            ev_t[b + 1], ev_i[b + 1], ev_s[b + 1] = ev_t[b], ev_i[b], ev_s[b]
+            b -= 1
+        ev_t[b + 1], ev_i[b + 1], ev_s[b + 1] = t, ii, ss
+    for q in range(n_motors):
+        st[q] = 0
+    nf = 0
+    cur = 0
+    for e in range(ne + 1):
+        if e < ne and ev_t[e] == cur:
+            st[ev_i[e]] = ev_s[e]
+            continue
+        same = nf > 0
+        if same:
+            for q in range(n_motors):
+                if rows[nf - 1, q] != st[q]:
+                    same = False
+                    break
+        if not same:
+            starts[nf] = cur
+            for q in range(n_motors):
+                rows[nf, q] = st[q]
+            nf += 1
+        if e < ne:
+            cur = ev_t[e]
+            st[ev_i[e]] = ev_s[e]
+    return nf
+
+
+@numba.njit(cache=True)
+def pwm_schedule(duty_in, p, duty_out, starts, rows, codes, ev_t, ev_i, ev_s, st):  # pragma: no cover - compiled
+    """The switching command of one period for the four motors' duties ``duty_in``.
+
+    Out: ``duty_out`` (4,) limited duties, ``starts``/``rows``/``codes`` of the fine time intervals
+    (row code as :func:`scara_common.records.row_code`). Scratch: ``ev_*`` (MAX_EVENTS,), ``st``
+    (4,). Returns the number of intervals, or -1 - i if duty i is not finite.
+    """
+    m = p.duty_max
+    for i in range(4):
+        x = duty_in[i]
+        if not math.isfinite(x):
+            return -1 - i
+        duty_out[i] = m if x > m else -m if x < -m else x
+    ne = 0
+    for i in range(4):
+        ne = motor_edges(duty_out[i], p, i, ev_t, ev_i, ev_s, ne, p.tick_ns)
+    nf = merge_edges(ev_t, ev_i, ev_s, ne, 4, starts, rows, st)
+    for j in range(nf):
+        codes[j] = 27 * (rows[j, 0] + 1) + 9 * (rows[j, 1] + 1) + 3 * (rows[j, 2] + 1) + (rows[j, 3] + 1)
+    return nf
+
+
+# --------------------------------------------------------------------------- Python faces
+
+
+class PwmScratch:
+    """Output and scratch arrays of one :func:`pwm_schedule` call."""
+
+    def __init__(self) -> None:
+        self.duty = np.zeros(N_AXES)
+        self.starts = np.zeros(MAX_FTI, np.int64)
+        self.rows = np.zeros((MAX_FTI, N_AXES), np.int64)
+        self.codes = np.zeros(MAX_FTI, np.int64)
+        self.ev_t = np.zeros(MAX_EVENTS, np.int64)
+        self.ev_i = np.zeros(MAX_EVENTS, np.int64)
+        self.ev_s = np.zeros(MAX_EVENTS, np.int64)
+        self.st = np.zeros(N_AXES, np.int64)
+
+
+def schedule_record(tick: int, nf: int, starts: np.ndarray, codes: np.ndarray, duty: np.ndarray) -> PwmSchedule:
+    """The PwmSchedule of a kernel's output (rows as the canonical :data:`BRIDGE_ROWS` tuples)."""
+    c = tuple(codes[:nf].tolist())
+    return PwmSchedule(tick, tuple(starts[:nf].tolist()), tuple(BRIDGE_ROWS[j] for j in c),  # type: ignore[arg-type]
+                       tuple(duty.tolist()), c)  # type: ignore[arg-type]
 
 
 def merge_fti(
-    edges_per_motor: Sequence[Sequence[Edge]], tick_ns: int
+    edges_per_motor: Sequence[Sequence[tuple[int, int]]], tick_ns: int
 ) -> tuple[tuple[int, ...], tuple[tuple[int, ...], ...]]:
-    """Fine time intervals of one period from each motor's edges (Fig. 5).
+    """Fine time intervals of one period from each motor's edges (Fig. 5), by :func:`merge_edges`.
 
     ``edges_per_motor[i]``: motor i's switching instants ``(t_ns, state)`` in time order,
     0 <= t_ns <= tick_ns; every motor is in state 0 at t = 0 unless an edge at 0 says
@@ -55,41 +217,17 @@ def merge_fti(
             prev = t
             if t < tick_ns:
                 events.append((t, i, s))
-    return _sweep(events, len(edges_per_motor))
-
-
-def _sweep(events: list[tuple[int, int, int]], n: int, rows: dict[tuple[int, ...], tuple[int, ...]] | None = None,
-           ) -> tuple[tuple[int, ...], tuple[tuple[int, ...], ...]]:
-    """Intervals of validated events ``(t, motor, state)``, all t < tick_ns, any order.
-
-    ``rows``: map of state rows to canonical objects (scara_common.msgfields.BRIDGE_ROWS) for events
-    whose states are Python ints (the generator's own), so consumers can validate by identity.
-    """
-    events.sort(key=_BY_TIME)   # stable: a motor's own edges at one instant keep their order
-    state = [0] * n
-    starts: list[int] = []
-    states: list[tuple[int, ...]] = []
-    cur = 0
-    rows = {} if rows is None else rows
-    for t, i, s in events:
-        if t != cur:
-            st = tuple(state)
-            st = rows.get(st, st)   # the canonical row object (scara_common.msgfields.BRIDGE_ROWS)
-            if not states or states[-1] != st:
-                starts.append(cur)
-                states.append(st)
-            cur = t
-        state[i] = s
-    st = tuple(state)
-    st = rows.get(st, st)
-    if not states or states[-1] != st:
-        starts.append(cur)
-        states.append(st)
-    return tuple(starts), tuple(states)
+    n, ne = len(edges_per_motor), len(events)
+    ev = np.array(events, np.int64).reshape(ne, 3)
+    starts = np.zeros(ne + 1, np.int64)
+    rows = np.zeros((ne + 1, max(n, 1)), np.int64)
+    nf = merge_edges(ev[:, 0].copy(), ev[:, 1].copy(), ev[:, 2].copy(), ne, n, starts, rows, np.zeros(max(n, 1),
+                     np.int64))
+    return tuple(starts[:nf].tolist()), tuple(tuple(r[:n].tolist()) for r in rows[:nf])
 
 
 class PwmGenerator:
-    """Carrier comparison with dead and storage time for the four motors.
+    """Carrier comparison with dead and storage time for the four motors (Python face of the kernel).
 
     ==================== ========================================= ======
     schedule(tick, duty) duty (4,) in [-1, 1] -> PwmSchedule        input
@@ -102,79 +240,37 @@ class PwmGenerator:
 
     def __init__(self, params: RobotParams) -> None:
         d = params.drive
-        self.tick_ns = params.timing.tick_ns
+        self.params = pwm_params(params)
+        p = self.params[0]
+        self.tick_ns = int(p["tick_ns"])
         self.carrier_ns = d.pwm_carrier_period_ns
         self.cycles = d.pwm_pulses_per_period
-        self.res_ns = d.pwm_timer_resolution_ns
-        self.dead_ns = d.dead_time_ns
-        self.storage_ns = d.storage_time_ns
-        if self.cycles * self.carrier_ns != self.tick_ns:
-            raise ValueError("the current period must hold a whole number of carrier cycles")
-        half = self.carrier_ns // 2
-        if (half - self.storage_ns) % self.res_ns or half % self.res_ns:
-            raise ValueError("half carrier and storage time must be whole timer steps")
-        self.duty_max = 1.0 - 2.0 * self.storage_ns / self.carrier_ns
-        self._h_max = (half - self.storage_ns) // self.res_ns          # timer steps
-        self._h_scale = self.carrier_ns / (2.0 * self.res_ns)         # |d| -> half-width steps
-        self._centres = tuple(c * self.carrier_ns + half for c in range(self.cycles))
+        self.res_ns = int(p["res_ns"])
+        self.dead_ns = int(p["dead_ns"])
+        self.storage_ns = int(p["storage_ns"])
+        self.duty_max = float(p["duty_max"])
+        self._w = PwmScratch()
 
     def limit(self, duty: float) -> float:
         """Duty clamped to [-duty_max, duty_max]."""
         m = self.duty_max
         return m if duty > m else -m if duty < -m else float(duty)
 
-    def per_motor_edges(self, duty: float) -> list[Edge]:
+    def per_motor_edges(self, duty: float) -> list[tuple[int, int]]:
         """Switching instants ``(t_ns, state)`` of one motor in [0, tick_ns] (T1..T5 of Fig. 4)."""
         if not math.isfinite(duty):
             raise ValueError(f"duty must be finite, got {duty}")
-        if duty == 0.0:
-            return []
-        s = 1 if duty > 0 else -1
-        a = -duty if duty < 0 else duty
-        h = round_half_away(a * self._h_scale)
-        if h > self._h_max:
-            h = self._h_max
-        w = h * self.res_ns
-        on_d, off_d = self.dead_ns - w, self.storage_ns + w
-        if off_d <= on_d:
-            return []
-        edges: list[Edge] = []
-        for c in self._centres:
-            edges.append((c + on_d, s))
-            edges.append((c + off_d, 0))
-        return edges
+        w = self._w
+        n = motor_edges(self.limit(duty), self.params[0], 0, w.ev_t, w.ev_i, w.ev_s, 0, self.tick_ns + 1)
+        return [(int(w.ev_t[j]), int(w.ev_s[j])) for j in range(n)]
 
     def schedule(self, tick: int, duty: Sequence[float] | np.ndarray) -> PwmSchedule:
         """Switching command of [t_tick, t_tick+1) for the four motors' duties."""
-        m = self.duty_max
-        d = []
-        for x in duty:   # self.limit, inlined
-            x = float(x)
-            d.append(m if x > m else -m if x < -m else x)
-        if len(d) != N_AXES:
-            raise ValueError(f"need {N_AXES} duties, got {len(d)}")
-        tick_ns, h_scale, h_max, res = self.tick_ns, self._h_scale, self._h_max, self.res_ns
-        dead, storage, centres = self.dead_ns, self.storage_ns, self._centres
-        events: list[tuple[int, int, int]] = []
-        append = events.append
-        for i in range(N_AXES):   # self.per_motor_edges(d[i]) filtered to t < tick_ns, inlined
-            x = d[i]
-            if not math.isfinite(x):
-                raise ValueError(f"duty must be finite, got {x}")
-            if x == 0.0:
-                continue
-            sgn = 1 if x > 0 else -1
-            h = round_half_away((-x if x < 0 else x) * h_scale)
-            if h > h_max:
-                h = h_max
-            w = h * res
-            on_d, off_d = dead - w, storage + w
-            if off_d <= on_d:
-                continue
-            for c in centres:
-                if c + on_d < tick_ns:
-                    append((c + on_d, i, sgn))
-                if c + off_d < tick_ns:
-                    append((c + off_d, i, 0))
-        starts, states = _sweep(events, N_AXES, BRIDGE_ROWS)
-        return PwmSchedule(tick=tick, starts_ns=starts, states=states, duty=tuple(d))  # type: ignore[arg-type]
+        d = np.asarray(duty, dtype=float)
+        if d.shape != (N_AXES,):
+            raise ValueError(f"need {N_AXES} duties, got {d.size}")
+        w = self._w
+        nf = pwm_schedule(d, self.params[0], w.duty, w.starts, w.rows, w.codes, w.ev_t, w.ev_i, w.ev_s, w.st)
+        if nf < 0:
+            raise ValueError(f"duty must be finite, got {d[-1 - nf]}")
+        return schedule_record(tick, nf, w.starts, w.codes, w.duty)

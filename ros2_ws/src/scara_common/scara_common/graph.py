@@ -1,0 +1,84 @@
+"""The control graph: the declared schedule of each block, the contract between the units.
+
+Each block (the main controller, the axis controller, the servo driver, the plant) declares here, in
+the spirit of Drake's declared periodic updates, its period in ticks, its inputs (topic, hold grid,
+the ticks at which each is needed, the link delay) and its outputs with their grids; the block's
+class (scara_main.controller.MainController, scara_axis.controller.AxisController,
+scara_servo.driver.ServoDriver, scara_plant.plant.Plant) carries it as ``SCHEDULE``. The
+declarations live together, below every unit's package, as a ROS interface package does: every
+node reads the others' ports from here, and scara_common.schedule derives everything else (update
+order, lockstep rules, expected counts, diagnostics grids, stall diagnosis).
+"""
+
+from __future__ import annotations
+
+from scara_common.records import (
+    TOPIC_CLOCK,
+    TOPIC_CURRENT_COMMAND,
+    TOPIC_DESIRED,
+    TOPIC_JOINT_STATES,
+    TOPIC_MOTOR_STATES,
+    TOPIC_PAYLOAD,
+    TOPIC_PWM,
+    TOPIC_ROBOT_DESCRIPTION,
+    TOPIC_SENSORS,
+    TOPIC_SETPOINT,
+    TOPIC_SPEED_COMMAND,
+)
+from scara_common.schedule import Input, Output, Schedule, update_order
+from scara_common.timebase import CURRENT_TICKS, JOINT_STATE_TICKS, MAIN_TICKS, POSITION_TICKS, SPEED_TICKS
+
+__all__ = ["MAIN", "AXIS", "SERVO", "PLANT", "GRAPH", "ORDER", "BLOCKS", "readers"]
+
+#: the main controller's schedule: every 16 ms, one period ahead of the measurement it checks (the
+#: encoder counts of the previous setpoint tick, a delay of 80 ticks), so it is never on the
+#: critical path
+MAIN = Schedule(
+    block="main", node="scara_main", period=MAIN_TICKS,
+    inputs=(Input("sensors", TOPIC_SENSORS, hold=MAIN_TICKS, when=(MAIN_TICKS,), delay=MAIN_TICKS),),
+    outputs=(Output(TOPIC_SETPOINT, MAIN_TICKS), Output(TOPIC_PAYLOAD, MAIN_TICKS), Output(TOPIC_DESIRED, MAIN_TICKS)),
+    primary=TOPIC_SETPOINT,
+)
+
+#: the axis controller's schedule: every 8 ticks, on the counts of its own tick and the setpoint of
+#: its 16 ms period
+AXIS = Schedule(
+    block="axis", node="scara_axis", period=POSITION_TICKS,
+    inputs=(Input("sensors", TOPIC_SENSORS, hold=POSITION_TICKS, when=(POSITION_TICKS,)),
+            Input("setpoint", TOPIC_SETPOINT, hold=MAIN_TICKS, when=(POSITION_TICKS,))),
+    outputs=(Output(TOPIC_SPEED_COMMAND, POSITION_TICKS),),
+    primary=TOPIC_SPEED_COMMAND,
+)
+
+#: the servo driver's schedule: every tick; Sensors(k) and the speed command of tick 8 floor(k/8)
+#: at the speed samples (volts) and the axis samples (drive enable)
+SERVO = Schedule(
+    block="servo", node="scara_servo", period=CURRENT_TICKS,
+    inputs=(Input("sensors", TOPIC_SENSORS),
+            Input("speed_command", TOPIC_SPEED_COMMAND, hold=POSITION_TICKS, when=(SPEED_TICKS, POSITION_TICKS))),
+    outputs=(Output(TOPIC_CURRENT_COMMAND, SPEED_TICKS), Output(TOPIC_PWM, CURRENT_TICKS)),
+    primary=TOPIC_PWM,
+)
+
+#: the plant's schedule: no direct feedthrough (it publishes from its state Y(t_k), then integrates
+#: [t_k, t_k+1) with the PWM schedule of k and the payload of the 16 ms period)
+PLANT = Schedule(
+    block="plant", node="scara_plant", period=CURRENT_TICKS,
+    inputs=(Input("pwm", TOPIC_PWM), Input("payload", TOPIC_PAYLOAD, hold=MAIN_TICKS, when=(MAIN_TICKS,))),
+    outputs=(Output(TOPIC_ROBOT_DESCRIPTION, 0), Output(TOPIC_SENSORS, CURRENT_TICKS),
+             Output(TOPIC_JOINT_STATES, JOINT_STATE_TICKS), Output(TOPIC_MOTOR_STATES, JOINT_STATE_TICKS),
+             Output(TOPIC_CLOCK, JOINT_STATE_TICKS)),
+    primary=TOPIC_SENSORS, feedthrough=False,
+)
+
+#: the blocks, in the order their messages are published at a tick where all run
+GRAPH = (PLANT, MAIN, AXIS, SERVO)
+#: the update order within a tick derived from the declarations
+ORDER = update_order(GRAPH)
+#: block name -> its schedule
+BLOCKS = {s.block: s for s in GRAPH}
+
+
+def readers(topic: str, *, besides: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """Nodes of the graph whose block reads ``topic`` (excluding the blocks named in ``besides``)."""
+    return tuple(s.node for s in GRAPH if s.block not in besides and any(i.topic == topic for i in s.inputs))

@@ -1,0 +1,341 @@
+"""Blocks as ROS 2 nodes: one node per block, any set of them in one process (composition).
+
+A :class:`BlockNode` is one block (main, axis, servo or plant) as its own ROS 2 node, with its own
+name, parameters, publishers and /diagnostics. A :class:`Host` runs the block nodes of one process
+on the one schedule (:class:`scara_common.composition.Runner`, the in-process engine's runner):
+
+- between co-located blocks values are handed over in-process (no serialisation, no DDS hop), the
+  way ros2_control runs hardware and controllers in one loop; every output is still published on
+  its topic by its own node, so observers and the recorder see the same messages;
+- inputs from other processes come from raw subscriptions (one per topic, CDR decoded by the fast
+  parsers of scara_ros.rclpy_msgs); samples no local block reads are dropped before decoding;
+- lockstep: a tick runs phase by phase as its inputs arrive, never earlier (docs/interfaces.md);
+- the first message of a topic waits until every reader the graph has outside this process (and
+  the recorder, with ``record``) is matched, so nothing published at start-up is lost.
+
+Nodes may define wall-clock watchdogs on an input (``watchdogs``): while the runner waits for
+that input alone, a :class:`~scara_ros.watchdog.WallWatchdog` runs; on expiry the node's
+``on_watchdog(name, fault)`` decides (the servo disables and stops waiting, the plant trips its
+power stage and keeps waiting).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from scara_common import msgfields
+from scara_common.composition import TOPIC_DIAGNOSTICS, Diagnostics, Runner
+from scara_common.faults import Fault
+from scara_common.graph import readers
+from scara_common.records import TOPIC_PWM, TOPIC_ROBOT_DESCRIPTION, TOPIC_SENSORS
+
+from scara_ros import tickstats
+from scara_ros.node_base import WaitSetLoop
+from scara_ros.params import ROBOT_FILE, NodeParameterError, Param, declare_params, load_robot_param
+from scara_ros.qos import CONTROL, LATCHED
+from scara_ros.rclpy_msgs import cdr_stamp_tick, pwm_from_cdr, sensors_from_cdr, to_cdr, to_msg, topic_class
+from scara_ros.watchdog import WallWatchdog
+
+__all__ = ["BlockNode", "Host", "run_nodes", "RECORDER_NODE"]
+
+RECORDER_NODE = "scara_recorder"
+
+#: CDR -> the value a block takes, per input topic (fast parsers where the rate is high)
+_DECODE: dict[str, Callable[[bytes], Any]] = {TOPIC_SENSORS: sensors_from_cdr, TOPIC_PWM: pwm_from_cdr}
+
+
+def _decoder(topic: str) -> Callable[[bytes], Any]:
+    fast = _DECODE.get(topic)
+    if fast is not None:
+        return fast
+    from rclpy.serialization import deserialize_message
+
+    cls, decode = topic_class(topic), msgfields.DECODERS[topic]
+    return lambda data: decode(deserialize_message(data, cls))
+
+
+class BlockNode(Node):
+    """One block as a ROS 2 node. Subclasses declare their parameters and build ``self.core``.
+
+    Common parameters: ``robot_file``; ``record`` (bool, default false: wait for the recorder's
+    subscriptions before the first message of each topic); ``start_timeout_s`` (how long a first
+    publish waits for its subscribers). ``last_tick``: the last tick this block runs (None: until
+    stopped). ``watchdogs``: input name -> :class:`WallWatchdog` (see :meth:`on_watchdog`).
+    """
+
+    def __init__(self, name: str, specs: list[Param]) -> None:
+        super().__init__(name, start_parameter_services=False)
+        common = [
+            ROBOT_FILE,
+            Param("record", False, "wait for the recorder before publishing"),
+            Param("start_timeout_s", 60.0, "bound on the start-up wait for subscribers (s)",
+                  lambda v: None if v > 0 else "must be > 0"),
+        ]
+        self.p = declare_params(self, common + specs)
+        self.robot = load_robot_param(self, self.p["robot_file"])
+        self.core: Any = None
+        self.last_tick: int | None = None
+        self.watchdogs: dict[str, WallWatchdog] = {}
+        self.tick = 0
+
+    def on_watchdog(self, host: Host, name: str, fault: Fault) -> None:
+        """A watchdog on input ``name`` expired (default: nothing)."""
+
+    def fault(self, tick: int, exc: BaseException, publish: Callable[[str, Any], None]) -> None:
+        """Report a fault on /diagnostics (level ERROR), best effort, before the process dies."""
+        try:
+            status = {"level": msgfields.LEVEL_ERROR, "message": f"{type(exc).__name__}: {exc}"}
+            publish(TOPIC_DIAGNOSTICS, Diagnostics(tick, self.get_name(), status))
+        except Exception:  # noqa: BLE001 - the fault itself is what matters
+            pass
+
+
+class Host:
+    """Run ``nodes`` (block nodes of one process) on their schedules; see the module docstring."""
+
+    def __init__(self, nodes: Sequence[BlockNode], *, stats: tickstats.TickStats | None = None) -> None:
+        self.nodes = list(nodes)
+        self.stats = stats
+        lasts = [n.last_tick for n in self.nodes if n.last_tick is not None]
+        self.runner = Runner([n.core for n in self.nodes], self._emit, last=min(lasts) if lasts else None)
+        local = tuple(n.core.SCHEDULE.block for n in self.nodes)
+        self._node_of_topic: dict[str, BlockNode] = {}
+        self._node_of_name = {n.get_name(): n for n in self.nodes}
+        self._pubs: dict[tuple[str, str], Any] = {}
+        self._need: dict[str, tuple[str, ...]] = {}
+        for n in self.nodes:
+            for o in n.core.SCHEDULE.outputs:
+                self._node_of_topic[o.topic] = n
+                self._add_publisher(n, o.topic)
+                self._need[o.topic] = readers(o.topic, besides=local)
+            self._add_publisher(n, TOPIC_DIAGNOSTICS)
+        self._need[TOPIC_DIAGNOSTICS] = ()
+        self._gated: set[tuple[str, str]] = set()
+        for topic in self.runner.external:
+            reader = next(n for n in self.nodes if any(i.topic == topic for i in n.core.SCHEDULE.inputs))
+            reader.create_subscription(topic_class(topic), topic, self._receiver(topic), CONTROL, raw=True)
+        self.tick = 0
+
+    # ------------------------------------------------------------------ publishing
+
+    def _add_publisher(self, node: BlockNode, topic: str) -> None:
+        qos = LATCHED if topic == TOPIC_ROBOT_DESCRIPTION else CONTROL
+        self._pubs[(node.get_name(), topic)] = node.create_publisher(topic_class(topic), topic, qos)
+
+    def _emit(self, topic: str, stamp: int, value: Any) -> None:
+        node = self._node_of_name[value.node] if topic == TOPIC_DIAGNOSTICS else self._node_of_topic[topic]
+        self.publish(node, topic, msgfields.encode(topic, stamp, value))
+
+    def publish(self, node: BlockNode, topic: str, w: msgfields.WireMsg) -> None:
+        """Publish a message of ``node`` (the first one of a topic after :meth:`wait_subscribers`)."""
+        key = (node.get_name(), topic)
+        if key not in self._gated and topic != TOPIC_ROBOT_DESCRIPTION:
+            self.wait_subscribers(node, topic)
+            self._gated.add(key)
+        st = self.stats
+        if st is None:
+            self._pubs[key].publish(to_msg(w) if topic == TOPIC_ROBOT_DESCRIPTION else to_cdr(w))
+            return
+        old = st.switch(tickstats.PHASE["convert"])
+        data = to_msg(w) if topic == TOPIC_ROBOT_DESCRIPTION else to_cdr(w)
+        st.switch(tickstats.PHASE["publish"])
+        t0 = st.t
+        self._pubs[key].publish(data)
+        st.switch(old)
+        st.published(topic, w.stamp_ns, t0)
+
+    def wait_subscribers(self, node: BlockNode, topic: str) -> None:
+        """Block until as many readers as the graph has outside this process (any node may stand in for
+        one, e.g. a hardware driver) and, with ``record``, the recorder are matched on ``topic``, and every
+        subscriber the graph knows of is."""
+        pub = self._pubs[(node.get_name(), topic)]
+        need = self._need.get(topic, ())
+        record = bool(node.p["record"])
+        if not need and not record:
+            return
+        deadline = time.monotonic() + node.p["start_timeout_s"]
+        told = False
+        while True:
+            try:
+                infos = node.get_subscriptions_info_by_topic(topic)
+            except Exception:  # RCLError once SIGINT/SIGTERM has shut the context down
+                if not node.context.ok():
+                    raise ExternalShutdownException() from None
+                raise
+            names = [i.node_name for i in infos]
+            # any node may stand in for a reader of the graph (a hardware driver): count them
+            others = sum(1 for n in names if n != RECORDER_NODE)
+            ok = others >= len(need) and (not record or RECORDER_NODE in names)
+            if ok and pub.get_subscription_count() >= len(infos):
+                return
+            if not node.context.ok():
+                raise ExternalShutdownException()
+            if not told:
+                node.get_logger().info(f"waiting for the subscribers of {topic}")
+                told = True
+            if time.monotonic() > deadline:
+                raise TimeoutError(
+                    f"{topic}: subscribers not ready after {node.p['start_timeout_s']} s "
+                    f"(need {list(need)}{' + the recorder' if record else ''}, graph has {names})")
+            time.sleep(0.01)
+
+    # ------------------------------------------------------------------ receiving
+
+    def _receiver(self, topic: str) -> Callable[[bytes], None]:
+        decode = _decoder(topic)
+        runner = self.runner
+        inputs = runner.external[topic]
+        holds = sorted({i.hold for i in inputs})
+        watch = [(n, name, wd) for n in self.nodes for name, wd in n.watchdogs.items()
+                 if n.core.SCHEDULE.input(name).topic == topic]
+        st = self.stats
+
+        def on_raw(data: bytes) -> None:
+            stamp = cdr_stamp_tick(data)
+            if stamp is not None and all(stamp % h for h in holds):   # no reader uses this sample
+                return
+            if st is not None:
+                old = st.switch(tickstats.PHASE["decode"])
+                value = decode(data)
+                st.switch(old)
+                st.arrived(topic, value.tick)
+            else:
+                value = decode(data)
+            for _, _, wd in watch:
+                wd.arm()
+            if runner.offer(topic, value.tick, value):
+                self.pump()
+
+        return on_raw
+
+    # ------------------------------------------------------------------ running
+
+    def pump(self) -> None:
+        st = self.stats
+        old = st.switch(tickstats.PHASE["step"]) if st is not None else 0
+        self.runner.pump()
+        if st is not None:
+            st.switch(old)
+            st.close_ticks(self.runner.tick)
+        self.tick = self.runner.tick
+        missing = self.runner.missing()
+        for n in self.nodes:
+            for name, wd in n.watchdogs.items():
+                topic = n.core.SCHEDULE.input(name).topic
+                mine = [s for t, s in missing if t == topic]
+                wd.watch(mine[0] if mine and len(mine) == len(missing) else None)
+
+    @property
+    def finished(self) -> bool:
+        return self.runner.done
+
+    def wake_deadline(self) -> float | None:
+        ds = [d for n in self.nodes for wd in n.watchdogs.values() if (d := wd.deadline()) is not None]
+        return min(ds) if ds else None
+
+    def on_wake(self) -> None:
+        for n in self.nodes:
+            for name, wd in list(n.watchdogs.items()):
+                f = wd.check()
+                if f is not None:
+                    n.on_watchdog(self, name, f)
+
+    def emit_diagnostics_now(self, node: BlockNode) -> None:
+        """/diagnostics of ``node`` at the current tick if its fault mark changed outside a step."""
+        block = node.core.SCHEDULE.block
+        if self.runner.refresh_diagnostics_mark(block):
+            self._emit(TOPIC_DIAGNOSTICS, self.runner.tick, Diagnostics(self.runner.tick, node.get_name(),
+                                                                        node.core.status()))
+
+    def current_node(self) -> BlockNode:
+        """The node whose block the runner is at (the one a failure is reported on)."""
+        block = self.runner.order[min(self.runner._phase, len(self.runner.order) - 1)].block
+        return next(n for n in self.nodes if n.core.SCHEDULE.block == block)
+
+    def start(self) -> None:
+        """Run what needs no input yet (tick 0 of the blocks, the plant's first outputs)."""
+        for n in self.nodes:
+            n.get_logger().info("ready")
+        self.pump()
+
+
+def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = None) -> int:
+    """``main()`` of a process of block nodes (or the recorder): init, build, spin until SIGINT/SIGTERM
+    or a failure (past their last tick the blocks wait idle).
+
+    Exit codes: 0 on SIGINT/SIGTERM; 2 when a
+    parameter is refused (the message names node and parameter); 1 on any other error (reported on
+    /diagnostics as ERROR by the node whose block failed).
+    """
+    rclpy.init(args=sys.argv if args is None else args)
+    nodes: list[Node] = []
+    host: Host | None = None
+    loop = None
+    stats = None
+    code = 0
+    try:
+        for f in factories:
+            nodes.append(f())
+        blocks = [n for n in nodes if isinstance(n, BlockNode)]
+        stats = tickstats.enabled("+".join(n.get_name() for n in nodes))
+        if blocks:
+            host = Host(blocks, stats=stats)
+            host.start()
+        else:
+            for n in nodes:
+                n.get_logger().info("ready")
+        target: Any = host if host is not None else nodes[0]
+        loop = WaitSetLoop(nodes, wake_period_s=getattr(target, "wake_period_s", 1.0), stats=stats)
+        loop.spin(target)   # past their last tick the nodes stay up (observers, the launcher stops them)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    except NodeParameterError as exc:
+        print(f"[ERROR] {exc}", file=sys.stderr)
+        code = 2
+    except Exception as exc:  # a fault: log it through the node whose block failed
+        if host is not None:
+            node = host.current_node()
+            node.get_logger().fatal(f"{type(exc).__name__}: {exc}")
+            node.fault(host.tick, exc, lambda t, v: host._emit(t, host.tick, v))   # type: ignore[union-attr]
+        elif nodes:
+            nodes[0].get_logger().fatal(f"{type(exc).__name__}: {exc}")
+        else:
+            print(f"[FATAL] {type(exc).__name__}: {exc}", file=sys.stderr)
+        code = 1
+    finally:
+        if stats is not None:
+            stats.dump()
+        # the nodes' own data first (the recorder's bag), then the ROS teardown: a crash in the
+        # middleware's teardown (seen once: SIGSEGV) must not cost the bag
+        for n in nodes:
+            close = getattr(n, "close", None)
+            if close is not None:
+                try:
+                    close()
+                except Exception as exc:  # still tear down ROS
+                    print(f"[ERROR] close: {exc}", file=sys.stderr)
+                    code = code or 1
+        if loop is not None:
+            loop.destroy()
+        for n in nodes:
+            n.destroy_node()
+        try:
+            rclpy.try_shutdown()
+        except _rclpy.RCLError:   # rclpy's SIGINT handler shut the context down in between (a race seen in CI)
+            pass
+    return code
+
+
+def node_parameters(params: Mapping[str, Any]) -> list[str]:
+    """``--ros-args -p`` arguments of a parameter mapping (the launcher's and tests' helper)."""
+    out = []
+    for k, v in params.items():
+        out += ["-p", f"{k}:={'true' if v is True else 'false' if v is False else v}"]
+    return out
