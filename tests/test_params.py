@@ -210,3 +210,75 @@ def test_physically_inconsistent_values(tmp_path, default_dict):
     d = copy.deepcopy(default_dict)
     d["table4_control"]["sampling_time_ms"]["speed"] = 1.1  # not a multiple of 0.2 ms
     _expect_error(_write(tmp_path, d, "c.yaml"), "table4_control.sampling_time_ms.speed", "multiple")
+
+
+# --------------------------------------------------------------------------- overlays
+
+
+def _put(path: Path, data) -> Path:
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def test_overlay_changes_only_its_keys(tmp_path, params):
+    over = _put(tmp_path / "over.yaml", {"overlay_of": None,
+                                          "gains_si": {"speed_kp_A_s_per_rad": [1.1, 0.48, 0.17, 0.10]},
+                                          "protection": {"soft_limit_margin": {"A_deg": 3.0}}})
+    p = load_robot(over)
+    assert p.gains.speed_kp == (1.1, 0.48, 0.17, 0.10)
+    assert p.protection.soft_limit_margin[0] == pytest.approx(math.radians(3.0))
+    # everything else, the rest of the merged mappings included, is the base's
+    assert p.protection.soft_limit_margin[1:] == params.protection.soft_limit_margin[1:]
+    assert p.gains.position_kp == params.gains.position_kp and p.motors == params.motors
+    assert p.source == str(over)
+
+
+def test_overlay_of_a_file_relative_and_stacked(tmp_path, default_dict):
+    base = copy.deepcopy(default_dict)
+    base["gains_si"]["position_kp_per_s"] = [40, 40, 40, 40]
+    (tmp_path / "sub").mkdir()
+    _put(tmp_path / "sub" / "base.yaml", base)
+    mid = _put(tmp_path / "mid.yaml", {"overlay_of": "sub/base.yaml",
+                                       "gains_si": {"speed_ki_A_per_rad": [30, 24, 8.5, 5.2]}})
+    top = _put(tmp_path / "top.yaml", {"overlay_of": mid.name, "table1_specification": {"max_payload_kg": 3.0}})
+    p = load_robot(top)
+    assert p.gains.position_kp == (40.0,) * 4 and p.gains.speed_ki[0] == 30.0 and p.max_payload_kg == 3.0
+
+
+@pytest.mark.parametrize("overlay, words", [
+    ({"overlay_of": None, "gains_si": {"speed_kp": [1, 1, 1, 1]}}, ["over.yaml: gains_si.speed_kp: unknown key"]),
+    ({"overlay_of": None, "gains_si": {"speed_kp_A_s_per_rad": [1, 1]}},
+     ["over.yaml: gains_si.speed_kp_A_s_per_rad: must be a list of 4"]),
+    ({"overlay_of": None, "gains_si": 3}, ["over.yaml: gains_si: must be a mapping"]),
+    ({"overlay_of": "missing.yaml"}, ["over.yaml: overlay_of: base robot file is invalid", "cannot read"]),
+    ({"overlay_of": 5}, ["over.yaml: overlay_of: must be a path"]),
+    ({"overlay_of": "over.yaml"}, ["over.yaml: overlay_of: overlays form a cycle"]),
+])
+def test_overlay_errors_name_the_overlay_and_key(tmp_path, overlay, words):
+    over = _put(tmp_path / "over.yaml", overlay)
+    with pytest.raises(ParameterError) as exc:
+        load_robot(over)
+    for w in words:
+        assert w in str(exc.value)
+
+
+def test_overlay_of_an_invalid_base_names_the_base(tmp_path, default_dict):
+    bad = copy.deepcopy(default_dict)
+    bad["assumed"]["bus_voltage_V"] = -1
+    _put(tmp_path / "bad.yaml", bad)
+    over = _put(tmp_path / "over.yaml", {"overlay_of": "bad.yaml"})
+    with pytest.raises(ParameterError, match=r"over.yaml: overlay_of: base robot file is invalid: .*bad.yaml: "
+                                             r"assumed.bus_voltage_V: must be positive"):
+        load_robot(over)
+
+
+def test_standalone_text_of_an_overlay_loads_to_the_same_robot(tmp_path):
+    from scara_common.params import standalone_robot_text
+
+    over = _put(tmp_path / "over.yaml", {"overlay_of": None, "gains_si": {"position_kp_per_s": [70, 60, 60, 60]}})
+    flat = tmp_path / "elsewhere" / "robot.yaml"
+    flat.parent.mkdir()
+    flat.write_text(standalone_robot_text(over))
+    a, b = load_robot(over), load_robot(flat)
+    assert a.gains == b.gains and a.motors == b.motors and a.protection == b.protection and a.gains.position_kp[0] == 70
+    assert standalone_robot_text(DEFAULT_PATH) == DEFAULT_PATH.read_text()

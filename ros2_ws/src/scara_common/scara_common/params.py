@@ -6,6 +6,13 @@ frozen :class:`RobotParams` in SI units (rad, m, kg, s, A, V, N*m, ohm, H).
 
 Axis order everywhere: A, B, Z, W (index 0..3). Z is prismatic; its "motor angle per
 joint displacement" ratio is in rad/m.
+
+Overlays: a robot file whose top level has ``overlay_of:`` (a base robot file, relative to the
+overlay; ``null`` = the paper's SCARA) holds only the keys it changes, in the same tree. Mappings
+merge key by key, any other value (a list of four, a scalar) replaces the base's whole. The base
+is validated first (its errors name the base), then the overlay's keys must exist in the schema
+and the merged file passes every check (errors name the overlay). Overlays may stack (an overlay
+of an overlay), up to :data:`MAX_OVERLAY_DEPTH`.
 """
 
 from __future__ import annotations
@@ -28,6 +35,8 @@ DEG = math.pi / 180.0
 MM = 1e-3
 
 DEFAULT_PATH = Path(__file__).resolve().parent / "config" / "scara.yaml"
+OVERLAY_KEY = "overlay_of"
+MAX_OVERLAY_DEPTH = 8
 
 
 class ParameterError(ValueError):
@@ -356,24 +365,101 @@ def _ns(path: Path, key: str, seconds: float, tick_ns: int | None = None, *, all
 # --------------------------------------------------------------------------- loader
 
 
-def load_robot(path: str | Path | None = None) -> RobotParams:
-    """Load, validate and convert the robot file (default: the paper's SCARA).
-
-    Raises :class:`ParameterError` naming the file, the key and the reason.
-    """
-    path = Path(path) if path is not None else DEFAULT_PATH
+def _read_yaml(path: Path) -> Any:
     try:
         text = path.read_text()
     except OSError as exc:
         raise ParameterError(path, "<file>", f"cannot read: {exc.strerror or exc}") from None
     try:
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else "<file>"
         raise ParameterError(path, where, f"not valid YAML: {getattr(exc, 'problem', exc)}") from None
+
+
+def _check_overlay_keys(path: Path, prefix: str, data: Any, schema: Any) -> None:
+    """Every key of an overlay names an entry of the schema; a leaf is checked after the merge."""
+    if not isinstance(schema, dict):
+        return
+    if not isinstance(data, dict):
+        raise ParameterError(path, prefix or "<top>", f"must be a mapping, got {type(data).__name__}")
+    for k, v in data.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if k not in schema:
+            raise ParameterError(path, key, f"unknown key (expected one of {sorted(schema)})")
+        _check_overlay_keys(path, key, v, schema[k])
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _base_of(path: Path, data: Any) -> Path | None:
+    if not isinstance(data, dict) or OVERLAY_KEY not in data:
+        return None
+    base = data[OVERLAY_KEY]
+    if base is None:
+        return DEFAULT_PATH
+    if not isinstance(base, str) or not base.strip():
+        raise ParameterError(path, OVERLAY_KEY,
+                             f"must be a path to a robot file (relative to this file) or null, got {base!r}")
+    return (path.parent / base).resolve()
+
+
+def overlay_base(path: str | Path) -> Path | None:
+    """The base file of an overlay (resolved; the paper's SCARA for ``overlay_of: null``), None if
+    ``path`` is a complete robot file. Raises :class:`ParameterError` for an unreadable file."""
+    path = Path(path)
+    return _base_of(path, _read_yaml(path))
+
+
+def load_robot_data(path: str | Path | None = None, _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The robot file as one validated mapping in file units, overlays merged onto their bases.
+
+    Raises :class:`ParameterError` naming the file, the key and the reason.
+    """
+    path = Path(path) if path is not None else DEFAULT_PATH
+    data = _read_yaml(path)
+    base = _base_of(path, data)
+    if base is not None:
+        here = path.resolve()
+        if base in (*_seen, here):
+            raise ParameterError(path, OVERLAY_KEY, f"overlays form a cycle through {base}")
+        if len(_seen) >= MAX_OVERLAY_DEPTH:
+            raise ParameterError(path, OVERLAY_KEY, f"more than {MAX_OVERLAY_DEPTH} stacked overlays")
+        try:
+            base_data = load_robot_data(base, (*_seen, here))
+        except ParameterError as exc:
+            raise ParameterError(path, OVERLAY_KEY, f"base robot file is invalid: {exc}") from None
+        over = {k: v for k, v in data.items() if k != OVERLAY_KEY}
+        _check_overlay_keys(path, "", over, _SCHEMA)
+        data = _merge(base_data, over)
     _check(path, "", data, _SCHEMA)
-    return _convert(path, data)
+    return data
+
+
+def load_robot(path: str | Path | None = None) -> RobotParams:
+    """Load, validate and convert the robot file or overlay (default: the paper's SCARA).
+
+    Raises :class:`ParameterError` naming the file, the key and the reason.
+    """
+    path = Path(path) if path is not None else DEFAULT_PATH
+    return _convert(path, load_robot_data(path))
+
+
+def standalone_robot_text(path: str | Path) -> str:
+    """Text of a robot file that stands on its own: the file itself, or an overlay merged with its
+    base (YAML, file units; comments of the base are not kept)."""
+    path = Path(path)
+    base = overlay_base(path)
+    if base is None:
+        return path.read_text()
+    head = f"# {path.name} (overlay of {base}) merged with its base\n"
+    return head + yaml.safe_dump(load_robot_data(path), sort_keys=False)
 
 
 def _convert(path: Path, d: dict[str, Any]) -> RobotParams:

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from scara_common.params import AXES, DEFAULT_PATH, RobotParams, load_robot
+from scara_common.params import AXES, DEFAULT_PATH, RobotParams, load_robot, load_robot_data
 
 __all__ = [
     "CATALOG_PATH",
@@ -100,8 +100,9 @@ def axis_index(axis: int | str) -> int:
 
 
 def load_raw(path: str | Path | None = None) -> dict[str, Any]:
-    """The robot file as a plain mapping (paper units), default ``scara.yaml``."""
-    return yaml.safe_load(Path(path or DEFAULT_PATH).read_text())
+    """The robot file as a plain validated mapping (paper units; an overlay merged with its base),
+    default ``scara.yaml``."""
+    return load_robot_data(path or DEFAULT_PATH)
 
 
 _TOKEN = re.compile(r"([^.\[\]]+)|\[(\d+)\]")

@@ -43,7 +43,7 @@ from typing import Any
 from scara_axis.controller import AxisController
 from scara_common import msgfields as wire
 from scara_common.kinematics import counts_to_joint
-from scara_common.params import RobotParams
+from scara_common.params import RobotParams, overlay_base, standalone_robot_text
 from scara_common.timebase import DIAGNOSTICS_TICKS, JOINT_STATE_TICKS, MAIN_TICKS, POSITION_TICKS, TICK_NS
 from scara_main.controller import MainController, from_job_file
 from scara_main.planner import Plan
@@ -219,14 +219,20 @@ def _load(job: Any, params: RobotParams | None) -> tuple[RobotParams, Plan, str 
 
 def _prepare_run(job: Any, params: RobotParams | None, out_dir: str | Path, robot_file: str | Path | None
                  ) -> tuple[RobotParams, Plan, str | None, Path, Path]:
-    """Load the job, create ``out_dir`` and copy the robot and job files into it (both engines)."""
+    """Load the job, create ``out_dir`` and copy the robot and job files into it (both engines).
+
+    A robot overlay is copied merged with its base, so ``out_dir/robot.yaml`` stands on its own.
+    """
     prm, plan, job_path = _load(job, params)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     for src, name in ((robot_file if robot_file is not None else prm.source, "robot.yaml"), (job_path, "job.yaml")):
         dst = out / name
         if src is not None and Path(src).is_file() and not (dst.exists() and dst.samefile(src)):
-            shutil.copyfile(src, dst)
+            if name == "robot.yaml" and overlay_base(src) is not None:
+                dst.write_text(standalone_robot_text(src))
+            else:
+                shutil.copyfile(src, dst)
     return prm, plan, job_path, out, out / BAG_DIR
 
 
