@@ -42,6 +42,10 @@ def _synthetic_run(run_dir: Path, n_ticks: int = 960) -> dict:
             # motor A +DCV for 50 us of the 200 us period: mean voltage 0.25 DCV
             bw.write(wire.encode_pwm(PwmSchedule(k, (0, 50_000, 100_000), ((0, 0, 0, 0), (1, 0, 0, 0), (0, 0, 0, 0)),
                                                  (0.3, 0.0, 0.0, 0.0))))
+    import scara_main
+
+    # the paper's Fig. 8 job (a copy): the report names the paper's figures
+    (run_dir / "job.yaml").write_text((Path(scara_main.__file__).parent / "jobs" / "fig8.yaml").read_text())
     summary = {"final_tcp_error_mm": 0.01, "ticks": n_ticks,
                "faults": [{"time_s": 0.1, "unit": "servo", "axis": "A", "kind": "current_limit"}]}
     (run_dir / "summary.json").write_text(json.dumps(summary))
@@ -97,6 +101,27 @@ def test_report_has_every_plot_and_self_contained_html(synthetic):
     text = index.read_text()
     assert "current_limit" in text          # fault table
     assert "final_tcp_error_mm" in text      # summary table
+    titles = _titles(run_dir)
+    assert "Fig." not in titles["motor_torque"]     # Fig. 7 is the fig7 job's case only
+    for name, fig in (("joint_position", "Fig. 8"), ("joint_velocity", "Fig. 8"), ("position_difference", "Fig. 9"),
+                      ("velocity_difference", "Fig. 10"), ("tcp_error", "Fig. 11")):
+        assert fig in titles[name], (name, titles[name])
+
+
+def _titles(run_dir: Path) -> dict[str, str]:
+    """The figure titles the report stores as PNG text (tEXt 'Title')."""
+    out = {}
+    for name in report.PLOTS:
+        data = (run_dir / "report" / f"{name}.png").read_bytes()
+        pos, title = 8, ""
+        while pos < len(data):
+            n = int.from_bytes(data[pos:pos + 4], "big")
+            kind, body = data[pos + 4:pos + 8], data[pos + 8:pos + 8 + n]
+            if kind == b"tEXt" and body.startswith(b"Title\0"):
+                title = body[6:].decode("latin-1")
+            pos += 12 + n
+        out[name] = title
+    return out
 
 
 def test_loaded_run_values(synthetic):
@@ -138,8 +163,10 @@ def test_report_of_an_engine_run(tmp_path):
     job.write_text("job: short\npoints:\n  p0: {joints: [0.0, 30.0, 10.0, 0.0]}\n"
                    "  p1: {joints: [2.0, 30.0, 10.0, 0.0]}\nstart: p0\n"
                    "motions:\n  - {type: ptp, to: p1, speed: 100, accel: 100, payload: 1.0}\nsettle: 0.05\n")
+    from scara_design.summary import summarize_run
+
     run_dir = tmp_path / "run"
-    run_inprocess(job, out_dir=run_dir, mode="averaged", progress=False)
+    summarize_run(run_inprocess(job, out_dir=run_dir, mode="averaged", progress=False))
     index = report.write_report(run_dir)
     for name in report.PLOTS:
         png = run_dir / "report" / f"{name}.png"
@@ -147,6 +174,7 @@ def test_report_of_an_engine_run(tmp_path):
     assert len(_check_html(index)) == len(report.PLOTS)
     run = report.load_run(run_dir)
     assert report.moving_axes(run) == [0]
+    _check_verdicts_and_paths(run_dir, index)
     assert len(run.t_pwm) >= 5 * (len(run.t_joint) - 1)  # one schedule per 0.2 ms tick
     # the averaged plant applies exactly the schedule's mean voltage; it stays within the bus
     assert abs(run.v_mean).max() <= run.params.drive.bus_voltage_V
@@ -166,3 +194,40 @@ def test_report_of_an_engine_run(tmp_path):
     assert len(calls) == len(fast.t_pwm) > 0
     for name in ("t_pwm", "duty", "v_mean", "t_cmd", "cmd_volts", "q"):
         np.testing.assert_array_equal(getattr(fast, name), getattr(generic, name))
+
+
+def _check_verdicts_and_paths(run_dir: Path, index: Path) -> None:
+    """verdicts.json repeats summary.json's numbers; the Fig. 9 trace peaks at the table's following
+    error; the page shows no absolute path of this machine; a non-paper job names no paper figure."""
+    from scara_design.traces import load_traces
+
+    s = json.loads((run_dir / "summary.json").read_text())
+    v = json.loads((run_dir / "report" / "verdicts.json").read_text())
+    rows = {r["name"]: r["axes"] for r in v["rows"]}
+    for a in ("A", "B", "Z", "W"):
+        assert rows["peak torque"][a]["value"] == s["peak_motor_torque_nm"][a]
+        assert rows["RMS torque"][a]["value"] == s["rms_motor_torque_nm"][a]
+        assert rows["RMS torque"][a]["limit"] == s["rated_motor_torque_nm"][a]
+        assert rows["following error"][a]["value"] == s["max_following_error_pulses"][a]
+    assert v["final_tcp_error"]["value"] == s["final_tcp_error_mm"]
+    run = report.load_run(run_dir)
+    tr = load_traces(run_dir / "bag", run.params)
+    assert list(np.abs(tr.fe_counts).max(axis=0)) == [s["max_following_error_pulses"][a] for a in "ABZW"]
+    text = index.read_text()
+    assert str(run_dir) not in text and str(run_dir.parent) not in text and "/work/" not in text
+    assert report.paper_case(run_dir, s) is None
+    assert all(t and "Fig." not in t for t in _titles(run_dir).values())
+
+
+def test_paper_case_is_recognised_by_the_job_content(tmp_path):
+    import scara_main
+
+    jobs = Path(scara_main.__file__).parent / "jobs"
+    (tmp_path / "job.yaml").write_text("# a copy under another name\n" + (jobs / "fig8.yaml").read_text())
+    assert report.paper_case(tmp_path, {}) == "fig8"
+    assert report.paper_case(tmp_path, {"job": str(jobs / "fig7.yaml")}) == "fig8"   # the run dir's copy wins
+    (tmp_path / "job.yaml").unlink()
+    assert report.paper_case(tmp_path, {"job": str(jobs / "fig7.yaml")}) == "fig7"
+    edited = (jobs / "fig8.yaml").read_text().replace("speed: 90", "speed: 80")
+    (tmp_path / "job.yaml").write_text(edited)
+    assert report.paper_case(tmp_path, {}) is None

@@ -28,6 +28,7 @@ __all__ = [
     "LIMIT_TOL",
     "REACH_TOL",
     "forward_kinematics",
+    "elbow_position",
     "inverse_kinematics",
     "check_joint_limits",
     "gear_ratios",
@@ -73,6 +74,12 @@ def forward_kinematics(params: RobotParams, q: Sequence[float] | np.ndarray) -> 
     y = a1 * math.sin(t1) + a2 * math.sin(t12)
     z = -params.d2_m - d3
     return (x, y, z, t12 + t4)
+
+
+def elbow_position(params: RobotParams, q: Sequence[float] | np.ndarray) -> tuple[float, float]:
+    """``(x m, y m)`` of the B joint axis (the end of the first link) for joint vector ``q``."""
+    t1 = float(_as_q(q)[0])
+    return (params.a1_m * math.cos(t1), params.a1_m * math.sin(t1))
 
 
 def check_joint_limits(

@@ -29,7 +29,6 @@ import argparse
 import base64
 import html
 import json
-import math
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -37,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scara_common.params import AXES, RobotParams, load_robot
+from scara_common.params import RobotParams, load_robot
 
 __all__ = ["PLOTS", "RunData", "load_run", "hermite", "desired_at", "tcp_error_mm", "write_report", "main"]
 
@@ -52,7 +51,6 @@ PLOTS = (
     "supply_voltage",
     "speed_command",
 )
-MAX_PLOT_POINTS = 4000  # per line; the 5 kHz topics are decimated to this
 
 
 @dataclass
@@ -147,12 +145,6 @@ def mean_voltage(params: RobotParams, starts_ns: Sequence[int], states: Sequence
     return params.drive.bus_voltage_V * np.array(on_ns, float) / period_ns
 
 
-def _decimate(*arrays: np.ndarray, max_points: int = MAX_PLOT_POINTS) -> list[np.ndarray]:
-    n = len(arrays[0])
-    step = max(1, math.ceil(n / max_points))
-    return [a[::step] for a in arrays]
-
-
 # --------------------------------------------------------------------------- loading
 
 
@@ -214,160 +206,6 @@ def load_run(run_dir: str | Path, params: RobotParams | None = None) -> RunData:
     )
 
 
-# --------------------------------------------------------------------------- plotting
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _unit(params: RobotParams, i: int, kind: str) -> tuple[float, str]:
-    """(scale, unit) for display of axis i: rad -> deg, m -> mm."""
-    pris = params.joints[i].prismatic
-    if kind == "pos":
-        return (1e3, "mm") if pris else (180.0 / math.pi, "deg")
-    return (1e3, "mm/s") if pris else (180.0 / math.pi, "deg/s")
-
-
-def _mark_faults(ax, faults: list[dict[str, Any]]) -> None:
-    for j, f in enumerate(faults):
-        t = f.get("time_s")
-        if t is None:
-            continue
-        label = f"fault: {f.get('kind', '?')} ({f.get('unit', '?')}, axis {f.get('axis', '-')})"
-        ax.axvline(float(t), color="red", ls=":", lw=1.2, label=label if j < 3 else None)
-
-
-def _axes_grid(plt, n: int, title: str):
-    fig, axs = plt.subplots(n, 1, figsize=(9, 2.3 * n + 0.8), sharex=True, squeeze=False)
-    fig.suptitle(title)
-    return fig, axs[:, 0]
-
-
-def _finish(fig, axs, path: Path, xlabel: str = "time (s)") -> None:
-    axs[-1].set_xlabel(xlabel)
-    for ax in axs:
-        ax.grid(True, alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc="best", fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    fig.clf()
-
-
-def _plot_all(run: RunData, out: Path) -> dict[str, Path]:
-    plt = _plt()
-    p = run.params
-    faults = run.faults
-    paths = {name: out / f"{name}.png" for name in PLOTS}
-    moving = moving_axes(run)
-    kt = p.motor_array("kt_Nm_per_A")
-    rated = p.motor_array("rated_torque_Nm")
-    peak = np.asarray(p.drive.current_limit_A) * kt
-
-    # Fig. 7: motor torque with rated and peak torque
-    fig, axs = _axes_grid(plt, 4, "Motor torque $K_t I_a$ per axis (Fig. 7)")
-    tm, tau = _decimate(run.t_motor, run.motor_torque)
-    for i, ax in enumerate(axs):
-        ax.plot(tm, tau[:, i], lw=1, label=f"{AXES[i]} motor torque")
-        for sgn in (1, -1):
-            ax.axhline(sgn * rated[i], color="tab:orange", ls="--", lw=0.9, label="rated" if sgn > 0 else None)
-            ax.axhline(sgn * peak[i], color="tab:red", ls="-.", lw=0.9,
-                       label="peak = current limit x $K_t$" if sgn > 0 else None)
-        ax.set_ylabel(f"{AXES[i]} torque (N m)")
-        _mark_faults(ax, faults)
-    _finish(fig, axs, paths["motor_torque"])
-
-    q_des, qd_des = desired_at(run, run.t_joint)
-    tj = run.t_joint
-    for name, kind, act, des, title in (
-        ("joint_position", "pos", run.q, q_des, "Desired and actual joint position (Fig. 8)"),
-        ("joint_velocity", "vel", run.qd, qd_des, "Desired and actual joint velocity (Fig. 8)"),
-    ):
-        fig, axs = _axes_grid(plt, len(moving), title)
-        for ax, i in zip(axs, moving, strict=True):
-            s, u = _unit(p, i, kind)
-            ax.plot(run.t_des, (run.q_des if kind == "pos" else run.qd_des)[:, i] * s, "o", ms=2.5,
-                    color="tab:gray", label="desired (16 ms samples)")
-            ax.plot(tj, des[:, i] * s, lw=1, ls="--", label="desired (interpolated)")
-            ax.plot(tj, act[:, i] * s, lw=1, label="actual")
-            ax.set_ylabel(f"{AXES[i]} ({u})")
-            _mark_faults(ax, faults)
-        _finish(fig, axs, paths[name])
-
-    for name, kind, diff, title in (
-        ("position_difference", "pos", q_des - run.q, "Position difference desired - actual (Fig. 9)"),
-        ("velocity_difference", "vel", qd_des - run.qd, "Velocity difference desired - actual (Fig. 10)"),
-    ):
-        fig, axs = _axes_grid(plt, len(moving), title)
-        for ax, i in zip(axs, moving, strict=True):
-            s, u = _unit(p, i, kind)
-            ax.plot(tj, diff[:, i] * s, lw=1, label=f"{AXES[i]} desired - actual")
-            ax.set_ylabel(f"{AXES[i]} ({u})")
-            _mark_faults(ax, faults)
-        _finish(fig, axs, paths[name])
-
-    # Fig. 11: end-effector error
-    err = tcp_error_mm(run)
-    fig, axs = _axes_grid(plt, 2, "End-effector position error FK(desired) - FK(actual) (Fig. 11)")
-    for k, (ax, lbl) in enumerate(zip(axs, ("X", "Y"), strict=True)):
-        ax.plot(tj, err[:, k], lw=1, label=f"{lbl} error")
-        if len(err):
-            ax.plot(tj[-1], err[-1, k], "s", color="tab:red", label=f"final: {err[-1, k]:+.4f} mm")
-        ax.axhline(0.05, color="tab:green", ls="--", lw=0.8, label="+-0.05 mm")
-        ax.axhline(-0.05, color="tab:green", ls="--", lw=0.8)
-        ax.set_ylabel(f"{lbl} error (mm)")
-        _mark_faults(ax, faults)
-    _finish(fig, axs, paths["tcp_error"])
-
-    # motor current with the drive's current limit
-    fig, axs = _axes_grid(plt, 4, "Armature current $I_a$ per axis")
-    for i, ax in enumerate(axs):
-        ax.plot(tm, tau[:, i] / kt[i], lw=1, label=f"{AXES[i]} current")
-        lim = p.drive.current_limit_A[i]
-        ax.axhline(lim, color="tab:red", ls="-.", lw=0.9, label="current limit")
-        ax.axhline(-lim, color="tab:red", ls="-.", lw=0.9)
-        ax.set_ylabel(f"{AXES[i]} current (A)")
-        _mark_faults(ax, faults)
-    _finish(fig, axs, paths["motor_current"])
-
-    # supplied mean voltage and duty
-    fig, axs = _axes_grid(plt, 4, "Mean supplied voltage per 0.2 ms period (PWM schedule) and duty")
-    tp, vm, du = _decimate(run.t_pwm, run.v_mean, run.duty)
-    bus = p.drive.bus_voltage_V
-    for i, ax in enumerate(axs):
-        if len(tp):
-            ax.plot(tp, vm[:, i], lw=0.8, label=f"{AXES[i]} mean voltage (V)")
-            ax.plot(tp, du[:, i] * bus, lw=0.8, ls="--", label="commanded duty x DCV (V)")
-        ax.axhline(bus, color="tab:red", ls="-.", lw=0.9, label=f"DCV = {bus:g} V")
-        ax.axhline(-bus, color="tab:red", ls="-.", lw=0.9)
-        ax.set_ylabel(f"{AXES[i]} voltage (V)")
-        _mark_faults(ax, faults)
-    _finish(fig, axs, paths["supply_voltage"])
-
-    # speed command vs measured motor speed
-    fig, axs = _axes_grid(plt, 4, "Speed command (D/A, scaled to motor speed) and motor speed")
-    vmax = p.drive.speed_command_vmax_V
-    wmax = p.motor_array("max_speed_rad_s")
-    for i, ax in enumerate(axs):
-        if len(run.t_cmd):
-            ax.step(run.t_cmd, run.cmd_volts[:, i] / vmax * wmax[i], where="post", lw=0.9,
-                    label=f"{AXES[i]} speed command")
-        ax.plot(tm, _decimate(run.t_motor, run.motor_speed)[1][:, i], lw=0.9, label="motor speed")
-        ax.axhline(wmax[i], color="tab:red", ls="-.", lw=0.9, label="+-Vmax = +-max motor speed")
-        ax.axhline(-wmax[i], color="tab:red", ls="-.", lw=0.9)
-        ax.set_ylabel(f"{AXES[i]} (rad/s motor)")
-        _mark_faults(ax, faults)
-    _finish(fig, axs, paths["speed_command"])
-    plt.close("all")
-    return paths
-
-
 # --------------------------------------------------------------------------- HTML
 
 
@@ -394,25 +232,112 @@ def _fmt(x: Any) -> str:
     return str(x)
 
 
-def _html(run: RunData, run_dir: Path, pngs: dict[str, Path]) -> str:
+def paper_case(run_dir: Path, summary: dict[str, Any]) -> str | None:
+    """``"fig7"`` / ``"fig8"`` when the run's job (``run_dir/job.yaml``, else summary ``job``) is the
+    paper's case of that figure (the same points, start, motions and settle as the shipped job), else None."""
+    import scara_main
+    import yaml
+
+    jobs = Path(scara_main.__file__).resolve().parent / "jobs"
+    cand = [run_dir / "job.yaml", summary.get("job")]
+    path = next((Path(c) for c in cand if c and Path(c).is_file()), None)
+    if path is None:
+        return None
+    keys = ("points", "start", "motions", "settle")
+    try:
+        mine = yaml.safe_load(path.read_text())
+        for case in ("fig7", "fig8"):
+            ref = yaml.safe_load((jobs / f"{case}.yaml").read_text())
+            if isinstance(mine, dict) and all(mine.get(k) == ref.get(k) for k in keys):
+                return case
+    except (OSError, yaml.YAMLError):
+        return None
+    return None
+
+
+def run_plan(run_dir: Path, summary: dict[str, Any], params: RobotParams):
+    """The run's :class:`scara_main.planner.Plan` from ``run_dir/job.yaml`` (else summary ``job``) and
+    ``params``, None when no job file is there (a sweep run) or it no longer plans."""
+    from scara_main.job import load_job
+    from scara_main.planner import Plan
+
+    for cand in (run_dir / "job.yaml", summary.get("job")):
+        if cand and Path(cand).is_file():
+            try:
+                return Plan(params, load_job(cand, params))
+            except (OSError, ValueError):
+                return None
+    return None
+
+
+def _shown_path(value: Any, run_dir: Path) -> Any:
+    """An absolute path as seen from the run directory (relative inside it, else the file name)."""
+    if not isinstance(value, str) or not value.startswith("/"):
+        return value
+    p = Path(value)
+    try:
+        return str(p.resolve().relative_to(run_dir.resolve()))
+    except ValueError:
+        return p.name
+
+
+def _shown(d: Any, run_dir: Path) -> Any:
+    if isinstance(d, dict):
+        return {k: _shown(v, run_dir) for k, v in d.items()}
+    if isinstance(d, list):
+        return [_shown(v, run_dir) for v in d]
+    return _shown_path(d, run_dir)
+
+
+CAPTIONS = {
+    "motor_torque": "K_t I_a per axis on its own scale; rated and peak capacity (current limit x K_t) drawn when "
+                    "near the signal, else named in the note.",
+    "joint_position": "Desired (16 ms samples and interpolated) and actual joint position of each moving axis.",
+    "joint_velocity": "Desired and actual joint velocity of each moving axis.",
+    "position_difference": "Following error r_k - counts(k) in encoder counts (right axis: the joint angle it "
+                           "amounts to); its maximum is the verdict table's following error.",
+    "velocity_difference": "Desired - actual joint velocity at the 1 ms joint-state stamps.",
+    "tcp_error": "X and Y error over the run; bottom: the settle window zoomed, with the 0.05 mm band, the "
+                 "|error| (x, y, z) and where it enters the band for good.",
+    "motor_current": "Armature current per axis on its own scale; the current limit drawn when near, else noted.",
+    "supply_voltage": "Mean voltage of each 0.2 ms PWM schedule (dead and storage time included) and the commanded "
+                      "duty x DCV.",
+    "speed_command": "Left: speed command (held) and motor speed; right: their difference.",
+}
+
+
+def _html(run: RunData, run_dir: Path, pngs: dict[str, Path], case: str | None) -> str:
+    from scara_design.animation import animation_html
+    from scara_design.verdicts import verdicts, verdicts_html
+
     esc = html.escape
+    s = run.summary
+    job = _shown_path(str(s.get("job")), run_dir) if s.get("job") else "-"
+    robot = _shown_path(str(s.get("robot_file") or run.params.source), run_dir)
+    dur = run.t_joint[-1] if len(run.t_joint) else 0.0
+    case_text = {"fig7": " (the paper's Fig. 7 case)", "fig8": " (the paper's Figs. 8-11 case)"}.get(case or "", "")
     parts = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'>",
         f"<title>SCARA run report: {esc(run_dir.name)}</title>",
-        "<style>body{font-family:sans-serif;margin:2em;max-width:1000px}"
+        "<style>body{font-family:sans-serif;margin:2em;max-width:1100px}"
         "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 8px;text-align:left}"
-        "img{max-width:100%;border:1px solid #eee;margin:0.5em 0}</style></head><body>",
+        "table.verdicts td{font-family:monospace;font-size:0.8em;white-space:nowrap}"
+        "img{max-width:100%;border:1px solid #eee;margin:0.5em 0}.cap{color:#555;font-size:0.9em}</style>"
+        "</head><body>",
         f"<h1>SCARA run report: {esc(run_dir.name)}</h1>",
-        f"<p>Robot file: {esc(run.params.source)}. Duration {run.t_joint[-1] if len(run.t_joint) else 0:.4f} s, "
-        f"{len(run.t_joint)} joint-state samples.</p>",
-        "<h2>Summary</h2><table><tr><th>quantity</th><th>value</th></tr>",
+        f"<p>job <b>{esc(str(job))}</b>{esc(case_text)}, robot <b>{esc(str(robot))}</b>, engine "
+        f"{esc(str(s.get('engine', '-')))}, PWM {esc(str(s.get('pwm_mode', '-')))}; {dur:.4f} s simulated"
+        f"{', <b>interrupted</b>' if s.get('interrupted') else ''}.</p>",
+        "<h2>Verdicts</h2>",
     ]
-    rows = _flatten(run.summary) if run.summary else [("(no summary.json)", "")]
-    err = tcp_error_mm(run)
-    if len(err):
-        rows.append(("final tcp error X, Y (mm, from the bag)", f"{err[-1, 0]:+.5f}, {err[-1, 1]:+.5f}"))
-    parts += [f"<tr><td>{esc(k)}</td><td>{esc(v)}</td></tr>" for k, v in rows]
-    parts.append("</table>")
+    q_final = run.q[-1] if len(run.q) else None
+    parts.append(verdicts_html(verdicts(s, run.params, q_final)) if s else "<p>(no summary.json)</p>")
+    parts.append("<h2>The arm in motion</h2>")
+    parts.append(animation_html(run))
+    for name, path in pngs.items():
+        data = base64.b64encode(path.read_bytes()).decode("ascii")
+        parts.append(f"<h2>{esc(name.replace('_', ' '))}</h2><p class='cap'>{esc(CAPTIONS.get(name, ''))}</p>")
+        parts.append(f"<img alt='{esc(name)}' src='data:image/png;base64,{data}'>")
     parts.append("<h2>Faults</h2>")
     if run.faults:
         keys = sorted({k for f in run.faults for k in f})
@@ -422,26 +347,34 @@ def _html(run: RunData, run_dir: Path, pngs: dict[str, Path]) -> str:
         parts.append("</table>")
     else:
         parts.append("<p>none</p>")
-    for name, path in pngs.items():
-        data = base64.b64encode(path.read_bytes()).decode("ascii")
-        parts.append(f"<h2>{esc(name.replace('_', ' '))}</h2>")
-        parts.append(f"<img alt='{esc(name)}' src='data:image/png;base64,{data}'>")
-    parts.append("</body></html>")
+    rows = _flatten(_shown(s, run_dir)) if s else [("(no summary.json)", "")]
+    parts.append("<details><summary>every summary.json value</summary><table><tr><th>key</th><th>value</th></tr>")
+    parts += [f"<tr><td>{esc(k)}</td><td>{esc(v)}</td></tr>" for k, v in rows]
+    parts.append("</table></details></body></html>")
     return "\n".join(parts)
 
 
 def write_report(run_dir: str | Path, params: RobotParams | None = None, run: RunData | None = None) -> Path:
-    """Write ``run_dir/report/{*.png, index.html}``; return the HTML path.
+    """Write ``run_dir/report/{*.png, verdicts.json, index.html}``; return the HTML path.
 
     ``run`` (already loaded data) skips reading the bag; ``params`` overrides the robot file.
     """
+    from scara_design.figures import plot_run
+    from scara_design.traces import load_traces
+    from scara_design.verdicts import verdicts
+
     run_dir = Path(run_dir)
     run = run if run is not None else load_run(run_dir, params)
     out = run_dir / "report"
     out.mkdir(parents=True, exist_ok=True)
-    pngs = _plot_all(run, out)
+    case = paper_case(run_dir, run.summary)
+    plan = run_plan(run_dir, run.summary, run.params)
+    pngs = plot_run(run, load_traces(run_dir / "bag", run.params), out, case, plan)
+    if run.summary:
+        v = verdicts(run.summary, run.params, run.q[-1] if len(run.q) else None)
+        (out / "verdicts.json").write_text(json.dumps(v.to_dict(), indent=2, default=_fmt) + "\n")
     index = out / "index.html"
-    index.write_text(_html(run, run_dir, pngs))
+    index.write_text(_html(run, run_dir, pngs, case))
     return index
 
 

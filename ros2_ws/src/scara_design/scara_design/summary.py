@@ -56,7 +56,8 @@ from scara_common.records import (
 from scara_common.timebase import INTERP_POINTS, POSITION_TICKS, TICK_NS
 from scara_record import cdr as messages
 
-__all__ = ["summarize", "summarize_run", "per_axis", "following_error_pulses", "faults_from_diagnostics",
+__all__ = ["summarize", "summarize_run", "per_axis", "following_error_series", "following_error_pulses",
+           "faults_from_diagnostics",
            "SUMMARY_FILE", "NODE_ORDER"]
 
 SUMMARY_FILE = "summary.json"
@@ -78,23 +79,25 @@ def _display_units(values: np.ndarray) -> np.ndarray:
     return np.asarray(values, float) * np.array([_RAD_TO_DEG, _RAD_TO_DEG, 1e3, _RAD_TO_DEG])
 
 
-def following_error_pulses(sensor_ticks: Sequence[int], sensor_counts: np.ndarray,
+def following_error_series(sensor_ticks: Sequence[int], sensor_counts: np.ndarray,
                            setpoints: dict[int, tuple[int, ...]],
-                           initial_counts: Sequence[int] | None = None) -> np.ndarray:
-    """Max |r_k - counts(k)| per axis over the axis ticks (k % 8 == 0) that have a setpoint.
+                           initial_counts: Sequence[int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(ticks (M,), r_k - counts(k) (M, 4), ints) at the axis ticks (k % 8 == 0) that have a setpoint.
 
-    ``sensor_ticks``/``sensor_counts`` (N, 4): the recorded encoder counts at axis ticks;
-    ``setpoints``: tick -> S_n. ``initial_counts``: S_{-1} (the start position in counts);
-    default: the counts of the first sample.
+    r_k is the axis controller's interpolated setpoint: r_k = S_{n-1} + round((j + 1)(S_n - S_{n-1}) / 10)
+    at k = n_tick + 8 j. ``sensor_ticks``/``sensor_counts`` (N, 4): the recorded encoder counts at
+    axis ticks; ``setpoints``: tick -> S_n. ``initial_counts``: S_{-1} (the start position in
+    counts); default: the counts of the first sample.
     """
     idx = {int(k): i for i, k in enumerate(sensor_ticks)}
+    ticks: list[int] = []
+    errs: list[list[int]] = []
     if not idx:
-        return np.zeros(4)
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 4), dtype=np.int64)
     if initial_counts is None:
         prev = tuple(int(c) for c in sensor_counts[idx[min(idx)]])
     else:
         prev = tuple(int(c) for c in initial_counts)
-    worst = [0, 0, 0, 0]
     for n_tick in sorted(setpoints):
         sp = setpoints[n_tick]
         for j in range(INTERP_POINTS):
@@ -103,11 +106,19 @@ def following_error_pulses(sensor_ticks: Sequence[int], sensor_counts: np.ndarra
             if i is None:
                 continue
             c = sensor_counts[i]
-            for a in range(4):
-                r = prev[a] + round_half_away_div((j + 1) * (sp[a] - prev[a]), INTERP_POINTS)
-                worst[a] = max(worst[a], abs(r - int(c[a])))
+            ticks.append(k)
+            errs.append([prev[a] + round_half_away_div((j + 1) * (sp[a] - prev[a]), INTERP_POINTS) - int(c[a])
+                         for a in range(4)])
         prev = sp
-    return np.array(worst)
+    return np.array(ticks, dtype=np.int64), np.array(errs, dtype=np.int64).reshape(-1, 4)
+
+
+def following_error_pulses(sensor_ticks: Sequence[int], sensor_counts: np.ndarray,
+                           setpoints: dict[int, tuple[int, ...]],
+                           initial_counts: Sequence[int] | None = None) -> np.ndarray:
+    """Max |r_k - counts(k)| per axis of :func:`following_error_series` (zeros if it is empty)."""
+    _, err = following_error_series(sensor_ticks, sensor_counts, setpoints, initial_counts)
+    return np.abs(err).max(axis=0) if len(err) else np.zeros(4)
 
 
 def faults_from_diagnostics(last_status: dict[str, tuple[int, list[tuple[str, str]]]]) -> list[dict[str, Any]]:

@@ -34,6 +34,7 @@ settling_time_s                 time after the end of the last motion at which t
 overshoot_pct                   max over moving axes of max(0, max_t s (q(t) - q1)) / |q1 - q0| * 100
                                 over the last motion q0 -> q1 and after it (s = sign(q1 - q0))
 peak_torque_ratio               max over axes of peak |K_t I_a| / rated torque
+peak_capacity_ratio             max over axes of peak |K_t I_a| / peak capacity (current limit x K_t)
 rms_torque_ratio                max over axes of RMS K_t I_a / rated torque (over the run)
 energy_J                        sum over axes of the integral of V_mean I dt: V_mean = mean voltage of each
                                 0.2 ms PWM schedule, I = K_t I_a / K_t interpolated to the period centre
@@ -77,6 +78,7 @@ __all__ = [
     "run_id",
     "execute_run",
     "run_metrics",
+    "settling_time",
     "run_sweep",
     "read_rows",
     "best_runs",
@@ -89,6 +91,7 @@ METRICS = (
     "settling_time_s",
     "overshoot_pct",
     "peak_torque_ratio",
+    "peak_capacity_ratio",
     "rms_torque_ratio",
     "energy_J",
     "faults",
@@ -236,21 +239,34 @@ def _split(values: dict[str, Any]) -> tuple[dict[str, Any], dict[str, str], dict
     return job_changes, motors, overrides
 
 
-def _fk_xyz(params, q: np.ndarray) -> np.ndarray:
+def fk_xyz(params, q: np.ndarray) -> np.ndarray:
+    """Tool (x, y, z) in m of joint samples q (N, 4), Eq. (1)."""
     from scara_design.report import fk_xy
 
     return np.column_stack([fk_xy(params, q), -params.d2_m - q[:, 2]])
 
 
-def run_metrics(run_dir: str | Path, params, plan, band_mm: float = DEFAULT_BAND_MM) -> dict[str, float]:
-    """The :data:`METRICS` of a finished run (``run_dir/bag``, ``run_dir/summary.json``) and its plan."""
+def settling_time(t: np.ndarray, err_mm: np.ndarray, t_end_motion: float, band_mm: float) -> float:
+    """Time (s) after ``t_end_motion`` at which ``err_mm`` (at stamps ``t``) enters ``band_mm`` for
+    good: 0 if it is inside from the motion end on, NaN if it is outside at the end (or empty)."""
+    if not len(err_mm) or err_mm[-1] > band_mm:
+        return math.nan
+    out = np.flatnonzero((t >= t_end_motion - 1e-12) & (err_mm > band_mm))
+    return float(t[out[-1] + 1] - t_end_motion) if len(out) else 0.0
+
+
+def run_metrics(run_dir: str | Path, params, plan, band_mm: float = DEFAULT_BAND_MM, run=None) -> dict[str, float]:
+    """The :data:`METRICS` of a finished run (``run_dir/bag``, ``run_dir/summary.json``) and its plan.
+
+    ``run``: the run already loaded (:func:`scara_design.report.load_run`), else it is read.
+    """
     from scara_common.timebase import TICK_NS
 
     from scara_design.report import load_run
 
     tick_s = TICK_NS * 1e-9
 
-    run = load_run(run_dir, params)
+    run = run if run is not None else load_run(run_dir, params)
     s = run.summary
     rated = params.motor_array("rated_torque_Nm")
     kt = params.motor_array("kt_Nm_per_A")
@@ -261,15 +277,10 @@ def run_metrics(run_dir: str | Path, params, plan, band_mm: float = DEFAULT_BAND
     m["max_following_error_pulses"] = float(max(fe.values())) if fe else math.nan
     # settling: the TCP error against the plan sampled at the actual stamps
     q_des = plan.sample(run.t_joint)[0]
-    err = np.linalg.norm(_fk_xyz(params, q_des) - _fk_xyz(params, run.q), axis=1) * 1e3
+    err = np.linalg.norm(fk_xyz(params, q_des) - fk_xyz(params, run.q), axis=1) * 1e3
     bounds = plan.segment_bounds()
     t_end_motion = bounds[-1][1] * tick_s if bounds else 0.0
-    after = run.t_joint >= t_end_motion - 1e-12
-    if not len(err) or err[-1] > band_mm:
-        m["settling_time_s"] = math.nan
-    else:
-        out = np.flatnonzero(after & (err > band_mm))
-        m["settling_time_s"] = float(run.t_joint[out[-1] + 1] - t_end_motion) if len(out) else 0.0
+    m["settling_time_s"] = settling_time(run.t_joint, err, t_end_motion, band_mm)
     # overshoot of the last motion per moving axis
     over = 0.0
     if bounds:
@@ -284,10 +295,12 @@ def run_metrics(run_dir: str | Path, params, plan, band_mm: float = DEFAULT_BAND
                 over = max(over, max(0.0, float(exc)) / abs(d) * 100.0)
     m["overshoot_pct"] = over
     if len(tau):
-        m["peak_torque_ratio"] = float(np.max(np.max(np.abs(tau), axis=0) / rated))
+        peak = np.max(np.abs(tau), axis=0)
+        m["peak_torque_ratio"] = float(np.max(peak / rated))
+        m["peak_capacity_ratio"] = float(np.max(peak / (np.asarray(params.drive.current_limit_A) * kt)))
         m["rms_torque_ratio"] = float(np.max(np.sqrt(np.mean(tau**2, axis=0)) / rated))
     else:
-        m["peak_torque_ratio"] = m["rms_torque_ratio"] = math.nan
+        m["peak_torque_ratio"] = m["peak_capacity_ratio"] = m["rms_torque_ratio"] = math.nan
     if len(run.t_pwm) and len(run.t_motor):
         tc = run.t_pwm + 0.5 * tick_s
         cur = np.column_stack([np.interp(tc, run.t_motor, tau[:, i] / kt[i]) for i in range(4)])
