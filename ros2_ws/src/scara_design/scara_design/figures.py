@@ -96,7 +96,7 @@ def mark_faults(ax, faults: list[dict[str, Any]]) -> None:
 
 
 def axes_grid(pyplot, n: int, title: str, cols: int = 1):
-    fig, axs = pyplot.subplots(n, cols, figsize=(9 if cols == 1 else 11, 2.3 * n + 0.8), sharex=True,
+    fig, axs = pyplot.subplots(n, cols, figsize=(9 if cols == 1 else 11, 2.3 * n + 0.8), sharex="col",
                                squeeze=False)
     fig.suptitle(title)
     return fig, (axs[:, 0] if cols == 1 else axs)

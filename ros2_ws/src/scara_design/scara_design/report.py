@@ -382,12 +382,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="scripts/report", description=__doc__.split("\n")[0])
     ap.add_argument("run_dir", help="run directory holding bag/ and summary.json")
     ap.add_argument("--robot", help="robot parameter file (default: RUN_DIR/robot.yaml or the paper's SCARA)")
+    ap.add_argument("--compare", nargs="+", metavar="OTHER_RUN", default=[],
+                    help="also compare RUN_DIR with these runs (RUN_DIR/report/compare/index.html)")
     a = ap.parse_args(argv)
     run_dir = Path(a.run_dir)
-    if not (run_dir / "bag" / "metadata.yaml").is_file():
-        what = "no such directory" if not run_dir.is_dir() else "holds no recorded bag (bag/metadata.yaml)"
-        print(f"error: {run_dir}: {what}; give a run directory written by scripts/simulate", file=sys.stderr)
-        return 2
+    for d in (run_dir, *map(Path, a.compare)):
+        if not (d / "bag" / "metadata.yaml").is_file():
+            what = "no such directory" if not d.is_dir() else "holds no recorded bag (bag/metadata.yaml)"
+            print(f"error: {d}: {what}; give a run directory written by scripts/simulate", file=sys.stderr)
+            return 2
     try:
         params = load_robot(a.robot) if a.robot else None
     except ValueError as exc:  # ParameterError
@@ -395,6 +398,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     path = write_report(run_dir, params)
     print(path)
+    if a.compare:
+        from scara_design.compare import write_compare
+
+        print(write_compare(run_dir, a.compare))
     return 0
 
 
