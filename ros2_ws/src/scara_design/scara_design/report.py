@@ -1,21 +1,24 @@
-"""Report of one run (Section V, Figs. 7-11): PNG plots and one self-contained HTML page.
+"""Report of one run (Section V, Figs. 7-11): verdicts, plots, the arm in motion, one self-contained HTML page.
 
-``scripts/report RUN_DIR`` -> :func:`write_report` reads ``RUN_DIR/bag`` and ``RUN_DIR/summary.json``
-and writes ``RUN_DIR/report/*.png`` and ``RUN_DIR/report/index.html`` (the PNGs embedded as
-base64 data URIs, so the page opens with no network and can be mailed on its own).
+``scripts/report RUN_DIR [--compare OTHER ...]`` -> :func:`write_report` reads ``RUN_DIR/bag`` and
+``RUN_DIR/summary.json`` and writes ``RUN_DIR/report/*.png``, ``verdicts.json`` and ``index.html``
+(PNGs embedded as base64 data URIs, the animation inline: the page opens with no network and can be
+mailed on its own); ``--compare`` also writes ``RUN_DIR/report/compare/`` (:mod:`scara_design.compare`).
 
-Plots (one PNG each, file names in :data:`PLOTS`):
+The page: the verdict table (:mod:`scara_design.verdicts`), the arm in motion
+(:mod:`scara_design.animation`), the plots of :data:`PLOTS` (:mod:`scara_design.figures`; titles name
+a paper figure only when :func:`paper_case` recognises the run's job), the faults, every summary value.
 
 =================== ======================================================================
-motor_torque        K_t I_a per axis with +-rated and +-peak (current_limit * K_t) torque (Fig. 7)
+motor_torque        K_t I_a per axis, rated and peak capacity noted (Fig. 7 for the fig7 job)
 joint_position      desired and actual joint position of each moving axis (Fig. 8)
 joint_velocity      desired and actual joint velocity of each moving axis (Fig. 8)
-position_difference desired - actual joint position, desired interpolated to the actual stamps (Fig. 9)
+position_difference following error r_k - counts(k) in encoder counts (Fig. 9)
 velocity_difference desired - actual joint velocity (Fig. 10)
-tcp_error           end-effector X and Y error FK(desired) - FK(actual) over time and final (Fig. 11)
-motor_current       armature current K_t I_a / K_t with the drive's current limit
+tcp_error           end-effector X and Y error, and the settle window zoomed on the 0.05 mm band (Fig. 11)
+motor_current       armature current K_t I_a / K_t, the drive's current limit noted
 supply_voltage      mean voltage applied over each 0.2 ms period (from the PWM schedule) and duty
-speed_command       speed command (D/A volts scaled to motor rad/s) and measured motor speed
+speed_command       speed command (D/A volts scaled to motor rad/s), motor speed and their difference
 =================== ======================================================================
 
 Faults of ``summary.json`` (``faults``: list of {time_s, unit, axis, kind, ...}) are marked on
@@ -38,7 +41,8 @@ from typing import Any
 import numpy as np
 from scara_common.params import RobotParams, load_robot
 
-__all__ = ["PLOTS", "RunData", "load_run", "hermite", "desired_at", "tcp_error_mm", "write_report", "main"]
+__all__ = ["PLOTS", "RunData", "load_run", "hermite", "desired_at", "tcp_error_mm", "paper_case", "run_plan",
+           "write_report", "main"]
 
 PLOTS = (
     "motor_torque",
@@ -321,7 +325,8 @@ def _html(run: RunData, run_dir: Path, pngs: dict[str, Path], case: str | None) 
         f"<title>SCARA run report: {esc(run_dir.name)}</title>",
         "<style>body{font-family:sans-serif;margin:2em;max-width:1100px}"
         "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 8px;text-align:left}"
-        "table.verdicts td{font-family:monospace;font-size:0.8em;white-space:nowrap}"
+        "table.verdicts th{white-space:nowrap}table.verdicts td{font-family:monospace;font-size:0.8em}"
+        "table.verdicts td:last-child{font-family:sans-serif;max-width:16em;color:#555}"
         "img{max-width:100%;border:1px solid #eee;margin:0.5em 0}.cap{color:#555;font-size:0.9em}</style>"
         "</head><body>",
         f"<h1>SCARA run report: {esc(run_dir.name)}</h1>",

@@ -625,9 +625,11 @@ def format_best(spec: TuneSpec, rows: list[dict[str, str]], n: int = BEST_ROWS) 
     ranked = sorted((r for r in rows if r.get("status") == "ok" and r.get("feasible") == "True"),
                     key=lambda r: (1 if spec.direction == "minimize" else -1) * sweep._num(r["objective"]))[:n]
     cols = ["trial", spec.objective, *spec.keys, *(m for m in spec.constraints if m != spec.objective)]
-    lines = ["  ".join(f"{c[-28:]:>14s}" for c in cols)]
-    for r in ranked:
-        lines.append("  ".join(f"{_short(r.get(c, '')):>14s}" for c in cols))
+    heads = [c.split(".")[-1] for c in cols]
+    cells = [[_short(r.get(c, "")) for c in cols] for r in ranked]
+    widths = [max(len(h), *(len(row[j]) for row in cells)) if cells else len(h) for j, h in enumerate(heads)]
+    lines = ["  ".join(h.rjust(w) for h, w in zip(heads, widths, strict=True))]
+    lines += ["  ".join(c.rjust(w) for c, w in zip(row, widths, strict=True)) for row in cells]
     return "\n".join(lines)
 
 
