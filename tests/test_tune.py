@@ -41,20 +41,30 @@ def _spec(tmp_path: Path, trials: int, seed: int = 2, **extra) -> Path:
 
 
 def test_finds_the_known_constrained_optimum(tmp_path):
-    res = tune.run_study(_spec(tmp_path, 60), tmp_path / "out", workers=1, progress=False, evaluate=model)
-    b = res["best"]
-    assert res["executed"] == 60 and b["feasible"] and b["trials"] == 60
-    assert 67.0 <= b["params"][KP] <= 70.0           # at the constraint, not at the unconstrained 80
-    assert abs(b["params"][SKP] - 0.9) < 0.15
-    assert 0.3 <= b["value"] < 0.45
+    found = {}
+    for sampler in ("tpe", "random"):          # the same budget and seeds; random search is the yardstick
+        for seed in (1, 3):
+            d = tmp_path / f"{sampler}{seed}"
+            d.mkdir()
+            res = tune.run_study(_spec(d, 60, seed=seed, sampler=sampler), d / "out", workers=1, progress=False,
+                                 evaluate=model)
+            assert res["executed"] == 60 and res["best"]["feasible"] and res["best"]["trials"] == 60
+            found[sampler, seed] = res["best"]
+    for seed in (1, 3):
+        b = found["tpe", seed]
+        assert 68.0 <= b["params"][KP] <= 70.0           # at the constraint, not at the unconstrained 80
+        assert abs(b["params"][SKP] - 0.9) < 0.1
+        assert 0.3 <= b["value"] < 0.36                  # within 20 % of the optimum 0.3
+    assert sum(found["tpe", s]["value"] for s in (1, 3)) < sum(found["random", s]["value"] for s in (1, 3)) - 0.1
     # the overlay carries the best values, the rest of the list from the base robot
-    p = load_robot(tmp_path / "out" / "best_robot.yaml")
+    out, b = tmp_path / "tpe1" / "out", found["tpe", 1]
+    p = load_robot(out / "best_robot.yaml")
     assert p.gains.position_kp == (b["params"][KP], 60.0, 60.0, 60.0) and p.gains.speed_kp[0] == b["params"][SKP]
-    rows = list(csv.DictReader((tmp_path / "out" / "best_trials.csv").open()))
+    rows = list(csv.DictReader((out / "best_trials.csv").open()))
     vals = [float(r["objective"]) for r in rows]
     assert vals == sorted(vals) and vals[0] == pytest.approx(b["value"]) and len(rows) == tune.BEST_ROWS
     assert all(r["feasible"] == "True" for r in rows)
-    assert (tmp_path / "out" / "convergence.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "convergence.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_parallel_study_resumes_without_rerunning(tmp_path):
