@@ -24,6 +24,9 @@ from bagdigest import digest, first_difference  # noqa: E402
 from cases import CASES, ROOT, WALL_KEYS, robot_file  # noqa: E402
 
 REFERENCE = json.loads((HERE / "reference/bags.json").read_text())["cases"]
+#: summary keys whose content follows the contract's topic list (message_counts gained /scara/encoder;
+#: compared on the reference's topics)
+ADDED_KEYS = {"message_counts"}
 ENGINES = {"stepwise": [], "compiled": ["--fast"]}
 
 
@@ -54,11 +57,14 @@ RUNS = [(n, e) for n in sorted(CASES) for e in sorted(ENGINES) if (n, e) != ("fi
 def test_bag_identical_to_reference(tmp_path, name, engine):
     out = _run(name, engine, tmp_path)
     ref = REFERENCE[name]
-    got = digest(out / "bag")
+    got = digest(out / "bag", set(ref["digest"]["topics"]))   # the topics of the reference (the contract has grown)
     assert got["topics"] == ref["digest"]["topics"], f"{name} ({engine}): per-topic content differs"
     assert got["stream"] == ref["digest"]["stream"], f"{name} ({engine}): publication order differs"
     summary = json.loads((out / "summary.json").read_text())
-    assert {k: v for k, v in summary.items() if k not in WALL_KEYS} == ref["summary"]
+    assert {k: v for k, v in summary.items() if k not in WALL_KEYS | ADDED_KEYS} == {
+        k: v for k, v in ref["summary"].items() if k not in ADDED_KEYS}
+    counts = ref["summary"]["message_counts"]
+    assert {t: n for t, n in summary["message_counts"].items() if t in counts} == counts
 
 
 def test_short_bag_equals_the_kept_reference_bag(tmp_path):
@@ -68,4 +74,4 @@ def test_short_bag_equals_the_kept_reference_bag(tmp_path):
     (ref_dir / "metadata.yaml").write_text((HERE / "reference/short_switched.metadata.yaml").read_text())
     out = _run("short_switched", "stepwise", tmp_path)
     assert digest(ref_dir) == REFERENCE["short_switched"]["digest"]
-    assert first_difference(ref_dir, out / "bag") is None
+    assert first_difference(ref_dir, out / "bag", set(REFERENCE["short_switched"]["digest"]["topics"])) is None

@@ -179,18 +179,18 @@ def test_report_of_an_engine_run(tmp_path):
     # the averaged plant applies exactly the schedule's mean voltage; it stays within the bus
     assert abs(run.v_mean).max() <= run.params.drive.bus_voltage_V
     # the raw-CDR fast path of /scara/pwm gives what the generic decoder gives, value for value
-    import scara_ros.rclpy_msgs as convert
+    from scara_record import fastcdr as convert
 
     calls = []
-    real = convert.pwm_from_cdr_fast
+    real = convert.pwm_from_bytes
     convert_fast = lambda data: calls.append(1) or real(data)  # noqa: E731
     try:
-        convert.pwm_from_cdr_fast = convert_fast
+        convert.pwm_from_bytes = convert_fast
         fast = report.load_run(run_dir)
-        convert.pwm_from_cdr_fast = lambda data: None     # every message through wire.decode_pwm
+        convert.pwm_from_bytes = lambda data: None     # every message through wire.decode_pwm
         generic = report.load_run(run_dir)
     finally:
-        convert.pwm_from_cdr_fast = real
+        convert.pwm_from_bytes = real
     assert len(calls) == len(fast.t_pwm) > 0
     for name in ("t_pwm", "duty", "v_mean", "t_cmd", "cmd_volts", "q"):
         np.testing.assert_array_equal(getattr(fast, name), getattr(generic, name))

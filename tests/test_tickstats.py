@@ -1,5 +1,5 @@
-"""CDR fast paths of scara_ros.rclpy_msgs equal the reference path (rclpy + wire.decode_*), and
-scara_ros.tickstats accounts phases exclusively."""
+"""The CDR readers of scara_ros.rclpy_msgs (template codec, reference fallback) equal the reference
+path (rclpy + wire.decode_*), and scara_ros.tickstats accounts phases exclusively."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from rclpy.serialization import serialize_message
 from scara_common import msgfields as wire
 from scara_common.params import load_robot
+from scara_record import fastcdr
 from scara_record.cdr import fields_to_cdr
 from scara_ros import rclpy_msgs as convert
 from scara_ros import tickstats
@@ -27,8 +28,8 @@ def _reference_pwm(data: bytes):
 def test_pwm_from_cdr_equals_reference(tick, d):
     w = wire.encode_pwm(GEN.schedule(tick, d))
     data = fields_to_cdr(w.msgtype, w.fields)
-    fast = convert._pwm_fast(data, wire)
-    assert fast is not None                      # the engine's layout takes the fast path
+    fast = fastcdr.decode(wire.TOPIC_PWM, data)
+    assert fast is not None                      # the engine's layout takes the template codec
     assert fast == _reference_pwm(data)
     assert all(wire.BRIDGE_ROWS.get(r) is r for r in fast.states)
     assert convert.to_cdr(w) == data
@@ -39,7 +40,7 @@ def test_pwm_other_layouts_take_the_reference_path():
     m = convert.to_msg(w)
     m.points[2].velocities = [1.0, 2.0, 3.0, 4.0]     # legal, not the engine's layout
     data = serialize_message(m)                       # rclpy appends trailing bytes
-    assert convert._pwm_fast(data, wire) is None
+    assert fastcdr.decode(wire.TOPIC_PWM, data) is None
     assert convert.pwm_from_cdr(data) == wire.decode_pwm(m)
     m.points[1].positions = [2.0, 0.0, 0.0, 0.0]      # invalid bridge state: the reference error
     with pytest.raises(ValueError, match="bridge state"):

@@ -30,12 +30,15 @@ def _content(topic: str, data: bytes) -> bytes:
     return data
 
 
-def digest(bag: str | Path) -> dict[str, Any]:
-    """{"stream": sha256 hex, "topics": {topic: {"count": n, "sha256": hex}}} of a bag."""
+def digest(bag: str | Path, topics: set[str] | None = None) -> dict[str, Any]:
+    """{"stream": sha256 hex, "topics": {topic: {"count": n, "sha256": hex}}} of a bag (of ``topics`` only,
+    if given: a topic added to the contract later does not change the digest of the others)."""
     stream = hashlib.sha256()
     per: dict[str, Any] = {}
     with Reader(Path(bag)) as reader:
         for conn, t, raw in reader.messages():
+            if topics is not None and conn.topic not in topics:
+                continue
             data = _content(conn.topic, bytes(raw))
             rec = conn.topic.encode() + b"\0" + struct.pack("<qI", t, len(data)) + bytes(data)
             stream.update(rec)
@@ -46,10 +49,11 @@ def digest(bag: str | Path) -> dict[str, Any]:
             "topics": {k: {"count": n, "sha256": h.hexdigest()} for k, (n, h) in sorted(per.items())}}
 
 
-def first_difference(a: str | Path, b: str | Path) -> str | None:
-    """Where two bags' streams first differ (for a readable failure), or None."""
+def first_difference(a: str | Path, b: str | Path, topics: set[str] | None = None) -> str | None:
+    """Where two bags' streams (of ``topics``, if given) first differ (for a readable failure), or None."""
     with Reader(Path(a)) as ra, Reader(Path(b)) as rb:
-        ia, ib = ra.messages(), rb.messages()
+        ia = (m for m in ra.messages() if topics is None or m[0].topic in topics)
+        ib = (m for m in rb.messages() if topics is None or m[0].topic in topics)
         for i, (x, y) in enumerate(zip(ia, ib, strict=False)):
             if (x[0].topic, x[1], _content(x[0].topic, bytes(x[2]))) != (
                     y[0].topic, y[1], _content(y[0].topic, bytes(y[2]))):

@@ -74,6 +74,9 @@ class AxisController(KernelFaults):
         self.state = kernel.new_state(self.start_counts)
         self._reset_faults()
 
+    def _kernel_tripped(self) -> bool:
+        return bool(self.state[0]["tripped"])
+
     def kernel_faults(self) -> list[Fault]:
         return kernel.trip_faults(self.kparams, self.state)
 
@@ -106,10 +109,10 @@ class AxisController(KernelFaults):
         return self.last_command  # type: ignore[return-value]
 
     def io(self, tick: int, inputs: dict[str, object]) -> list[tuple[str, object]]:
-        """The block on its schedule: the speed command of ``tick`` from Sensors(tick) and the setpoint
-        of the period."""
+        """The block on its schedule: the speed command of ``tick`` from the encoder counts of ``tick`` and
+        the setpoint of the period."""
         sp = inputs["setpoint"]
-        return [(TOPIC_SPEED_COMMAND, self.step(tick, inputs["sensors"].counts, sp))]  # type: ignore[attr-defined]
+        return [(TOPIC_SPEED_COMMAND, self.step(tick, inputs["encoder"].counts, sp))]  # type: ignore[attr-defined]
 
     # ------------------------------------------------------------------ outputs
 

@@ -1,8 +1,8 @@
 """``scripts/simulate``: run a job on the ROS graph or in-process, write bag, summary.json, report.
 
     scripts/simulate [JOB.yaml] [--engine ros|inprocess] [--out DIR] [--pwm switched|averaged]
-                     [--robot FILE] [--no-report] [--external-plant] [--no-progress] [--fast]
-                     [--stall-timeout S]
+                     [--robot FILE] [--no-report] [--external-plant] [--compose NODES ...]
+                     [--no-progress] [--fast] [--stall-timeout S]
 
 Default job: the shipped Fig. 8 job (scara_main/jobs/fig8.yaml). Default out:
 ``runs/<job>-<engine>-<UTC timestamp>``. Default engine: ``ros`` when
@@ -94,6 +94,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--robot", help="robot parameter file (default: the job's robot, else the paper's SCARA)")
     ap.add_argument("--no-report", action="store_true", help="skip the HTML/PNG report")
     ap.add_argument("--external-plant", action="store_true", help="ROS engine: a driver stands in for the plant")
+    ap.add_argument("--compose", action="append", default=[], metavar="NODES",
+                    help="ROS engine: run these nodes in one process, e.g. servo,plant or all (repeatable: one "
+                         "process per --compose); the others each in their own")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     ap.add_argument("--fast", action="store_true",
                     help="inprocess engine: the compiled twin (same messages in the bag, faster; no Ctrl-C mid-run)")
@@ -137,6 +140,18 @@ def main(argv: list[str] | None = None) -> int:
         return _fail("--external-plant: only with --engine ros")
     if args.stall_timeout is not None and not args.stall_timeout > 0:
         return _fail(f"--stall-timeout: must be > 0 s, got {args.stall_timeout}")
+    compose: list[tuple[str, ...]] = []
+    if args.compose:
+        if engine != "ros":
+            return _fail("--compose: only with --engine ros")
+        from scara_bringup.compose import parse_group
+        from scara_bringup.launcher import process_groups
+
+        try:
+            compose = [parse_group(g) for g in args.compose]
+            process_groups(compose, external_plant=args.external_plant)
+        except ValueError as exc:
+            return _fail(f"--compose: {exc}")
     run_ros = None
     if engine == "ros":
         run_ros = _optional("scara_bringup.launcher", "run_ros")
@@ -154,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     progress = not args.no_progress
     if engine == "ros":
         extra = {} if args.stall_timeout is None else {"stall_timeout_s": args.stall_timeout}
-        res = run_ros(job, args.robot, out, pwm_mode=args.pwm, external_plant=args.external_plant,
+        res = run_ros(job, args.robot, out, pwm_mode=args.pwm, external_plant=args.external_plant, compose=compose,
                       progress=progress, **extra)
         summary, ok, interrupted = res.summary, res.returncode == 0, res.interrupted
         stop_signal = res.stop_signal

@@ -29,7 +29,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -39,10 +39,13 @@ from scara_common import schedule
 from scara_common.graph import BLOCKS, GRAPH
 from scara_common.params import RobotParams, load_robot
 from scara_common.timebase import tick_s
+from scara_design.summary import summarize
 from scara_engine.progress import Progress
+from scara_main.controller import from_job_file
+from scara_main.job import load_job_params
 
 __all__ = ["RosRunResult", "RosRunError", "run_ros", "expected_counts", "stalled_node", "DomainLock", "stop_processes",
-           "NODES", "STALL_TIMEOUT_S"]
+           "NODES", "STALL_TIMEOUT_S", "process_groups", "start_process"]
 
 NODES = ("main", "axis", "servo", "plant")
 MODULES = {"main": "scara_main.node", "axis": "scara_axis.node", "servo": "scara_servo.node",
@@ -80,6 +83,7 @@ class RosRunResult:
     recovered: bool = False               # the bag was rebuilt with recover_bag (recorder died)
     stop_latency_s: float = math.nan      # wall time from detecting a failure to every process gone
     ticking_wall_s: float = math.nan      # wall from the first /clock seen (50 ms poll) to the last expected message
+    groups: dict[str, tuple[str, ...]] = field(default_factory=dict)   # process name -> the nodes it hosts
 
 
 def expected_counts(stop_tick: int, end_tick: int, *, external_plant: bool = False) -> dict[str, int]:
@@ -157,11 +161,45 @@ def ros_env(domain_id: int) -> dict[str, str]:
     return env
 
 
-def start_node(which: str, ros_args: list[str], env: dict[str, str], log: IO[bytes]) -> subprocess.Popen:
-    """Start one node (``python -m <module> --ros-args ...``) in its own process group."""
-    cmd = [sys.executable, "-m", MODULES[which], "--ros-args", *ros_args]
+def start_process(group: tuple[str, ...], params_file: Path, env: dict[str, str], log: IO[bytes]) -> subprocess.Popen:
+    """Start the nodes of ``group`` in one process (one node: its own module, as ``ros2 run``; several:
+    scara_bringup.compose) in its own process group, parameters from ``params_file``."""
+    mod = [MODULES[group[0]]] if len(group) == 1 else ["scara_bringup.compose", *group]
+    cmd = [sys.executable, "-m", *mod, "--ros-args", "--params-file", str(params_file)]
     return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                             start_new_session=True)
+
+
+def process_groups(compose: Sequence[Sequence[str]] = (), *, external_plant: bool = False
+                   ) -> dict[str, tuple[str, ...]]:
+    """Process name -> the blocks it hosts: every composed group as one process (named by its nodes,
+    ``"servo+plant"``), every other node alone; without the plant when a driver stands in for it."""
+    groups: list[tuple[str, ...]] = []
+    taken: set[str] = set()
+    for g in compose:
+        blocks = tuple(n for n in NODES if n in set(g))
+        unknown = set(g) - set(NODES)
+        if unknown or not blocks:
+            raise ValueError(f"compose: unknown node {sorted(unknown) or list(g)} (nodes: {', '.join(NODES)})")
+        if taken & set(blocks):
+            raise ValueError(f"compose: {sorted(taken & set(blocks))} in two groups")
+        if external_plant and "plant" in blocks:
+            raise ValueError("compose: the plant is external (--external-plant)")
+        taken |= set(blocks)
+        groups.append(blocks)
+    for n in NODES:
+        if n not in taken and not (external_plant and n == "plant"):
+            groups.append((n,))
+    return {"+".join(g): g for g in groups}
+
+
+def _params_file(path: Path, group: tuple[str, ...], params: Mapping[str, Mapping[str, Any]]) -> Path:
+    """A ROS 2 params file with one section per node of ``group``."""
+    import yaml
+
+    doc = {f"/{BLOCKS[b].node}": {"ros__parameters": dict(params[b])} for b in group}
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
 
 
 def _reap(p: subprocess.Popen, cpu: dict[int, float]) -> bool:
@@ -248,212 +286,266 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
             external_plant: bool = False, progress: bool = True, timeout_s: float | None = None, *,
             stop_tick: int | None = None, domain_id: int | None = None, summarize: bool = True,
             stall_timeout_s: float = STALL_TIMEOUT_S, handle_signals: bool = True,
-            tick_stats: bool = False, node_params: Mapping[str, Mapping[str, Any]] | None = None) -> RosRunResult:
+            tick_stats: bool = False, node_params: Mapping[str, Mapping[str, Any]] | None = None,
+            compose: Sequence[Sequence[str]] = ()) -> RosRunResult:
     """Run ``job_path`` on the ROS graph into ``out_dir`` (``bag/``, ``logs/``, ``summary.json``).
 
     ``timeout_s`` (wall): default 60 s + 20x the simulated length. ``stop_tick``: end earlier
     than the plan (tests). ``external_plant``: start everything but the plant and wait for a
-    driver on the contract topics (docs/ros.md). ``stall_timeout_s``: wall time without a new
-    recorded message, once every node is past its start-up gate (a message on each control-path
-    topic), after which the lockstep counts as stalled. ``handle_signals`` (main thread only):
-    SIGINT/SIGTERM stop the run cleanly (``stop_signal``). ``tick_stats``: every process writes
-    ``out_dir/tickstats/<node>.json`` at shutdown (``scara_ros.tickstats``, wall time per phase).
-    Returns :class:`RosRunResult`; never
-    raises for a node failure (``returncode`` 1, ``failed_node``). ``node_params``: extra node
+    driver on the contract topics (docs/ros.md). ``compose``: groups of nodes to run each in one
+    process (``[("servo", "plant")]``; scara_bringup.compose), a failure is then named by the
+    group (``"servo+plant"``). ``stall_timeout_s``: wall time without a new recorded message, once
+    every node is past its start-up gate (a message on each control-path topic), after which the
+    lockstep counts as stalled. ``handle_signals`` (main thread only): SIGINT/SIGTERM stop the run
+    cleanly (``stop_signal``). ``tick_stats``: every process writes ``out_dir/tickstats/<process>.json``
+    at shutdown (``scara_ros.tickstats``, wall time per phase). ``node_params``: extra node
     parameters, ``{node: {name: value}}`` (e.g. ``{"servo": {"watchdog_timeout_s": 1.0}}``).
+    Returns :class:`RosRunResult`; never raises for a node failure (``returncode`` 1,
+    ``failed_node``).
     """
-    from scara_main.controller import from_job_file
-    from scara_main.job import load_job_params
-
     job_path = Path(job_path)
     params: RobotParams = load_robot(robot_path) if robot_path is not None else load_job_params(job_path)
-    _, _, main = from_job_file(job_path, params)
-    end_tick = main.end_tick
+    end_tick = from_job_file(job_path, params)[2].end_tick
     stop = end_tick if stop_tick is None else int(stop_tick)
     expected = expected_counts(stop, end_tick, external_plant=external_plant)
     timeout = 60.0 + 20.0 * tick_s(stop) if timeout_s is None else float(timeout_s)
     if not stall_timeout_s > 0:
         raise ValueError(f"stall_timeout_s must be > 0, got {stall_timeout_s}")
-
-    run_dir = Path(out_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    bag = run_dir / "bag"
-    if bag.exists():
-        raise RosRunError(f"{bag} already exists")
-    logs = run_dir / "logs"
-    logs.mkdir(exist_ok=True)
-    progress_file = run_dir / "recorder_progress.json"
-    progress_file.unlink(missing_ok=True)
-
-    lock = DomainLock(domain_id)
-    env = ros_env(lock.id)
-    if tick_stats:
-        env["SCARA_TICK_STATS"] = str((run_dir / "tickstats").resolve())   # scara_ros.tickstats.ENV
-    procs: dict[str, subprocess.Popen] = {}
-    files: list[IO[bytes]] = []
-    atexit_hook = lambda: stop_processes(procs, 1.0)  # noqa: E731
-    atexit.register(atexit_hook)
-    common = [*_p("record", True)]
-    if robot_path is not None:
-        common += _p("robot_file", Path(robot_path).resolve())
-    node_args = {
-        "main": common + _p("job", job_path.resolve()) + _p("stop_tick", stop),
-        "axis": common + _p("job", job_path.resolve()),
-        "servo": list(common),
-        "plant": common + _p("job", job_path.resolve()) + _p("pwm_mode", pwm_mode) + _p("stop_tick", stop),
-    }
-    for name, extra_params in (node_params or {}).items():
-        if name not in node_args:
-            raise ValueError(f"node_params: unknown node {name!r} (one of {sorted(node_args)})")
-        for k, v in extra_params.items():
-            node_args[name] += _p(k, repr(float(v)) if isinstance(v, float) else v)
+    groups = process_groups(compose, external_plant=external_plant)
+    run = _Run(Path(out_dir), groups, tick_stats, domain_id)
+    run.prepare(_node_parameters(job_path, robot_path, stop, pwm_mode, node_params))
     bar = Progress(tick_s(stop), label="ros", enabled=progress)
-    failed, message, interrupted, kind = None, "", False, ""
-    t0 = time.perf_counter()
-    t_fail = math.nan
-    t_complete: float | None = None
-    t_first_clock: float | None = None
-    last_tick = -1
-    cpu: dict[int, float] = {}
-    got_signal: dict[str, int | None] = {"sig": None}
-
-    def on_signal(signum: int, frame: Any) -> None:  # noqa: ARG001
-        got_signal["sig"] = got_signal["sig"] or signum
-
-    previous: dict[int, Any] = {}
-    if handle_signals:
-        try:
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                previous[sig] = signal.signal(sig, on_signal)
-        except ValueError:   # not the main thread
-            previous = {}
-
-    def started(counts: dict[str, int]) -> bool:
-        """Every node past its start-up gate (one message on each control-path topic): from then on
-        silence is a stall; before, the nodes' own ``start_timeout_s`` bounds the wait."""
-        return all(counts.get(k, 0) > 0 for k in CONTROL_TOPICS)
-
-    def dead_node() -> str | None:
-        dead = [n for n, p in procs.items() if _reap(p, cpu)]
-        return dead[0] if dead else None
-
     try:
-        def launch(which: str, args: list[str]) -> None:
-            f = open(logs / f"{which}.log", "wb")  # noqa: SIM115 (closed in finally)
-            files.append(f)
-            procs[which] = start_node(which, args, env, f)
+        with _signals(handle_signals) as got_signal:
+            run.start(got_signal)
+            run.poll(expected, timeout, stall_timeout_s, got_signal, bar)
+    finally:
+        run.stop()
+        bar.close(tick_s(max(run.last_tick, 0)))
+    result = run.result(stop)
+    if summarize and (run.bag / "metadata.yaml").exists():
+        result.summary = _summary(result, run, job_path, params, robot_path, pwm_mode)
+    return result
 
-        launch("recorder", _p("out", bag.resolve()) + _p("progress_file", progress_file.resolve()))
+
+def _node_parameters(job: Path, robot: str | Path | None, stop: int, pwm_mode: str,
+                     extra: Mapping[str, Mapping[str, Any]] | None) -> dict[str, dict[str, Any]]:
+    """The parameters of every node of the run (docs/ros.md), with ``extra`` merged in."""
+    common: dict[str, Any] = {"record": True}
+    if robot is not None:
+        common["robot_file"] = str(Path(robot).resolve())
+    j = str(job.resolve())
+    out = {"main": {**common, "job": j, "stop_tick": stop}, "axis": {**common, "job": j},
+           "servo": dict(common), "plant": {**common, "job": j, "pwm_mode": pwm_mode, "stop_tick": stop}}
+    for name, more in (extra or {}).items():
+        if name not in out:
+            raise ValueError(f"node_params: unknown node {name!r} (one of {sorted(out)})")
+        out[name].update(more)
+    return out
+
+
+class _signals:
+    """SIGINT/SIGTERM to the launcher, recorded (main thread only): ``with _signals(on) as got:``."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self.got: dict[str, int | None] = {"sig": None}
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> dict[str, int | None]:
+        if self.enabled:
+            try:
+                for sig in (signal.SIGINT, signal.SIGTERM):
+                    self._previous[sig] = signal.signal(sig, self._on)
+            except ValueError:   # not the main thread
+                self._previous = {}
+        return self.got
+
+    def _on(self, signum: int, frame: Any) -> None:  # noqa: ARG001
+        self.got["sig"] = self.got["sig"] or signum
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
+class _Run:
+    """One ROS run's processes and what the poll learnt (the phases of :func:`run_ros`)."""
+
+    def __init__(self, run_dir: Path, groups: dict[str, tuple[str, ...]], tick_stats: bool,
+                 domain_id: int | None) -> None:
+        self.run_dir = run_dir
+        run_dir.mkdir(parents=True, exist_ok=True)
+        self.bag = run_dir / "bag"
+        if self.bag.exists():
+            raise RosRunError(f"{self.bag} already exists")
+        self.logs = run_dir / "logs"
+        self.logs.mkdir(exist_ok=True)
+        self.progress_file = run_dir / "recorder_progress.json"
+        self.progress_file.unlink(missing_ok=True)
+        self.groups = groups
+        self.lock = DomainLock(domain_id)
+        self.env = ros_env(self.lock.id)
+        if tick_stats:
+            self.env["SCARA_TICK_STATS"] = str((run_dir / "tickstats").resolve())   # scara_ros.tickstats.ENV
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.files: list[IO[bytes]] = []
+        self.cpu: dict[int, float] = {}
+        self.codes: dict[str, int] = {}
+        self.failed: str | None = None
+        self.message, self.kind, self.interrupted = "", "", False
+        self.t0 = time.perf_counter()
+        self.t_fail = math.nan
+        self.t_complete: float | None = None
+        self.t_first_clock: float | None = None
+        self.last_tick = -1
+        self.stop_signal: int | None = None
+        self._atexit = lambda: stop_processes(self.procs, 1.0)
+        atexit.register(self._atexit)
+
+    def prepare(self, params: dict[str, dict[str, Any]]) -> None:
+        self.param_files = {name: _params_file(self.logs / f"params_{name}.yaml", g, params)
+                            for name, g in self.groups.items()}
+
+    def _launch(self, name: str, start: Any) -> None:
+        f = open(self.logs / f"{name}.log", "wb")  # noqa: SIM115 (closed in stop)
+        self.files.append(f)
+        self.procs[name] = start(f)
+
+    def start(self, got_signal: dict[str, int | None]) -> None:
+        """The recorder, then (once it records) every node process; pids.json lists them."""
+        self._launch("recorder", lambda f: subprocess.Popen(
+            [sys.executable, "-m", MODULES["recorder"], "--ros-args", *_p("out", self.bag.resolve()),
+             *_p("progress_file", self.progress_file.resolve())],
+            env=self.env, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True))
         deadline = time.monotonic() + 30.0
-        while _read_progress(progress_file) is None and got_signal["sig"] is None:
-            if procs["recorder"].poll() is not None or time.monotonic() > deadline:
+        while _read_progress(self.progress_file) is None and got_signal["sig"] is None:
+            if self.procs["recorder"].poll() is not None or time.monotonic() > deadline:
                 raise RosRunError("the recorder did not start (see logs/recorder.log)")
             time.sleep(POLL_S)
         if got_signal["sig"] is None:
-            for name in NODES:
-                if name == "plant" and external_plant:
-                    continue
-                launch(name, node_args[name])
-        pids_file = run_dir / PIDS_FILE
-        pids_file.write_text(json.dumps({n: p.pid for n, p in procs.items()}) + "\n")
+            for name, group in self.groups.items():
+                self._launch(name, lambda f, g=group, n=name: start_process(g, self.param_files[n], self.env, f))
+        (self.run_dir / PIDS_FILE).write_text(json.dumps({n: p.pid for n, p in self.procs.items()}) + "\n")
+
+    def _dead(self) -> str | None:
+        dead = [n for n, p in self.procs.items() if _reap(p, self.cpu)]
+        return dead[0] if dead else None
+
+    def _fail(self, who: str | None, kind: str, message: str) -> None:
+        self.t_fail = time.perf_counter()
+        self.failed, self.kind, self.message = who, kind, message
+
+    def poll(self, expected: dict[str, int], timeout: float, stall_timeout_s: float,
+             got_signal: dict[str, int | None], bar: Progress) -> None:
+        """Until every expected message is recorded (and nothing more comes), a process dies, the
+        lockstep stalls, the timeout passes or a signal arrives."""
         deadline = time.monotonic() + timeout
         total, t_change, t_done = -1, time.monotonic(), None
         while True:
             now = time.monotonic()
             if got_signal["sig"] is not None:
-                interrupted, kind = True, "interrupted"
-                message = f"interrupted by {signal.Signals(got_signal['sig']).name}"
-                break
-            dead = dead_node()
+                self.stop_signal = got_signal["sig"]
+                self.interrupted, self.kind = True, "interrupted"
+                self.message = f"interrupted by {signal.Signals(self.stop_signal).name}"
+                return
+            dead = self._dead()
             if dead is not None:
-                t_fail = time.perf_counter()
-                failed, kind = dead, "node_exited"
-                message = (f"node {dead} {_exit_text(procs[dead].returncode)} during the run "
-                           f"(see {logs / (dead + '.log')})")
-                break
-            prog = _read_progress(progress_file)
+                self._fail(dead, "node_exited", f"node {dead} {_exit_text(self.procs[dead].returncode)} during the "
+                           f"run (see {self.logs / (dead + '.log')})")
+                return
+            prog = _read_progress(self.progress_file)
             if prog is not None:
-                last_tick = max(last_tick, int(prog.get("clock_tick", -1)))
-                if last_tick >= 0 and t_first_clock is None:
-                    t_first_clock = time.perf_counter()
-                bar.update(tick_s(max(last_tick, 0)))
+                self.last_tick = max(self.last_tick, int(prog.get("clock_tick", -1)))
+                if self.last_tick >= 0 and self.t_first_clock is None:
+                    self.t_first_clock = time.perf_counter()
+                bar.update(tick_s(max(self.last_tick, 0)))
                 counts = prog.get("counts", {})
                 n = sum(counts.values())
                 if n != total:
                     total, t_change = n, now
                 if all(counts.get(k, 0) >= v for k, v in expected.items()):
                     if t_done is None:
-                        t_complete = time.perf_counter()
+                        self.t_complete = time.perf_counter()
                     t_done = now if t_done is None or t_change > t_done else t_done
                     if now - t_done >= QUIET_S:   # every expected message in, and nothing more coming
-                        break
-                elif started(counts) and now - t_change > stall_timeout_s:
-                    t_fail = time.perf_counter()
-                    stopped = [name for name, p in procs.items() if _proc_state(p.pid) in ("T", "t")]
-                    if stopped:
-                        failed, why = stopped[0], "its process is stopped (SIGSTOP)"
-                    else:
-                        failed, why = stalled_node(prog.get("last", {}))
-                    kind = "stalled"
-                    message = (f"lockstep stalled: no message for {stall_timeout_s:g} s at simulated tick "
-                               f"{last_tick}; waiting for node {failed}: {why}")
-                    break
+                        return
+                elif all(counts.get(k, 0) > 0 for k in CONTROL_TOPICS) and now - t_change > stall_timeout_s:
+                    self._stalled(prog, stall_timeout_s)
+                    return
             if now > deadline:
-                interrupted, kind = True, "timeout"
-                message = f"timeout after {timeout:.0f} s at simulated tick {last_tick}"
-                break
+                self.interrupted, self.kind = True, "timeout"
+                self.message = f"timeout after {timeout:.0f} s at simulated tick {self.last_tick}"
+                return
             time.sleep(POLL_S)
-    finally:
-        # the run itself: up to the moment every expected message was in (not the quiet wait, not the stop)
-        wall = (t_complete if t_complete is not None and failed is None and not interrupted
-                else time.perf_counter()) - t0
-        rec = procs.pop("recorder", None)
-        codes = stop_processes(procs, cpu=cpu)
-        if rec is not None:
-            codes["recorder"] = stop_processes({"recorder": rec}, GRACE_S, cpu=cpu)["recorder"]
-            procs["recorder"] = rec
-        stop_latency = time.perf_counter() - t_fail
-        atexit.unregister(atexit_hook)
-        for f in files:
-            f.close()
-        lock.release()
-        bar.close(tick_s(max(last_tick, 0)))
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    if failed is None and not interrupted and codes.get("recorder", 0) != 0:
-        if (bag / "metadata.yaml").is_file() and (_read_progress(progress_file) or {}).get("closed"):
-            # the bag was closed completely (metadata.yaml is its last write), then the process
-            # died in the ROS teardown: nothing is lost, say so and go on
-            print(f"[run_ros] warning: recorder {_exit_text(codes['recorder'])} after closing the bag "
-                  "(in the ROS teardown); the bag is complete", file=sys.stderr)
-        else:
-            failed, kind = "recorder", "node_exited"
-            message = f"recorder {_exit_text(codes['recorder'])} while closing the bag"
-    recovered = _recover(bag)
-    if recovered:
-        message += "; bag recovered from its complete chunks (scara_record.bag.recover_bag)"
-    ok = failed is None and not interrupted
-    if failed is not None:
-        took = f" (every process stopped {stop_latency:.2f} s later)" if math.isfinite(stop_latency) else ""
-        print(f"[run_ros] FAILED: {message}{took}", file=sys.stderr)
-    elif interrupted:
-        print(f"[run_ros] {message}", file=sys.stderr)
-    result = RosRunResult(run_dir, bag, 0 if ok else 1, wall, stop, not ok, failed, message,
-                          domain_id=lock.id,
-                          cpu_s={n: round(cpu[p.pid], 3) for n, p in procs.items() if p.pid in cpu},
-                          pids={n: p.pid for n, p in procs.items()}, last_tick=last_tick,
-                          stop_signal=got_signal["sig"], recovered=recovered, stop_latency_s=stop_latency,
-                          ticking_wall_s=(t_complete - t_first_clock) if t_complete is not None
-                          and t_first_clock is not None else math.nan)
-    if summarize and (bag / "metadata.yaml").exists():
-        from scara_design.summary import summarize as _summarize
 
-        faults = []
-        if failed is not None or kind == "timeout":
-            tick = max(last_tick, 0)
-            faults = [{"tick": tick, "time_s": tick_s(tick), "unit": failed or "launcher", "axis": None,
-                       "kind": kind, "values": {}, "message": message}]
-        extra = {"failure": {"node": failed, "kind": kind, "message": message}} if kind else None
-        result.summary = _summarize(run_dir, "ros", job_path, wall, params=params, robot_file=robot_path,
-                                    pwm_mode=pwm_mode, interrupted=result.interrupted, faults=faults, extra=extra)
-    return result
+    def _process_of(self, block: str) -> str:
+        return next((n for n, g in self.groups.items() if block in g), block)
+
+    def _stalled(self, prog: dict[str, Any], stall_timeout_s: float) -> None:
+        stopped = [name for name, p in self.procs.items() if _proc_state(p.pid) in ("T", "t")]
+        if stopped:
+            who, why = stopped[0], "its process is stopped (SIGSTOP)"
+        else:
+            block, why = stalled_node(prog.get("last", {}))
+            who = self._process_of(block)
+        self._fail(who, "stalled", f"lockstep stalled: no message for {stall_timeout_s:g} s at simulated tick "
+                   f"{self.last_tick}; waiting for node {who}: {why}")
+
+    def stop(self) -> None:
+        """Every node process, then the recorder (SIGINT, SIGKILL after the grace); files, lock."""
+        self.wall = (self.t_complete if self.t_complete is not None and self.failed is None and not self.interrupted
+                     else time.perf_counter()) - self.t0
+        rec = self.procs.pop("recorder", None)
+        self.codes = stop_processes(self.procs, cpu=self.cpu)
+        if rec is not None:
+            self.codes["recorder"] = stop_processes({"recorder": rec}, GRACE_S, cpu=self.cpu)["recorder"]
+            self.procs["recorder"] = rec
+        self.stop_latency = time.perf_counter() - self.t_fail
+        atexit.unregister(self._atexit)
+        for f in self.files:
+            f.close()
+        self.lock.release()
+
+    def result(self, stop: int) -> RosRunResult:
+        """The outcome, after a recorder that died in the teardown is judged and its bag recovered."""
+        code = self.codes.get("recorder", 0)
+        if self.failed is None and not self.interrupted and code != 0:
+            if (self.bag / "metadata.yaml").is_file() and (_read_progress(self.progress_file) or {}).get("closed"):
+                # the bag was closed completely (metadata.yaml is its last write), then the process
+                # died in the ROS teardown: nothing is lost, say so and go on
+                print(f"[run_ros] warning: recorder {_exit_text(code)} after closing the bag (in the ROS "
+                      "teardown); the bag is complete", file=sys.stderr)
+            else:
+                self.failed, self.kind = "recorder", "node_exited"
+                self.message = f"recorder {_exit_text(code)} while closing the bag"
+        recovered = _recover(self.bag)
+        if recovered:
+            self.message += "; bag recovered from its complete chunks (scara_record.bag.recover_bag)"
+        ok = self.failed is None and not self.interrupted
+        if self.failed is not None:
+            took = f" (every process stopped {self.stop_latency:.2f} s later)" if math.isfinite(self.stop_latency) \
+                else ""
+            print(f"[run_ros] FAILED: {self.message}{took}", file=sys.stderr)
+        elif self.interrupted:
+            print(f"[run_ros] {self.message}", file=sys.stderr)
+        procs = self.procs
+        return RosRunResult(
+            self.run_dir, self.bag, 0 if ok else 1, self.wall, stop, not ok, self.failed, self.message,
+            domain_id=self.lock.id, cpu_s={n: round(self.cpu[p.pid], 3) for n, p in procs.items() if p.pid in self.cpu},
+            pids={n: p.pid for n, p in procs.items()}, last_tick=self.last_tick, stop_signal=self.stop_signal,
+            recovered=recovered, stop_latency_s=self.stop_latency, groups=dict(self.groups),
+            ticking_wall_s=(self.t_complete - self.t_first_clock) if self.t_complete is not None
+            and self.t_first_clock is not None else math.nan)
+
+
+def _summary(result: RosRunResult, run: _Run, job_path: Path, params: RobotParams, robot_path: str | Path | None,
+             pwm_mode: str) -> dict[str, Any]:
+    faults = []
+    if run.failed is not None or run.kind == "timeout":
+        tick = max(run.last_tick, 0)
+        faults = [{"tick": tick, "time_s": tick_s(tick), "unit": run.failed or "launcher", "axis": None,
+                   "kind": run.kind, "values": {}, "message": run.message}]
+    extra = {"failure": {"node": run.failed, "kind": run.kind, "message": run.message}} if run.kind else None
+    return summarize(run.run_dir, "ros", job_path, result.wall_time_s, params=params, robot_file=robot_path,
+                     pwm_mode=pwm_mode, interrupted=result.interrupted, faults=faults, extra=extra)

@@ -24,7 +24,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from scara_common.schedule import FaultMark, Phase, Schedule, diagnostics_due, update_order
+from scara_common.schedule import FaultMark, Phase, Schedule, update_order
 
 __all__ = ["Runner", "Diagnostics", "LockstepError", "TOPIC_DIAGNOSTICS"]
 
@@ -77,6 +77,8 @@ class Runner:
         self._marks = {s.block: FaultMark() for s in self.schedules}
         #: external samples that arrived after the ticks that read them had run, per topic
         self.late: dict[str, int] = {}
+        self._boxes = list(self._box.items())
+        self._compile()
 
     # ------------------------------------------------------------------ inputs
 
@@ -94,11 +96,20 @@ class Runner:
         box = self._box[topic]
         if stamp in box:
             raise LockstepError(f"{topic}: duplicate message for tick {stamp}")
-        on_grid = [i for i in inputs if stamp % i.hold == 0]
-        if not on_grid or (self.last is not None and all(stamp + i.delay > self.last for i in on_grid)):
-            return False    # no reader's grid, or for ticks after the run
-        if all(stamp + i.delay + i.hold - 1 < self.tick for i in on_grid):
-            self.late[topic] = self.late.get(topic, 0) + 1
+        useful = late = False
+        for i in inputs:
+            if stamp % i.hold:
+                continue            # not on this reader's grid
+            first = stamp + i.delay   # the ticks that read it: [first, first + hold)
+            if self.last is not None and first > self.last:
+                continue            # after the run
+            if first + i.hold - 1 < self.tick:
+                late = True         # those ticks have run
+                continue
+            useful = True
+        if not useful:
+            if late:
+                self.late[topic] = self.late.get(topic, 0) + 1
             return False
         box[stamp] = value
         return True
@@ -124,13 +135,13 @@ class Runner:
         ``until``: stop before tick ``until`` (ticks before it are complete; the run can go on).
         """
         n = 0
-        order, nph = self.order, len(self.order)
+        plan = self._plan
+        nph = len(plan)
         while not self.done and (until is None or self.tick < until):
             k = self.tick
             while self._phase < nph:
-                ph = order[self._phase]
-                s = ph.schedule
-                if s.due(k) and not self._run(ph, k, stop):
+                ph = plan[self._phase]
+                if k % ph[2] == 0 and not self._run(ph, k, stop):
                     return n
                 self._phase += 1
             self._phase = 0
@@ -139,30 +150,45 @@ class Runner:
             n += 1
         return n
 
-    def _inputs(self, s: Schedule, k: int) -> dict[str, Any] | None:
+    def _compile(self) -> None:
+        """The per-phase plan of :meth:`pump`: (kind, block, period, inputs, schedule) with the inputs as
+        (name, box, hold, delay, when) tuples, so a tick costs no attribute look-ups."""
+        self._plan = []
+        for ph in self.order:
+            s = ph.schedule
+            ins = tuple((i.name, self._box[i.topic], i.hold, i.delay, i.when) for i in s.inputs)
+            self._plan.append((ph.kind, self.blocks[s.block], s.period, ins, s))
+
+    def _inputs(self, ins: tuple, k: int) -> dict[str, Any] | None:
         out = {}
-        for i in s.inputs:
-            if i.needed_at(k):
-                v = self._box[i.topic].get(i.stamp_for(k), _MISSING)
-                if v is _MISSING:
-                    return None
-                out[i.name] = v
+        for name, box, hold, delay, when in ins:
+            t = k - delay
+            if t < 0:
+                continue
+            for w in when:
+                if k % w == 0:
+                    break
+            else:
+                continue
+            v = box.get(t - t % hold, _MISSING)
+            if v is _MISSING:
+                return None
+            out[name] = v
         return out
 
-    def _run(self, ph: Phase, k: int, stop: Callable[[int], bool] | None) -> bool:
-        s = ph.schedule
-        b = self.blocks[s.block]
-        if ph.kind == "output":
+    def _run(self, ph: tuple, k: int, stop: Callable[[int], bool] | None) -> bool:
+        kind, b, _, ins, s = ph
+        if kind == "output":
             self._publish(b.publish(k), k)
             return True
-        ins = self._inputs(s, k)
-        if ins is None:
+        got = self._inputs(ins, k) if ins else {}
+        if got is None:
             return False
-        if ph.kind == "step":
-            self._publish(b.io(k, ins), k)
+        if kind == "step":
+            self._publish(b.io(k, got), k)
             self._diagnostics(s, b, k)
             return True
-        b.take(k, ins)
+        b.take(k, got)
         self._diagnostics(s, b, k)
         if k == self.last or (stop is not None and stop(k)):
             self.last = k
@@ -171,20 +197,20 @@ class Runner:
         return True
 
     def _publish(self, outs: Iterable[tuple[str, Any]], k: int) -> None:
-        emit = self.emit
+        emit, boxes = self.emit, self._box
         for topic, value in outs:
-            box = self._box.get(topic)
+            box = boxes.get(topic)
             if box is not None:
                 box[k] = value
             emit(topic, k, value)
 
     def _diagnostics(self, s: Schedule, b: Any, k: int) -> None:
-        if self._marks[s.block].changed(b) or diagnostics_due(s, k):
+        if (s.diagnostics and k % s.diagnostics_period == 0) or self._marks[s.block].changed(b):
             self.emit(TOPIC_DIAGNOSTICS, k, Diagnostics(k, s.node, b.status()))
 
     def _prune(self, k: int) -> None:
         """Drop the sample that no tick after ``k`` can read any more (stamps leave one per tick)."""
-        for topic, box in self._box.items():
+        for topic, box in self._boxes:
             if box:
                 box.pop(k + 1 - self._lookback[topic], None)
 
@@ -195,6 +221,7 @@ class Runner:
         inp = self.schedules[i].input(name)
         self.schedules[i] = self.schedules[i].without(name)
         self.order = update_order(self.schedules)
+        self._compile()
         readers = [x for x in self.external.get(inp.topic, []) if x is not inp]
         if readers:
             self.external[inp.topic] = readers

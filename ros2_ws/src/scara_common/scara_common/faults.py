@@ -188,6 +188,17 @@ class KernelFaults:
     def _external_disable(self, fault: Fault | None) -> None:
         self._disabler = fault
 
+    def fault_mark(self) -> tuple[int, bool]:
+        """(number of faults, disabled): what scara_common.schedule.FaultMark watches, cheaply (the
+        kernel's latch flag is read before any Fault is built)."""
+        if self._latched is None and self._external is None and not self._kernel_tripped():
+            return 0, self.disabled_by is not None
+        return len(self.faults), self.disabled_by is not None
+
+    def _kernel_tripped(self) -> bool:
+        """Has the kernel latched a trip? (default: ask for the faults)."""
+        return bool(self.kernel_faults())
+
     @property
     def faults(self) -> list[Fault]:
         """Faults of the (latched) trip, one per axis over its limit; [] before any trip."""

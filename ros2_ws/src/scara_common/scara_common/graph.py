@@ -16,6 +16,7 @@ from scara_common.records import (
     TOPIC_CLOCK,
     TOPIC_CURRENT_COMMAND,
     TOPIC_DESIRED,
+    TOPIC_ENCODER,
     TOPIC_JOINT_STATES,
     TOPIC_MOTOR_STATES,
     TOPIC_PAYLOAD,
@@ -35,16 +36,16 @@ __all__ = ["MAIN", "AXIS", "SERVO", "PLANT", "GRAPH", "ORDER", "BLOCKS", "reader
 #: critical path
 MAIN = Schedule(
     block="main", node="scara_main", period=MAIN_TICKS,
-    inputs=(Input("sensors", TOPIC_SENSORS, hold=MAIN_TICKS, when=(MAIN_TICKS,), delay=MAIN_TICKS),),
+    inputs=(Input("encoder", TOPIC_ENCODER, hold=MAIN_TICKS, when=(MAIN_TICKS,), delay=MAIN_TICKS),),
     outputs=(Output(TOPIC_SETPOINT, MAIN_TICKS), Output(TOPIC_PAYLOAD, MAIN_TICKS), Output(TOPIC_DESIRED, MAIN_TICKS)),
     primary=TOPIC_SETPOINT,
 )
 
-#: the axis controller's schedule: every 8 ticks, on the counts of its own tick and the setpoint of
-#: its 16 ms period
+#: the axis controller's schedule: every 8 ticks, on the encoder counts of its own tick (as the paper's
+#: axis card reads its counters every 1.6 ms) and the setpoint of its 16 ms period
 AXIS = Schedule(
     block="axis", node="scara_axis", period=POSITION_TICKS,
-    inputs=(Input("sensors", TOPIC_SENSORS, hold=POSITION_TICKS, when=(POSITION_TICKS,)),
+    inputs=(Input("encoder", TOPIC_ENCODER, hold=POSITION_TICKS, when=(POSITION_TICKS,)),
             Input("setpoint", TOPIC_SETPOINT, hold=MAIN_TICKS, when=(POSITION_TICKS,))),
     outputs=(Output(TOPIC_SPEED_COMMAND, POSITION_TICKS),),
     primary=TOPIC_SPEED_COMMAND,
@@ -60,12 +61,14 @@ SERVO = Schedule(
     primary=TOPIC_PWM,
 )
 
-#: the plant's schedule: no direct feedthrough (it publishes from its state Y(t_k), then integrates
+#: the plant's schedule: no direct feedthrough (it publishes from its state Y(t_k): the sensors for the
+#: servo every tick, the encoder counts for the controllers every 1.6 ms; then integrates
 #: [t_k, t_k+1) with the PWM schedule of k and the payload of the 16 ms period)
 PLANT = Schedule(
     block="plant", node="scara_plant", period=CURRENT_TICKS,
     inputs=(Input("pwm", TOPIC_PWM), Input("payload", TOPIC_PAYLOAD, hold=MAIN_TICKS, when=(MAIN_TICKS,))),
     outputs=(Output(TOPIC_ROBOT_DESCRIPTION, 0), Output(TOPIC_SENSORS, CURRENT_TICKS),
+             Output(TOPIC_ENCODER, POSITION_TICKS),
              Output(TOPIC_JOINT_STATES, JOINT_STATE_TICKS), Output(TOPIC_MOTOR_STATES, JOINT_STATE_TICKS),
              Output(TOPIC_CLOCK, JOINT_STATE_TICKS)),
     primary=TOPIC_SENSORS, feedthrough=False,

@@ -37,6 +37,7 @@ from scara_common.records import (
     TOPIC_CURRENT_COMMAND,
     TOPIC_DESIRED,
     TOPIC_DIAGNOSTICS,
+    TOPIC_ENCODER,
     TOPIC_JOINT_STATES,
     TOPIC_MOTOR_STATES,
     TOPIC_PAYLOAD,
@@ -45,6 +46,7 @@ from scara_common.records import (
     TOPIC_SENSORS,
     TOPIC_SETPOINT,
     TOPIC_SPEED_COMMAND,
+    Encoder,
     Payload,
     PwmSchedule,
     Sensors,
@@ -86,6 +88,8 @@ __all__ = [
     "decode_pwm",
     "encode_sensors",
     "decode_sensors",
+    "encode_encoder",
+    "decode_encoder",
     "encode_clock",
     "decode_clock",
     "encode_joint_states",
@@ -120,6 +124,7 @@ TOPIC_TYPES: dict[str, str] = {
     TOPIC_SPEED_COMMAND: JOINT_STATE,
     TOPIC_PWM: JOINT_TRAJECTORY,
     TOPIC_SENSORS: JOINT_STATE,
+    TOPIC_ENCODER: JOINT_STATE,
     TOPIC_CLOCK: CLOCK,
     TOPIC_JOINT_STATES: JOINT_STATE,
     TOPIC_MOTOR_STATES: JOINT_STATE,
@@ -537,6 +542,21 @@ def decode_sensors(fields: Mapping[str, Any]) -> Sensors:
     return Sensors(tick, counts, codes)  # type: ignore[arg-type]
 
 
+def encode_encoder(rec: Encoder) -> WireMsg:
+    """/scara/encoder: ``position`` encoder counts (integers), every 1.6 ms."""
+    counts = _ints_to_floats(rec.counts, f"{TOPIC_ENCODER}.position")
+    if len(counts) != 4:
+        raise ValueError(f"{TOPIC_ENCODER}: expected 4 counts")
+    return _joint_state(TOPIC_ENCODER, rec.tick, JOINT_NAMES, counts)
+
+
+def decode_encoder(fields: Mapping[str, Any]) -> Encoder:
+    """Encoder from /scara/encoder fields (integral counts, stamp on the tick grid)."""
+    _check_names(fields, TOPIC_ENCODER)
+    tick = _tick_of_header(fields, TOPIC_ENCODER)
+    return Encoder(tick, _ints_from(_get(fields, "position"), f"{TOPIC_ENCODER}.position", 4))  # type: ignore[arg-type]
+
+
 def encode_clock(tick: int) -> WireMsg:
     """/clock: rosgraph_msgs/Clock of tick * 0.2 ms."""
     ns = _tick(tick) * TICK_NS
@@ -665,6 +685,7 @@ def decode_diagnostics(fields: Mapping[str, Any]) -> tuple[int, tuple[DiagStatus
 #: value of a topic -> its message, for the values the blocks publish (scara_common.composition)
 _ENCODERS: dict[str, Any] = {
     TOPIC_SENSORS: lambda k, v: encode_sensors(v),
+    TOPIC_ENCODER: lambda k, v: encode_encoder(v),
     TOPIC_PWM: lambda k, v: encode_pwm(v),
     TOPIC_CURRENT_COMMAND: lambda k, v: encode_current_command(*v),
     TOPIC_SPEED_COMMAND: lambda k, v: encode_speed_command(v),
@@ -681,6 +702,7 @@ _ENCODERS: dict[str, Any] = {
 #: message fields of an input topic -> the value a block takes (the inverse of :func:`encode`)
 DECODERS: dict[str, Any] = {
     TOPIC_SENSORS: decode_sensors,
+    TOPIC_ENCODER: decode_encoder,
     TOPIC_PWM: decode_pwm,
     TOPIC_SPEED_COMMAND: decode_speed_command,
     TOPIC_SETPOINT: decode_setpoint,

@@ -27,6 +27,8 @@ __all__ = [
     "TOPIC_SPEED_COMMAND",
     "TOPIC_PWM",
     "TOPIC_SENSORS",
+    "TOPIC_ENCODER",
+    "Encoder",
     "TOPIC_CLOCK",
     "TOPIC_JOINT_STATES",
     "TOPIC_MOTOR_STATES",
@@ -41,6 +43,7 @@ TOPIC_PAYLOAD = "/scara/payload"
 TOPIC_SPEED_COMMAND = "/scara/speed_command"
 TOPIC_PWM = "/scara/pwm"
 TOPIC_SENSORS = "/scara/sensors"
+TOPIC_ENCODER = "/scara/encoder"
 TOPIC_CLOCK = "/clock"
 TOPIC_JOINT_STATES = "/scara/joint_states"
 TOPIC_MOTOR_STATES = "/scara/motor_states"
@@ -69,6 +72,14 @@ ROW_INDEX: dict[tuple[int, ...], int] = {r: j for j, r in enumerate(BRIDGE_ROWS)
 def row_code(row: tuple[int, ...]) -> int:
     """Code 0..80 of a bridge-state row (KeyError if it is not four states in -1, 0, +1)."""
     return ROW_INDEX[row]
+
+
+@dataclass(frozen=True)
+class Encoder:
+    """The encoder counts at ``tick`` as the axis card reads them every 1.6 ms (plant -> axis, main)."""
+
+    tick: int
+    counts: tuple[int, int, int, int]   # quadrature x4, 0 at joint zero
 
 
 @dataclass(frozen=True)

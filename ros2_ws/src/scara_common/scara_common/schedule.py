@@ -258,7 +258,8 @@ class FaultMark:
     mark: tuple[int, bool] = field(default=(0, False))
 
     def changed(self, core: Any) -> bool:
-        m = (len(core.faults), core.disabled_by is not None)
+        quick = getattr(core, "fault_mark", None)   # a core that can tell its mark without building Faults
+        m = quick() if quick is not None else (len(core.faults), core.disabled_by is not None)
         if m != self.mark:
             self.mark = m
             return True

@@ -172,7 +172,7 @@ def load_run(run_dir: str | Path, params: RobotParams | None = None) -> RunData:
     from scara_common.timebase import TICK_NS
     from scara_record import bag as bagmod
     from scara_record import cdr as messages
-    from scara_ros.rclpy_msgs import pwm_from_cdr_fast
+    from scara_record import fastcdr
 
     run_dir = Path(run_dir)
     summary_path = run_dir / "summary.json"
@@ -186,8 +186,8 @@ def load_run(run_dir: str | Path, params: RobotParams | None = None) -> RunData:
             sc = wire.decode_speed_command(msg)
             t_cmd.append(sc.tick * TICK_NS * 1e-9)
             volts.append(sc.volts)
-        else:   # raw CDR: the nodes' fast parser, the generic decoder for any other layout
-            s = pwm_from_cdr_fast(msg)
+        else:   # raw CDR: the template codec, the generic decoder for any other layout
+            s = fastcdr.pwm_from_bytes(msg)
             if s is None:
                 s = wire.decode_pwm(messages.typestore().deserialize_cdr(msg, wire.TOPIC_TYPES[TOPIC_PWM]))
             t_pwm.append(s.tick * TICK_NS * 1e-9)

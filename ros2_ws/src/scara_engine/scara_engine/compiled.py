@@ -168,13 +168,13 @@ def run_compiled(job: Any, *, params: RobotParams | None = None, out_dir: str | 
                 blen = np.array([len(b) for *_, b in blobs], np.int64)
                 boff = np.concatenate([[0], np.cumsum(blen)[:-1]]).astype(np.int64) if len(blobs) else blen
                 n = k1 - k0
-                cap = n * 1400 + (n // 5 + 1) * 900 + (n // 8 + 1) * 300 + (n // 80 + 1) * 800 + int(blen.sum()) \
+                cap = n * 1400 + (n // 5 + 1) * 900 + (n // 8 + 1) * 600 + (n // 80 + 1) * 800 + int(blen.sum()) \
                     + 31 * len(blobs) + 4096
-                nmax = 2 * n + 4 * (n // 5 + 1) + (n // 8 + 1) + 3 * (n // 80 + 1) + len(blobs)
+                nmax = 2 * n + 4 * (n // 5 + 1) + 2 * (n // 8 + 1) + 3 * (n // 80 + 1) + len(blobs)
                 buf = _scratch("records", (cap,))
                 rec_off, rec_cid, rec_ts = (_scratch(x, (nmax,), np.int64) for x in ("off", "cid", "ts"))
                 nbytes, nm = serialize_block(
-                    k0, k1, periods, cids, tmt, o.sens, o.js, o.ms, o.setp, o.pay, o.des, o.spd, o.cc, o.nfti,
+                    k0, k1, periods, cids, tmt, o.sens, o.enc, o.js, o.ms, o.setp, o.pay, o.des, o.spd, o.cc, o.nfti,
                     o.starts, o.codes, o.duty, ROW_FLOATS, blob, boff, blen,
                     np.array([b[0] for b in blobs], np.int64), np.array([b[1] for b in blobs], np.int64),
                     np.array([b[2] for b in blobs], np.int64), buf, rec_off, rec_cid, rec_ts)

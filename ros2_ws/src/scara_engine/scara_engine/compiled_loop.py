@@ -48,6 +48,7 @@ class Outputs:
     def __init__(self, n: int, js_period: int, diag_max: int) -> None:
         p = PERIOD
         self.sens = np.zeros((n, 8))                       # counts, current codes
+        self.enc = np.zeros((-(-n // p["axis"]), 4))       # encoder counts every 1.6 ms
         self.js = np.zeros((-(-n // js_period), 12))       # q, qd, tau_link
         self.ms = np.zeros((-(-n // js_period), 12))       # theta_m, omega_m, tau_m
         nm = -(-n // p["main"])
@@ -69,7 +70,8 @@ class Outputs:
         self.plant_snap = np.zeros(diag_max, plant_k.STATE)
 
     def args(self) -> tuple:
-        return (self.sens, self.js, self.ms, self.setp, self.pay, self.des, self.spd, self.cc, self.nfti, self.starts,
+        return (self.sens, self.enc, self.js, self.ms, self.setp, self.pay, self.des, self.spd, self.cc, self.nfti,
+                self.starts,
                 self.codes, self.duty, self.diag_tick, self.diag_slot, self.diag_row, self.main_snap, self.axis_snap,
                 self.servo_snap, self.plant_snap)
 
@@ -94,7 +96,7 @@ def _servo_mark(s):  # pragma: no cover - compiled
 def closed_loop(k0, k1, end, periods, js_period, diag_ticks, slots, marks, scratch,
                 main_p, main_s, sp_counts, sp_q_next, sp_q_des, sp_qd_des, sp_payload, kdyn,
                 axis_p, axis_s, servo_p, servo_s, plant_p, plant_s,
-                o_sens, o_js, o_ms, o_setp, o_pay, o_des, o_spd, o_cc, o_nfti, o_starts, o_codes, o_duty,
+                o_sens, o_enc, o_js, o_ms, o_setp, o_pay, o_des, o_spd, o_cc, o_nfti, o_starts, o_codes, o_duty,
                 d_tick, d_slot, d_row, main_snap, axis_snap, servo_snap, plant_snap):  # pragma: no cover
     """Ticks k0..k1-1 (the plant is not updated at ``end``). Returns (last tick, n diag events, error):
     error 0, 1 plant state not finite, 2 servo loop error not finite, 3 axis error not finite.
@@ -126,6 +128,9 @@ def closed_loop(k0, k1, end, periods, js_period, diag_ticks, slots, marks, scrat
         for i in range(4):
             o_sens[r, i] = counts[i]
             o_sens[r, 4 + i] = codes[i]
+        if k % p_axis == 0:
+            for i in range(4):
+                o_enc[r // p_axis, i] = counts[i]
         if k % js_period == 0:
             jr = r // js_period
             plant_k.joint_sample(plant_p, plant_s, js)

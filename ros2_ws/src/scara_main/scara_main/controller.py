@@ -39,6 +39,7 @@ from scara_common.records import (
     TOPIC_DESIRED,
     TOPIC_PAYLOAD,
     TOPIC_SETPOINT,
+    Encoder,
     Payload,
     Sensors,
     Setpoint,
@@ -87,6 +88,9 @@ class MainController(KernelFaults):
         self.state = kernel.new_state()
         self._reset_faults()
 
+    def _kernel_tripped(self) -> bool:
+        return bool(self.state[0]["tripped"])
+
     def kernel_faults(self) -> list[Fault]:
         return kernel.trip_faults(self.params, self.state)
 
@@ -111,11 +115,11 @@ class MainController(KernelFaults):
             self.trip(fault)
         return fault
 
-    def step(self, tick: int, measured: Sensors | None = None) -> Setpoint:
+    def step(self, tick: int, measured: Encoder | Sensors | None = None) -> Setpoint:
         """Setpoint S_n for the 16 ms period starting at ``tick`` (``tick % 80 == 0``, ``tick >= 0``).
 
-        ``measured``: the sensors of tick - 80 (the block's delayed input), checked against the soft
-        limits first (docs/faults.md).
+        ``measured``: the encoder counts of tick - 80 (the block's delayed input), checked against the
+        soft limits first (docs/faults.md).
         """
         if isinstance(tick, bool) or not isinstance(tick, (int, np.integer)):
             raise ValueError(f"tick must be an integer, got {tick!r}")
@@ -140,7 +144,7 @@ class MainController(KernelFaults):
     def io(self, tick: int, inputs: dict[str, object]) -> list[tuple[str, object]]:
         """The block on its schedule: the setpoint of ``tick`` (on the sensors of tick - 80, if any)
         for /scara/position_setpoint, /scara/payload and /scara/desired_joint_states."""
-        sp = self.step(tick, inputs.get("sensors"))  # type: ignore[arg-type]
+        sp = self.step(tick, inputs.get("encoder"))  # type: ignore[arg-type]
         return [(TOPIC_SETPOINT, sp), (TOPIC_PAYLOAD, Payload(tick, sp.payload_kg)), (TOPIC_DESIRED, sp)]
 
     def measured_joints(self, sensors: Sensors) -> np.ndarray:

@@ -37,14 +37,16 @@ from scara_common.params import N_AXES, RobotParams
 from scara_common.records import (
     ROW_INDEX,
     TOPIC_CLOCK,
+    TOPIC_ENCODER,
     TOPIC_JOINT_STATES,
     TOPIC_MOTOR_STATES,
     TOPIC_ROBOT_DESCRIPTION,
     TOPIC_SENSORS,
+    Encoder,
     PwmSchedule,
     Sensors,
 )
-from scara_common.timebase import JOINT_STATE_TICKS, TICK_NS
+from scara_common.timebase import JOINT_STATE_TICKS, POSITION_TICKS, TICK_NS
 
 from scara_plant import dynamics, kernel, model
 from scara_plant.actuator import ActuatorArrays, link_torque
@@ -117,6 +119,8 @@ class Plant(KernelFaults):
         self._y0 = np.concatenate([np.zeros(N_AXES), self._arr.n * q, np.zeros(N_AXES)])
         self._counts = np.zeros(N_AXES, np.int64)
         self._codes = np.zeros(N_AXES, np.int64)
+        self._starts = np.zeros(32, np.int64)
+        self._rowcodes = np.zeros(32, np.int64)
         self._js = np.zeros((len(kernel.JS_FIELDS), N_AXES))
         self.reset()
 
@@ -125,17 +129,22 @@ class Plant(KernelFaults):
     def reset(self) -> None:
         """Back to the initial state: tick 0, Y = [0, n q0, 0], the initial payload."""
         self.kstate = kernel.new_state(self.kparams, self._y0, self._k0, self._payload0)
+        self._tick = 0    # mirror of the state's tick (read every step)
         self._reset_faults()
 
     @property
     def tick(self) -> int:
         """The state is Y(t_tick)."""
-        return int(self.kstate[0]["tick"])
+        return self._tick
 
     @tick.setter
     def tick(self, tick: int) -> None:
         """Declare the current state to be Y(t_tick) (tests, fault injection: with :meth:`set_state`)."""
         self.kstate[0]["tick"] = int(tick)
+        self._tick = int(tick)
+
+    def _kernel_tripped(self) -> bool:
+        return False   # the plant trips only from outside
 
     def trip(self, fault: Fault) -> None:
         """Power stage off (PWM watchdog): every later ``advance`` freewheels all bridges.
@@ -223,7 +232,8 @@ class Plant(KernelFaults):
 
     def sense(self, tick: int) -> Sensors:
         """Encoder counts and current A/D codes of Y(t_tick); ``tick`` must be the current tick."""
-        self._check_tick(tick, "sense")
+        if tick != self._tick:
+            self._check_tick(tick, "sense")
         kernel.sense(self.kparams, self.kstate, self._counts, self._codes)
         return Sensors(tick, tuple(self._counts.tolist()), tuple(self._codes.tolist()))  # type: ignore[arg-type]
 
@@ -245,12 +255,16 @@ class Plant(KernelFaults):
     # ------------------------------------------------------------------ the block on the schedule
 
     def publish(self, tick: int) -> list[tuple[str, object]]:
-        """The outputs of Y(t_tick) due at ``tick`` (SCHEDULE order): the URDF at 0, Sensors, and every
-        5 ticks the joint sample for /scara/joint_states and /scara/motor_states and the tick for /clock."""
+        """The outputs of Y(t_tick) due at ``tick`` (SCHEDULE order): the URDF at 0, Sensors, every 8 ticks
+        the Encoder counts, every 5 ticks the joint sample for /scara/joint_states and
+        /scara/motor_states and the tick for /clock."""
         out: list[tuple[str, object]] = []
         if tick == 0:
             out.append((TOPIC_ROBOT_DESCRIPTION, self.robot_description()))
-        out.append((TOPIC_SENSORS, self.sense(tick)))
+        sensors = self.sense(tick)
+        out.append((TOPIC_SENSORS, sensors))
+        if tick % POSITION_TICKS == 0:
+            out.append((TOPIC_ENCODER, Encoder(tick, sensors.counts)))
         if tick % JOINT_STATE_TICKS == 0:
             js = self.joint_state()
             out += [(TOPIC_JOINT_STATES, js), (TOPIC_MOTOR_STATES, js), (TOPIC_CLOCK, tick)]
@@ -274,14 +288,15 @@ class Plant(KernelFaults):
 
         Once tripped (or disabled) the schedule is ignored (None allowed): all bridges freewheel.
         """
-        self._check_tick(tick, "advance")
+        if tick != self._tick:
+            self._check_tick(tick, "advance")
         if self.safe_state:
             schedule = pwm_off_schedule(tick)
         elif schedule is None:
             raise ValueError(f"advance({tick}): a PWM schedule is required unless the plant is tripped")
         if schedule.tick != tick:
             raise ValueError(f"schedule is for tick {schedule.tick}, plant is at tick {tick}")
-        starts, codes = self._coded(schedule)
+        n = self._coded_into(schedule)
         if self.implementation == "reference":
             s = self.kstate[0]
             integrate = model.integrate_schedule if self.mode == "switched" else model.integrate_averaged
@@ -290,13 +305,30 @@ class Plant(KernelFaults):
                 raise FloatingPointError(f"plant state became non-finite at tick {tick}: {y}")
             s["y"] = y
             s["tick"] = tick + 1
+            self._tick = tick + 1
             return
-        if kernel.advance(self.kparams, self.kstate, len(starts), starts, codes) != kernel.OK:
+        ok = kernel.advance(self.kparams, self.kstate, n, self._starts, self._rowcodes)
+        self._tick = tick + 1
+        if ok != kernel.OK:
             raise FloatingPointError(f"plant state became non-finite at tick {tick}: {self.state}")
 
     def _check_tick(self, tick: int, what: str) -> None:
         if tick != self.tick:
             raise ValueError(f"{what}({tick}): the plant is at tick {self.tick}")
+
+    def _coded_into(self, schedule: PwmSchedule) -> int:
+        """The schedule's starts and row codes into the plant's arrays; returns the number of intervals."""
+        n = len(schedule.starts_ns)
+        if n > self._starts.size:   # any valid schedule, not only the PWM generator's <= 17 intervals
+            self._starts, self._rowcodes = np.zeros(2 * n, np.int64), np.zeros(2 * n, np.int64)
+        if schedule.codes is not None and len(schedule.codes) == n:
+            self._starts[:n] = schedule.starts_ns
+            self._rowcodes[:n] = schedule.codes
+            return n
+        starts, codes = self._coded(schedule)
+        self._starts[:n] = starts
+        self._rowcodes[:n] = codes
+        return n
 
     @staticmethod
     def _coded(schedule: PwmSchedule) -> tuple[np.ndarray, np.ndarray]:

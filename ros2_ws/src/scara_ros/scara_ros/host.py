@@ -34,31 +34,24 @@ from scara_common import msgfields
 from scara_common.composition import TOPIC_DIAGNOSTICS, Diagnostics, Runner
 from scara_common.faults import Fault
 from scara_common.graph import readers
-from scara_common.records import TOPIC_PWM, TOPIC_ROBOT_DESCRIPTION, TOPIC_SENSORS
+from scara_common.records import TOPIC_ROBOT_DESCRIPTION
+from scara_common.timebase import TICK_NS
+from scara_record import fastcdr
 
 from scara_ros import tickstats
 from scara_ros.node_base import WaitSetLoop
 from scara_ros.params import ROBOT_FILE, NodeParameterError, Param, declare_params, load_robot_param
 from scara_ros.qos import CONTROL, LATCHED
-from scara_ros.rclpy_msgs import cdr_stamp_tick, pwm_from_cdr, sensors_from_cdr, to_cdr, to_msg, topic_class
+from scara_ros.rclpy_msgs import cdr_stamp_tick, from_cdr, to_cdr, to_msg, topic_class
 from scara_ros.watchdog import WallWatchdog
 
 __all__ = ["BlockNode", "Host", "run_nodes", "RECORDER_NODE"]
 
 RECORDER_NODE = "scara_recorder"
 
-#: CDR -> the value a block takes, per input topic (fast parsers where the rate is high)
-_DECODE: dict[str, Callable[[bytes], Any]] = {TOPIC_SENSORS: sensors_from_cdr, TOPIC_PWM: pwm_from_cdr}
-
-
 def _decoder(topic: str) -> Callable[[bytes], Any]:
-    fast = _DECODE.get(topic)
-    if fast is not None:
-        return fast
-    from rclpy.serialization import deserialize_message
-
-    cls, decode = topic_class(topic), msgfields.DECODERS[topic]
-    return lambda data: decode(deserialize_message(data, cls))
+    """CDR -> the value a block takes (scara_ros.rclpy_msgs.from_cdr)."""
+    return lambda data: from_cdr(topic, data)
 
 
 class BlockNode(Node):
@@ -131,25 +124,31 @@ class Host:
 
     def _emit(self, topic: str, stamp: int, value: Any) -> None:
         node = self._node_of_name[value.node] if topic == TOPIC_DIAGNOSTICS else self._node_of_topic[topic]
-        self.publish(node, topic, msgfields.encode(topic, stamp, value))
+        self.publish(node, topic, stamp, value)
 
-    def publish(self, node: BlockNode, topic: str, w: msgfields.WireMsg) -> None:
-        """Publish a message of ``node`` (the first one of a topic after :meth:`wait_subscribers`)."""
+    def publish(self, node: BlockNode, topic: str, stamp: int, value: Any) -> None:
+        """Publish ``value`` on ``topic`` at tick ``stamp`` from ``node`` (its first message of a topic
+        after :meth:`wait_subscribers`): CDR bytes of the template codec for the fixed-layout topics
+        (the reference serialiser's bytes), the message layer for the others."""
         key = (node.get_name(), topic)
         if key not in self._gated and topic != TOPIC_ROBOT_DESCRIPTION:
             self.wait_subscribers(node, topic)
             self._gated.add(key)
         st = self.stats
+        old = st.switch(tickstats.PHASE["convert"]) if st is not None else 0
+        if topic in fastcdr.ENCODABLE:
+            data: Any = fastcdr.encode(topic, stamp, value)
+        else:
+            w = msgfields.encode(topic, stamp, value)
+            data = to_msg(w) if topic == TOPIC_ROBOT_DESCRIPTION else to_cdr(w)
         if st is None:
-            self._pubs[key].publish(to_msg(w) if topic == TOPIC_ROBOT_DESCRIPTION else to_cdr(w))
+            self._pubs[key].publish(data)
             return
-        old = st.switch(tickstats.PHASE["convert"])
-        data = to_msg(w) if topic == TOPIC_ROBOT_DESCRIPTION else to_cdr(w)
         st.switch(tickstats.PHASE["publish"])
         t0 = st.t
         self._pubs[key].publish(data)
         st.switch(old)
-        st.published(topic, w.stamp_ns, t0)
+        st.published(topic, stamp * TICK_NS, t0)
 
     def wait_subscribers(self, node: BlockNode, topic: str) -> None:
         """Block until as many readers as the graph has outside this process (any node may stand in for

@@ -35,7 +35,6 @@ voltage_command_V, duty   V_d (4,) V, V_d / DCV               diagnostic
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numba
@@ -120,9 +119,14 @@ class ServoDriver(KernelFaults):
     def reset(self) -> None:
         """Back to the state before the first tick."""
         self.state = kernel.new_state(self._start_counts)
+        self._last = -1    # mirror of the state's last tick (read every step)
+        self._st = self.state[0]
         self.speed_pi = _PIView(self.state, "sp")
         self.current_pi = _PIView(self.state, "cu")
         self._reset_faults()
+
+    def _kernel_tripped(self) -> bool:
+        return bool(self.state[0]["tripped"])
 
     def kernel_faults(self) -> list[Fault]:
         return kernel.trip_faults(self.params, self.kparams, self.state)
@@ -164,7 +168,7 @@ class ServoDriver(KernelFaults):
         ``speed_command``: the axis controller's command in force (a SpeedCommand: volts and drive
         enable; or bare volts, enabled), or None to hold the last one.
         """
-        last = int(self.state[0]["last_tick"])
+        last = self._last
         if last >= 0 and tick != last + 1:
             raise ValueError(f"servo driver ticks must be consecutive: got {tick} after {last}")
         if sensors.tick != tick:
@@ -176,13 +180,13 @@ class ServoDriver(KernelFaults):
         have, enabled = 0, 1
         if speed_command is not None:
             volts = speed_command.volts if isinstance(speed_command, SpeedCommand) else speed_command
-            v = [float(x) for x in volts]
-            if len(v) != N_AXES or not all(math.isfinite(x) for x in v):
+            self._volts[:] = volts
+            if len(volts) != N_AXES or not np.isfinite(self._volts).all():
                 raise ValueError(f"speed command must be {N_AXES} finite voltages, got {volts!r}")
-            self._volts[:] = v
             have = 1
             enabled = 0 if isinstance(speed_command, SpeedCommand) and not speed_command.enabled else 1
         r = kernel.step(self.kparams, self.state, tick, self._counts, self._codes, have, self._volts, enabled)
+        self._last = tick
         if r < 0:
             raise ValueError(f"servo loop error of axis {-1 - r} is not finite at tick {tick}")
         return self.last_schedule  # type: ignore[return-value]
@@ -231,10 +235,10 @@ class ServoDriver(KernelFaults):
 
     @property
     def last_schedule(self) -> PwmSchedule | None:
-        s = self.state[0]
-        if s["last_tick"] < 0:
+        if self._last < 0:
             return None
-        return schedule_record(int(s["last_tick"]), int(s["nfti"]), s["starts"], s["codes"], s["pwm_duty"])
+        s = self._st
+        return schedule_record(self._last, int(s["nfti"]), s["starts"], s["codes"], s["pwm_duty"])
 
     @property
     def i2t_load(self) -> np.ndarray:
