@@ -74,6 +74,22 @@ def test_composed_run_records_the_in_process_bag(reference, tmp_path, compose):
         assert not [n for n, pid in r.pids.items() if _alive(pid)]
 
 
+@pytest.mark.parametrize("compose", [[], [("main", "axis", "servo", "plant")]], ids=["separate", "all"])
+def test_the_python_host_records_the_in_process_bag(reference, tmp_path, compose):
+    """The blocks' Python faces (what ``ros2 run scara_servo scara_servo`` starts) record the same bag
+    as the compiled host, alone or composed."""
+    r = run_ros(JOB, None, tmp_path / "run", progress=False, stop_tick=STOP, timeout_s=120, compose=compose,
+                host="python")
+    try:
+        assert r.returncode == 0, r.message
+        got = _by_topic(r.bag)
+        assert sorted(got) == sorted(reference)
+        for topic in reference:
+            assert got[topic] == reference[topic], topic
+    finally:
+        assert not [n for n, pid in r.pids.items() if _alive(pid)]
+
+
 def test_a_composed_process_that_dies_is_named_by_all_its_nodes(tmp_path):
     out = tmp_path / "run"
     box: dict = {}

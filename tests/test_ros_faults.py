@@ -202,20 +202,21 @@ def test_stalled_node_is_detected_named_and_cleaned_up(spawned, long_job, tmp_pa
 
 
 @pytest.mark.parametrize("last, node", [
+    # (the plant publishes /scara/encoder with the sensors of every axis tick, k % 8 == 0)
     # plant has pwm 100 (and payload 80 is not needed at 100): it is the plant that is silent
-    ({c.TOPIC_SENSORS: 100, c.TOPIC_PWM: 100, c.TOPIC_SPEED_COMMAND: 96, c.TOPIC_SETPOINT: 160,
+    ({c.TOPIC_SENSORS: 100, c.TOPIC_ENCODER: 96, c.TOPIC_PWM: 100, c.TOPIC_SPEED_COMMAND: 96, c.TOPIC_SETPOINT: 160,
       c.TOPIC_PAYLOAD: 160}, "plant"),
     # sensors 101 out, pwm 100: the servo needs no speed command at 101 -> the servo
-    ({c.TOPIC_SENSORS: 101, c.TOPIC_PWM: 100, c.TOPIC_SPEED_COMMAND: 96, c.TOPIC_SETPOINT: 160,
+    ({c.TOPIC_SENSORS: 101, c.TOPIC_ENCODER: 96, c.TOPIC_PWM: 100, c.TOPIC_SPEED_COMMAND: 96, c.TOPIC_SETPOINT: 160,
       c.TOPIC_PAYLOAD: 160}, "servo"),
     # servo at 104 needs the enable of speed command 104 (104 % 8 == 0), the axis has sensors and setpoint 80
-    ({c.TOPIC_SENSORS: 104, c.TOPIC_PWM: 103, c.TOPIC_SPEED_COMMAND: 96, c.TOPIC_SETPOINT: 160,
+    ({c.TOPIC_SENSORS: 104, c.TOPIC_ENCODER: 104, c.TOPIC_PWM: 103, c.TOPIC_SPEED_COMMAND: 96, c.TOPIC_SETPOINT: 160,
       c.TOPIC_PAYLOAD: 160}, "axis"),
     # servo at 160 needs speed command 160, the axis needs setpoint 160, which main has not sent
-    ({c.TOPIC_SENSORS: 160, c.TOPIC_PWM: 159, c.TOPIC_SPEED_COMMAND: 152, c.TOPIC_SETPOINT: 80,
+    ({c.TOPIC_SENSORS: 160, c.TOPIC_ENCODER: 160, c.TOPIC_PWM: 159, c.TOPIC_SPEED_COMMAND: 152, c.TOPIC_SETPOINT: 80,
       c.TOPIC_PAYLOAD: 80}, "main"),
     # the plant at 160 waits for payload 160
-    ({c.TOPIC_SENSORS: 160, c.TOPIC_PWM: 160, c.TOPIC_SPEED_COMMAND: 160, c.TOPIC_SETPOINT: 80,
+    ({c.TOPIC_SENSORS: 160, c.TOPIC_ENCODER: 160, c.TOPIC_PWM: 160, c.TOPIC_SPEED_COMMAND: 160, c.TOPIC_SETPOINT: 80,
       c.TOPIC_PAYLOAD: 80}, "main"),
 ])
 def test_stalled_node_follows_the_lockstep_rules(last, node):

@@ -1,7 +1,8 @@
-"""Several block nodes in one process (composition): ``python -m scara_bringup.compose servo plant --ros-args ...``.
+"""Block nodes in one process (composition): ``python -m scara_bringup.compose servo plant --ros-args ...``.
 
 Each block is still its own ROS 2 node (its name, parameters, /diagnostics, topics); between the
-co-located ones values are handed over in-process (scara_ros.host.Host, the in-process engine's
+co-located ones values are handed over in-process (the compiled runner of
+scara_bringup.compiled_host, or with ``--python-host`` scara_ros.host.Host, the in-process engine's
 runner), everything is still published for observers and the recorder. Parameters per node come
 from a params file with one section per node name (``/scara_servo: ros__parameters: ...``), or
 ``/**`` for what every node takes; ``-p`` applies to every node of the process.
@@ -17,6 +18,8 @@ from scara_main.node import MainNode
 from scara_plant.node import PlantNode
 from scara_ros.host import run_nodes
 from scara_servo.node import ServoNode
+
+from scara_bringup.compiled_host import CompiledHost
 
 __all__ = ["NODE_CLASSES", "BLOCK_NAMES", "parse_group", "main"]
 
@@ -40,14 +43,18 @@ def parse_group(text: str) -> tuple[str, ...]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``compose [--python-host] NODE... [--ros-args ...]``: the nodes on the compiled runner
+    (scara_bringup.compiled_host), or with ``--python-host`` on the Python faces of the blocks."""
     args = list(sys.argv[1:] if argv is None else argv)
     ros = args.index("--ros-args") if "--ros-args" in args else len(args)
+    names = [a for a in args[:ros] if a != "--python-host"]
     try:
-        group = parse_group(",".join(args[:ros]))
+        group = parse_group(",".join(names))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    return run_nodes([NODE_CLASSES[n] for n in group], [sys.argv[0], *args[ros:]])
+    host = None if "--python-host" in args[:ros] else CompiledHost
+    return run_nodes([NODE_CLASSES[n] for n in group], [sys.argv[0], *args[ros:]], host_class=host)
 
 
 if __name__ == "__main__":

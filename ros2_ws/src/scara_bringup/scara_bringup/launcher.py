@@ -83,6 +83,7 @@ class RosRunResult:
     recovered: bool = False               # the bag was rebuilt with recover_bag (recorder died)
     stop_latency_s: float = math.nan      # wall time from detecting a failure to every process gone
     ticking_wall_s: float = math.nan      # wall from the first /clock seen (50 ms poll) to the last expected message
+    ticking_cpu_s: dict[str, float] = field(default_factory=dict)   # CPU per process from the first /clock on
     groups: dict[str, tuple[str, ...]] = field(default_factory=dict)   # process name -> the nodes it hosts
 
 
@@ -106,6 +107,16 @@ def stalled_node(last: dict[str, int]) -> tuple[str, str]:
     """(node, reason): which node a stalled lockstep waits for, from the highest recorded tick per topic
     (scara_common.schedule.stalled_block of the graph's declared schedules)."""
     return schedule.stalled_block(GRAPH, last)
+
+
+def _proc_cpu_s(pid: int) -> float:
+    """CPU seconds (user + system) ``pid`` has used so far, from /proc; nan if unknown."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return math.nan
+    fields = stat[stat.rfind(")") + 2:].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")   # utime, stime (fields 14, 15)
 
 
 def _proc_state(pid: int) -> str:
@@ -161,10 +172,21 @@ def ros_env(domain_id: int) -> dict[str, str]:
     return env
 
 
-def start_process(group: tuple[str, ...], params_file: Path, env: dict[str, str], log: IO[bytes]) -> subprocess.Popen:
-    """Start the nodes of ``group`` in one process (one node: its own module, as ``ros2 run``; several:
-    scara_bringup.compose) in its own process group, parameters from ``params_file``."""
-    mod = [MODULES[group[0]]] if len(group) == 1 else ["scara_bringup.compose", *group]
+#: the hosts of the block nodes: the compiled runner (scara_bringup.compiled_host) or the Python faces
+#: of the blocks (scara_ros.host, what ``ros2 run scara_servo scara_servo`` runs)
+HOSTS = ("compiled", "python")
+
+
+def start_process(group: tuple[str, ...], params_file: Path, env: dict[str, str], log: IO[bytes],
+                  host: str = "compiled") -> subprocess.Popen:
+    """Start the nodes of ``group`` in one process (scara_bringup.compose; with the Python host a single
+    node runs its own module, as ``ros2 run``) in its own process group, parameters from ``params_file``."""
+    if host not in HOSTS:
+        raise ValueError(f"host must be one of {HOSTS}, got {host!r}")
+    if host == "python" and len(group) == 1:
+        mod = [MODULES[group[0]]]
+    else:
+        mod = ["scara_bringup.compose", *(["--python-host"] if host == "python" else []), *group]
     cmd = [sys.executable, "-m", *mod, "--ros-args", "--params-file", str(params_file)]
     return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                             start_new_session=True)
@@ -287,7 +309,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
             stop_tick: int | None = None, domain_id: int | None = None, summarize: bool = True,
             stall_timeout_s: float = STALL_TIMEOUT_S, handle_signals: bool = True,
             tick_stats: bool = False, node_params: Mapping[str, Mapping[str, Any]] | None = None,
-            compose: Sequence[Sequence[str]] = ()) -> RosRunResult:
+            compose: Sequence[Sequence[str]] = (), host: str = "compiled") -> RosRunResult:
     """Run ``job_path`` on the ROS graph into ``out_dir`` (``bag/``, ``logs/``, ``summary.json``).
 
     ``timeout_s`` (wall): default 60 s + 20x the simulated length. ``stop_tick``: end earlier
@@ -300,6 +322,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     cleanly (``stop_signal``). ``tick_stats``: every process writes ``out_dir/tickstats/<process>.json``
     at shutdown (``scara_ros.tickstats``, wall time per phase). ``node_params``: extra node
     parameters, ``{node: {name: value}}`` (e.g. ``{"servo": {"watchdog_timeout_s": 1.0}}``).
+    ``host``: "compiled" (the block kernels run by the compiled runner, scara_bringup.compiled_host)
+    or "python" (the blocks' Python faces, scara_ros.host, as ``ros2 run`` starts each node).
     Returns :class:`RosRunResult`; never raises for a node failure (``returncode`` 1,
     ``failed_node``).
     """
@@ -312,7 +336,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     if not stall_timeout_s > 0:
         raise ValueError(f"stall_timeout_s must be > 0, got {stall_timeout_s}")
     groups = process_groups(compose, external_plant=external_plant)
-    run = _Run(Path(out_dir), groups, tick_stats, domain_id)
+    run = _Run(Path(out_dir), groups, tick_stats, domain_id, host)
     run.prepare(_node_parameters(job_path, robot_path, stop, pwm_mode, node_params))
     bar = Progress(tick_s(stop), label="ros", enabled=progress)
     try:
@@ -373,7 +397,8 @@ class _Run:
     """One ROS run's processes and what the poll learnt (the phases of :func:`run_ros`)."""
 
     def __init__(self, run_dir: Path, groups: dict[str, tuple[str, ...]], tick_stats: bool,
-                 domain_id: int | None) -> None:
+                 domain_id: int | None, host: str = "compiled") -> None:
+        self.host = host
         self.run_dir = run_dir
         run_dir.mkdir(parents=True, exist_ok=True)
         self.bag = run_dir / "bag"
@@ -398,6 +423,7 @@ class _Run:
         self.t_fail = math.nan
         self.t_complete: float | None = None
         self.t_first_clock: float | None = None
+        self.cpu_at_clock: dict[int, float] = {}
         self.last_tick = -1
         self.stop_signal: int | None = None
         self._atexit = lambda: stop_processes(self.procs, 1.0)
@@ -425,7 +451,8 @@ class _Run:
             time.sleep(POLL_S)
         if got_signal["sig"] is None:
             for name, group in self.groups.items():
-                self._launch(name, lambda f, g=group, n=name: start_process(g, self.param_files[n], self.env, f))
+                self._launch(name, lambda f, g=group, n=name: start_process(g, self.param_files[n], self.env, f,
+                                                                             self.host))
         (self.run_dir / PIDS_FILE).write_text(json.dumps({n: p.pid for n, p in self.procs.items()}) + "\n")
 
     def _dead(self) -> str | None:
@@ -459,6 +486,7 @@ class _Run:
                 self.last_tick = max(self.last_tick, int(prog.get("clock_tick", -1)))
                 if self.last_tick >= 0 and self.t_first_clock is None:
                     self.t_first_clock = time.perf_counter()
+                    self.cpu_at_clock = {p.pid: _proc_cpu_s(p.pid) for p in self.procs.values()}
                 bar.update(tick_s(max(self.last_tick, 0)))
                 counts = prog.get("counts", {})
                 n = sum(counts.values())
@@ -536,7 +564,9 @@ class _Run:
             pids={n: p.pid for n, p in procs.items()}, last_tick=self.last_tick, stop_signal=self.stop_signal,
             recovered=recovered, stop_latency_s=self.stop_latency, groups=dict(self.groups),
             ticking_wall_s=(self.t_complete - self.t_first_clock) if self.t_complete is not None
-            and self.t_first_clock is not None else math.nan)
+            and self.t_first_clock is not None else math.nan,
+            ticking_cpu_s={n: round(self.cpu[p.pid] - self.cpu_at_clock[p.pid], 3) for n, p in procs.items()
+                           if p.pid in self.cpu and math.isfinite(self.cpu_at_clock.get(p.pid, math.nan))})
 
 
 def _summary(result: RosRunResult, run: _Run, job_path: Path, params: RobotParams, robot_path: str | Path | None,

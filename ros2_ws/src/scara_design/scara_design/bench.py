@@ -11,6 +11,12 @@ numbers in docs/performance.md). RTF = simulated s / wall s.
                                             ``inprocess_reference_*_rtf``: the Python cores, ``run_inprocess``)
 ``ros_switched_rtf``                        the same job on the ROS graph (``launcher.run_ros``), wall from first
                                             tick to last (``RosRunResult.ticking_wall_s``, ``ros_timing_method``)
+``ros_floor_rtf``                           0.2 ms / (2 x ``ros_hop_latency_us`` median + the compiled cores' time
+                                            per tick, ``inprocess_switched.kernel_us_per_tick``): what two hops per
+                                            tick allow; ``ros_floor_ratio`` = ``ros_switched_rtf`` / it
+``ros_composed_drive_rtf``                  the ROS graph with servo and plant in one process (main, axis separate)
+``ros_composed_all_rtf``                    all four nodes in one process (the recorder separate)
+``ros_cpu_us_per_tick``                     CPU time (user + system, from the reaped children) per tick per process
 ``ros_startup_s``                           wall of the stop_tick 0 run: recorder and nodes up, tick 0 recorded
 ``ros_hop_latency_us``                      {median, p99}: half the round trip of a 4-axis JointState between two
                                             processes, CONTROL QoS, ``WaitSetLoop`` (scara_ros.bench_hop), with
@@ -39,6 +45,7 @@ from __future__ import annotations
 import argparse
 import cProfile
 import importlib.metadata
+import itertools
 import json
 import math
 import os
@@ -61,6 +68,11 @@ KEYS = (
     "inprocess_reference_switched_rtf",
     "inprocess_reference_averaged_rtf",
     "ros_switched_rtf",
+    "ros_floor_rtf",
+    "ros_floor_ratio",
+    "ros_composed_drive_rtf",
+    "ros_composed_all_rtf",
+    "ros_cpu_us_per_tick",
     "ros_startup_s",
     "ros_hop_latency_us",
     "plant_period_us",
@@ -173,8 +185,12 @@ def _inprocess_rtf(job: Path, out: Path, mode: str, end_tick: int | None, impl: 
     r = run(str(job), out_dir=out, mode=mode, progress=False, end_tick=end_tick)
     total = time.perf_counter() - t0
     sim = r.last_tick * TICK_S
-    return {"rtf": sim / r.wall_time_s, "sim_s": sim, "wall_s": r.wall_time_s, "total_wall_s": total,
-            "us_per_tick": r.wall_time_s / max(r.last_tick, 1) * 1e6}
+    out = {"rtf": sim / r.wall_time_s, "sim_s": sim, "wall_s": r.wall_time_s, "total_wall_s": total,
+           "us_per_tick": r.wall_time_s / max(r.last_tick, 1) * 1e6}
+    kernel = getattr(r, "timings", {}).get("kernel")
+    if kernel is not None:   # the block kernels alone (no recording): what a tick's compute costs
+        out["kernel_us_per_tick"] = kernel / max(r.last_tick, 1) * 1e6
+    return out
 
 
 def _schedules(n: int, tick0: int = 0) -> list[Any]:
@@ -239,6 +255,18 @@ def _hop_latency(n: int) -> dict[str, Any]:
             "method": "round trip / 2, WaitSetLoop, CONTROL QoS, 3 extra idle subscribers"}
 
 
+def _process_name(argv: list[str]) -> str:
+    """A node process's name from its command line: the group a ``scara_bringup.compose`` process
+    hosts ("servo+plant"), else the module after ``-m``; "" for anything else."""
+    if "-m" not in argv[:-1]:
+        return ""
+    i = argv.index("-m") + 1
+    if argv[i] != "scara_bringup.compose":
+        return argv[i]
+    return "+".join(a for a in itertools.takewhile(lambda a: a != "--ros-args", argv[i + 1:])
+                    if a and not a.startswith("-"))
+
+
 class _RssWatch:
     """Poll VmHWM of this process's child processes (the launcher's nodes) by module name."""
 
@@ -268,13 +296,33 @@ class _RssWatch:
                     if fields.get("PPid", "").strip() != me:
                         continue
                     argv = (d / "cmdline").read_bytes().split(b"\0")
-                    name = next((a.decode() for i, a in enumerate(argv) if i > 0 and argv[i - 1] == b"-m"), "")
+                    name = _process_name([a.decode() for a in argv])
                     hwm = float(fields.get("VmHWM", "0 kB").split()[0]) / 1024.0
                 except (OSError, ValueError):
                     continue
                 if name:
                     self.peak[name] = max(self.peak.get(name, 0.0), hwm)
             self._stop.wait(self._period)
+
+
+#: the process layouts measured: separate processes, the drive (servo + plant) composed, all four composed
+LAYOUTS = {"separate": (), "composed_drive": (("servo", "plant"),),
+           "composed_all": (("main", "axis", "servo", "plant"),)}
+
+
+def _ros_layout(job: Path, out: Path, stop_tick: int | None, compose: tuple) -> dict[str, Any]:
+    """One timed ROS run of a process layout: RTF over the ticking wall, CPU us per tick per process."""
+    from scara_bringup.launcher import run_ros
+
+    r = run_ros(job, None, out, "switched", progress=False, stop_tick=stop_tick, summarize=False, compose=compose)
+    if r.returncode != 0:
+        return {"rtf": None, "reason": f"run failed: {r.message}"}
+    sim = r.end_tick * TICK_S
+    wall = r.ticking_wall_s if math.isfinite(r.ticking_wall_s) else r.wall_time_s
+    cpu = r.ticking_cpu_s or r.cpu_s   # from the first /clock on (start-up excluded) where /proc allows
+    return {"rtf": sim / wall if wall > 0 else None, "sim_s": sim, "tick_wall_s": wall, "cpu_s": r.cpu_s,
+            "ticking_cpu_s": r.ticking_cpu_s,
+            "cpu_us_per_tick": {k: round(v / max(r.end_tick, 1) * 1e6, 1) for k, v in cpu.items()}}
 
 
 def _ros(job: Path, out: Path, stop_tick: int | None, profile: bool = False) -> dict[str, Any]:
@@ -299,7 +347,10 @@ def _ros(job: Path, out: Path, stop_tick: int | None, profile: bool = False) -> 
     names = {mod: name for name, mod in MODULES.items()}
     rss = {names.get(k, k): round(v, 1) for k, v in watch.peak.items()}
     res = {"rtf": sim / run_wall if run_wall > 0 else None, "startup_s": short.wall_time_s, "sim_s": sim,
-           "wall_s": full.wall_time_s, "tick_wall_s": run_wall, "cpu_s": full.cpu_s, "rss_mb": rss}
+           "wall_s": full.wall_time_s, "tick_wall_s": run_wall, "cpu_s": full.cpu_s, "rss_mb": rss,
+           "ticking_cpu_s": full.ticking_cpu_s,
+           "cpu_us_per_tick": {k: round(v / max(full.end_tick, 1) * 1e6, 1)
+                               for k, v in (full.ticking_cpu_s or full.cpu_s).items()}}
     if profile:   # a second, instrumented run (scara_ros.tickstats): the timed run above stays plain
         pr = run_ros(job, None, out / "profiled", "switched", progress=False, stop_tick=stop_tick, summarize=False,
                      tick_stats=True)
@@ -390,7 +441,7 @@ def profile_table(end_tick: int, mode: str = "switched") -> list[tuple[str, floa
 # --------------------------------------------------------------------------- ROS profile
 
 _ROS_NODES = ("scara_plant", "scara_servo", "scara_axis", "scara_main", "scara_recorder")
-_ROS_COLS = ("wait", "take", "decode", "glue", "core", "encode", "convert", "publish", "write")
+_ROS_COLS = ("wait", "take", "decode", "step", "convert", "publish", "write")
 
 
 def _pairs(d: dict[str, Any], kind: str, topic: str) -> dict[int, int]:
@@ -451,7 +502,7 @@ def ros_profile(stats_dir: Path, cpu_s: dict[str, float] | None = None) -> dict[
         crit = {f"{k}_us": _med(v) for k, v in rows.items()}
         crit["mean_period_us"] = statistics.fmean(rows["period"]) if rows["period"] else math.nan
         if ax:
-            a_sens, a_pub = _pairs(ax, "arr", c.TOPIC_SENSORS), _pairs(ax, "pub", c.TOPIC_SPEED_COMMAND)
+            a_sens, a_pub = _pairs(ax, "arr", c.TOPIC_ENCODER), _pairs(ax, "pub", c.TOPIC_SPEED_COMMAND)
             crit["axis_hop_sensors_us"] = _med([(a_sens[k] - p_sens[k]) / 1e3 for k in a_sens if k in p_sens])
             crit["axis_turn_us"] = _med([(a_pub[k] - a_sens[k]) / 1e3 for k in a_pub if k in a_sens])
             crit["axis_hop_speed_us"] = _med([(s_speed[k] - a_pub[k]) / 1e3 for k in s_speed if k in a_pub])
@@ -554,6 +605,17 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True, profile: bool
                 res["ros_hop_latency_us"] = _hop_latency(200 if quick else 2000)
             except Exception as exc:
                 res["ros_hop_latency_us_reason"] = f"{type(exc).__name__}: {exc}"
+            for name, compose in LAYOUTS.items():
+                if name == "separate":
+                    continue   # measured below with its start-up and memory
+                key = f"ros_{name}_rtf"
+                try:
+                    lr = _ros_layout(DEFAULT_JOB, tmp / f"ros_{name}", 100 if quick else None, compose)
+                    res[key], res[f"ros_{name}"] = lr.pop("rtf"), lr
+                    if res[key] is None:
+                        res[f"{key}_reason"] = lr.get("reason", "")
+                except Exception as exc:
+                    res[key], res[f"{key}_reason"] = None, f"{type(exc).__name__}: {exc}"
             try:
                 rr = _ros(DEFAULT_JOB, tmp / "ros", 100 if quick else None, profile=profile)
                 res["ros_switched_rtf"] = rr.pop("rtf")
@@ -566,12 +628,30 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True, profile: bool
                     res["ros_switched_rtf_reason"] = rr.get("reason", "")
             except Exception as exc:
                 res["ros_switched_rtf_reason"] = f"{type(exc).__name__}: {exc}"
+            _floor(res)
         else:
             res["ros_switched_rtf_reason"] = "skipped (--no-ros)"
     res["machine"] = _machine()
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=2, default=str) + "\n")
     return res
+
+
+def _floor(res: dict[str, Any]) -> None:
+    """``ros_floor_rtf``: 0.2 ms / (2 one-way hops + the compiled cores' time per tick), the most two hops
+    per tick allow the separate-process graph; ``ros_floor_ratio``: what it reaches of that."""
+    hop = (res.get("ros_hop_latency_us") or {}).get("median")
+    core = (res.get("inprocess_switched") or {}).get("kernel_us_per_tick")
+    res["ros_cpu_us_per_tick"] = (res.get("ros") or {}).get("cpu_us_per_tick")
+    if hop is None or core is None:
+        res["ros_floor_rtf"] = res["ros_floor_ratio"] = None
+        res["ros_floor_rtf_reason"] = "no hop latency or kernel time measured"
+        return
+    res["ros_floor_rtf"] = TICK_S * 1e6 / (2.0 * hop + core)
+    res["ros_floor"] = {"hop_us": hop, "cores_us_per_tick": core,
+                        "formula": "0.2 ms / (2 x one-way hop + compiled cores per tick)"}
+    rtf = res.get("ros_switched_rtf")
+    res["ros_floor_ratio"] = rtf / res["ros_floor_rtf"] if rtf is not None else None
 
 
 def _fmt(v: Any) -> str:

@@ -2,15 +2,12 @@
 
 ``run_compiled`` writes the same messages (topic, log time, CDR bytes, publication order) as
 :func:`scara_engine.inprocess.run_inprocess`, because it runs the same block kernels in the same
-order (:mod:`scara_engine.compiled_loop`) on the same records (built by the same block classes,
-scara_engine.graph.build_cores). Per block of ``BLOCK_TICKS`` ticks:
-
-1. :func:`~scara_engine.compiled_loop.closed_loop` runs the blocks and fills output arrays, and
-   copies a block's state record whenever its /diagnostics are due (its grid, or a fault);
-2. /diagnostics: each copied state becomes the block's ``status()`` through the block class's
-   own reading of a state record (``status_of``), serialised by the message layer;
-3. :func:`scara_record.blockwriter.serialize_block` writes every message record in publication
-   order and :meth:`scara_record.bag.BagWriter.write_records` appends them to the bag.
+order (:func:`scara_engine.compiled_loop.run`, every block local) on the same records (built by
+the same block classes, scara_engine.graph.build_cores). Per block of ``BLOCK_TICKS`` ticks the
+loop writes every message record into a buffer; each /diagnostics placeholder becomes the block's
+``status()`` of the copied state (the block class's own reading of a state record, ``status_of``),
+serialised by the message layer and spliced in (scara_record.blockwriter.splice); the records
+are appended to the bag (:meth:`scara_record.bag.BagWriter.write_records`).
 
 Faults trip inside the kernels, exactly as step by step. SIGINT/SIGTERM are not handled (a run
 is short); use the step-by-step engine for interruptible runs.
@@ -18,100 +15,132 @@ is short); use the step-by-step engine for interruptible runs.
 
 from __future__ import annotations
 
-import threading
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scara_axis import kernel as axis_k
 from scara_common import msgfields as mf
+from scara_common.graph import BLOCKS
 from scara_common.params import RobotParams
-from scara_common.timebase import JOINT_STATE_TICKS, TICK_NS
+from scara_common.timebase import TICK_NS
+from scara_main import jobs_dir
+from scara_main import kernel as main_k
+from scara_plant import dynamics
+from scara_plant import kernel as plant_k
 from scara_record import cdr
 from scara_record.bag import BagWriter
-from scara_record.blockwriter import N_TEMPLATES, ROW_FLOATS, T, serialize_block, templates
+from scara_record.blockwriter import ROW_FLOATS, T, splice, templates
+from scara_servo import kernel as servo_k
 
 from scara_engine import compiled_loop as loop
-from scara_engine.graph import BLOCKS, Cores, build_cores
+from scara_engine.graph import build_cores
 from scara_engine.inprocess import ENGINE, RunResult, _prepare_run
 from scara_engine.progress import Progress
 
-__all__ = ["CompiledRunResult", "run_compiled", "BLOCK_TICKS", "CompiledLoop", "warm_up"]
+__all__ = ["CompiledRunResult", "run_compiled", "BLOCK_TICKS", "CompiledRunner", "warm_up"]
 
-#: ticks per compiled block: a multiple of lcm(5, 8, 80, 500) = 2000 so every block starts on every grid
+#: ticks per compiled block (records buffered in between)
 BLOCK_TICKS = 4000
 BAG_DIR = "bag"
-_ERRORS = {1: "plant state became non-finite", 2: "a servo loop error became non-finite",
-           3: "an axis position error became non-finite"}
+_NODE = {loop.PLANT: BLOCKS["plant"].node, loop.MAIN: BLOCKS["main"].node, loop.AXIS: BLOCKS["axis"].node,
+         loop.SERVO: BLOCKS["servo"].node}
 
 
 @dataclass
 class CompiledRunResult(RunResult):
-    """:class:`scara_engine.inprocess.RunResult` plus ``timings`` (s): ``kernel``, ``python`` (diagnostics),
-    ``encode``, ``write``, ``setup``."""
+    """:class:`scara_engine.inprocess.RunResult` plus ``timings`` (s): ``kernel`` (the loop: kernels and
+    records), ``python`` (diagnostics), ``write``, ``setup``."""
 
     timings: dict[str, float] = field(default_factory=dict)
 
 
-_LOCAL = threading.local()
+class CompiledRunner:
+    """The compiled runner over the local ``blocks`` (name -> core; the others' inputs through ``rings``).
 
+    ``end_tick``: the run's last tick (default: the main controller's end, else unbounded).
+    ``cids``: the channel id of each record per fixed-layout topic (scara_record.blockwriter.T
+    order; default: the template index itself).
+    """
 
-def _scratch(name: str, shape: tuple[int, ...], dtype: Any = np.uint8) -> np.ndarray:
-    """A per-thread reusable array (no zeroing): the first touch of fresh memory costs page faults
-    (several ms per block), more than serialising into it; contents are overwritten before use."""
-    pool = getattr(_LOCAL, "pool", None)
-    if pool is None:
-        pool = _LOCAL.pool = {}
-    n = int(np.prod(shape, dtype=np.int64))
-    have = pool.get((name, np.dtype(dtype).str))
-    if have is None or have.size < n:
-        have = pool[(name, np.dtype(dtype).str)] = np.empty(max(n, 1), dtype)
-    return have[:n].reshape(shape)
+    NAMES = ("plant", "main", "axis", "servo")   # the loop's block indices
 
-
-class CompiledLoop:
-    """The compiled closed loop of one run (the blocks' records and the loop's carry-over state)."""
-
-    def __init__(self, cores: Cores, block_ticks: int = BLOCK_TICKS) -> None:
-        self.cores = cores
-        main, plant = cores.main, cores.plant
-        tab = main.table
-        self.kdyn = np.array([plant.constants_for(float(kg)) for kg in tab.payload_kg])
-        self.periods = np.array([BLOCKS["main"].period, BLOCKS["axis"].period, cores.servo.speed_ticks,
-                                 BLOCKS["plant"].period], np.int64)
-        self.diag_ticks = np.array([BLOCKS[b].diagnostics_period for b in ("main", "axis", "servo", "plant")],
-                                   np.int64)
-        self.slots = np.array([loop.SLOT[b] for b in ("main", "axis", "servo", "plant")], np.int64)
+    def __init__(self, params: RobotParams, blocks: dict[str, Any], *, end_tick: int | None = None,
+                 block_ticks: int = BLOCK_TICKS, cids: np.ndarray | None = None) -> None:
+        self.params = params
+        self.blocks = blocks
+        self.loc = np.array([b in blocks for b in self.NAMES] + [0], np.int64)   # [4]: speed command dropped
+        main = blocks.get("main")
+        if end_tick is None:
+            end_tick = main.end_tick if main is not None else 2 ** 62
+        self.end = int(end_tick)
+        self._kcache: dict[float, np.ndarray] = {}
+        if main is not None:
+            tab = main.table
+            self.table = (tab.counts, tab.q_next, tab.q_des, tab.qd_des, tab.payload_kg)
+            self.kdyn = np.array([self.constants(float(kg)) for kg in tab.payload_kg])
+        else:   # the setpoints and payloads come from outside
+            self.table = (np.zeros((1, 4), np.int64), np.zeros((1, 4)), np.zeros((1, 4)), np.zeros((1, 4)), np.zeros(1))
+            self.kdyn = np.zeros((1, 6))
+        kernels = {"plant": plant_k, "main": main_k, "axis": axis_k, "servo": servo_k}
+        self.records = []
+        for name in self.NAMES:
+            b = blocks.get(name)
+            if b is None:
+                self.records += [np.zeros(1, kernels[name].PARAMS), np.zeros(1, kernels[name].STATE)]
+            else:
+                self.records += [b.kparams, b.kstate if name == "plant" else b.state]
+        self.cur = np.zeros(2, np.int64)
         self.marks = np.zeros(4, np.int64)
-        self.scratch = np.zeros(16, np.int64)
-        self.out = loop.Outputs(block_ticks, JOINT_STATE_TICKS, 4 * (block_ticks // 500 + 4))
+        self.hold = np.zeros(16, np.int64)
+        self.rings = loop.Rings()
+        self.block_ticks = block_ticks
+        self.rec = loop.Records(block_ticks)
+        self.snaps = loop.Snapshots(4 * (block_ticks // 500 + 4))
+        tm = templates()
+        self.tm = (tm.data, tm.offset, tm.length, tm.slots)
+        self.cids = np.arange(len(T), dtype=np.int64) if cids is None else np.asarray(cids, np.int64)
 
-    def run(self, k0: int, k1: int, end: int) -> tuple[int, int]:
-        """Ticks k0..k1-1 (k1 - k0 <= block_ticks): (last tick run, number of diagnostics events)."""
-        c, o, tab = self.cores, self.out, self.cores.main.table
-        last, nd, err = loop.closed_loop(
-            k0, k1, end, self.periods, JOINT_STATE_TICKS, self.diag_ticks, self.slots, self.marks, self.scratch,
-            c.main.kparams, c.main.state, tab.counts, tab.q_next, tab.q_des, tab.qd_des, tab.payload_kg, self.kdyn,
-            c.axis.kparams, c.axis.state, c.servo.kparams, c.servo.state, c.plant.kparams, c.plant.kstate,
-            *o.args())
-        if err:
-            raise FloatingPointError(f"{_ERRORS[err]} at tick {last}")
-        return int(last), int(nd)
+    def constants(self, kg: float) -> np.ndarray:
+        """The plant's dynamic constants of a payload (scara_plant.dynamics.constants, cached)."""
+        k = self._kcache.get(kg)
+        if k is None:
+            k = self._kcache[kg] = dynamics.constants(self.params, kg)
+        return k
 
-    def diagnostics(self, nd: int, cid: int) -> list[tuple[int, int, int, bytes]]:
-        """(tick, slot, channel, CDR) of the block's /diagnostics events, from the copied states."""
-        o, c = self.out, self.cores
-        snaps = {0: (c.main, o.main_snap), 1: (c.axis, o.axis_snap), 2: (c.servo, o.servo_snap),
-                 3: (c.plant, o.plant_snap)}
-        out = []
-        for e in range(nd):
-            tick, slot = int(o.diag_tick[e]), int(o.diag_slot[e])
-            core, snap = snaps[slot]
-            status = core.status_of(snap[e:e + 1])
-            node = BLOCKS[core.SCHEDULE.block].node
-            out.append((tick, slot, cid, cdr.wire_to_cdr(mf.encode_node_diagnostics(tick, node, status))))
-        return out
+    @property
+    def tick(self) -> int:
+        return int(self.cur[0])
+
+    @property
+    def done(self) -> bool:
+        return int(self.cur[1]) >= 5
+
+    def drop_speed_command(self) -> None:
+        """The servo runs on without speed commands (its watchdog gave up on the stream)."""
+        self.loc[4] = 1
+
+    def run(self, until: int | None = None) -> int:
+        """Run as far as the inputs allow (or to the start of ``until``, or a full buffer): a
+        scara_engine.compiled_loop return code; raises FloatingPointError on a non-finite state."""
+        mp, ms, ap, as_, sp, ss, pp, ps = (self.records[2], self.records[3], self.records[4], self.records[5],
+                                           self.records[6], self.records[7], self.records[0], self.records[1])
+        code = loop.run(
+            self.cur, self.end, 2 ** 62 if until is None else until, self.block_ticks, self.loc, self.marks, self.hold,
+            TICK_NS, loop.PERIODS, loop.DIAG_TICKS, mp, ms, *self.table, self.kdyn, ap, as_, sp, ss, pp, ps,
+            *self.rings.args(), self.tm, self.cids, ROW_FLOATS, *self.rec.args(), *self.snaps.args())
+        if code < 0:
+            raise FloatingPointError(f"{loop.ERRORS[code]} at tick {self.tick}")
+        return int(code)
+
+    def status(self, e: int) -> tuple[int, str, dict[str, str]]:
+        """(tick, node, status) of diagnostics event ``e`` of the last run."""
+        block = int(self.snaps.block[e])
+        core = self.blocks[self.NAMES[block]]
+        return int(self.snaps.tick[e]), _NODE[block], core.status_of(self.snaps.state(e))
 
 
 def _channels(writer: BagWriter) -> tuple[np.ndarray, int]:
@@ -119,13 +148,18 @@ def _channels(writer: BagWriter) -> tuple[np.ndarray, int]:
     return np.array([writer.channel_id(t) for t in topics], np.int64), writer.channel_id(mf.TOPIC_DIAGNOSTICS)
 
 
-def _template_periods() -> np.ndarray:
-    periods = np.zeros(N_TEMPLATES, np.int64)
-    for s in BLOCKS.values():
-        for o in s.outputs:
-            if o.topic in T:
-                periods[T[o.topic]] = o.period
-    return periods
+def _write_block(cr: CompiledRunner, writer: BagWriter, cid_diag: int) -> None:
+    """The records of the last run, placeholders replaced by the diagnostics, into the bag."""
+    rec = cr.rec
+    nbytes, n, nd = (int(x) for x in rec.io)
+    blobs = [cdr.wire_to_cdr(mf.encode_node_diagnostics(*cr.status(e))) for e in range(nd)]
+    blob = np.frombuffer(b"".join(blobs) or b"\0", np.uint8)
+    blen = np.array([len(b) for b in blobs], np.int64)
+    boff = np.concatenate([[0], np.cumsum(blen)[:-1]]).astype(np.int64) if nd else blen
+    out = np.empty(nbytes + int(blen.sum()) + 64, np.uint8)
+    size, off, cids = splice(rec.buf, rec.off, rec.cid, n, nbytes, loop.DIAG_CID, blob, boff, blen,
+                             np.full(max(nd, 1), cid_diag, np.int64), out)
+    writer.write_records(out, off, cids, rec.ts[:n].copy(), size)
 
 
 def run_compiled(job: Any, *, params: RobotParams | None = None, out_dir: str | Path, mode: str = "switched",
@@ -139,52 +173,27 @@ def run_compiled(job: Any, *, params: RobotParams | None = None, out_dir: str | 
     t_setup = time.perf_counter()
     prm, plan, job_path, out, bag_path = _prepare_run(job, params, out_dir, robot_file)
     cores = build_cores(prm, plan, mode=mode)
-    end = cores.main.end_tick if end_tick is None else int(end_tick)
-    cl = CompiledLoop(cores)
-    tm = templates()
-    tmt = (tm.data, tm.offset, tm.length, tm.slots)
-    periods = _template_periods()
     t0 = time.perf_counter()
-    timings = dict.fromkeys(("kernel", "python", "encode", "write"), 0.0)
+    timings = dict.fromkeys(("kernel", "python", "write"), 0.0)
     timings["setup"] = t0 - t_setup
+    end = cores.main.end_tick if end_tick is None else int(end_tick)
     bar = Progress(end * TICK_NS * 1e-9, label="compiled", enabled=progress)
-    o = cl.out
-    last = -1
     try:
         writer = BagWriter(bag_path, custom_data={"engine": ENGINE, "pwm_mode": mode, "implementation": "compiled"})
         try:
             writer.write(mf.encode(mf.TOPIC_ROBOT_DESCRIPTION, 0, cores.plant.robot_description()))
             cids, cid_diag = _channels(writer)
-            for k0 in range(0, end + 1, BLOCK_TICKS):
-                k1 = min(k0 + BLOCK_TICKS, end + 1)
+            cr = CompiledRunner(prm, {"plant": cores.plant, "main": cores.main, "axis": cores.axis,
+                                      "servo": cores.servo}, end_tick=end, cids=cids)
+            while not cr.done:
+                cr.rec.clear()
                 ta = time.perf_counter()
-                last, nd = cl.run(k0, k1, end)
+                cr.run(until=cr.tick + BLOCK_TICKS)
                 tb = time.perf_counter()
                 timings["kernel"] += tb - ta
-                blobs = cl.diagnostics(nd, cid_diag)
-                tc = time.perf_counter()
-                timings["python"] += tc - tb
-                blob = np.frombuffer(b"".join(b for *_, b in blobs) or b"\0", np.uint8)
-                blen = np.array([len(b) for *_, b in blobs], np.int64)
-                boff = np.concatenate([[0], np.cumsum(blen)[:-1]]).astype(np.int64) if len(blobs) else blen
-                n = k1 - k0
-                cap = n * 1400 + (n // 5 + 1) * 900 + (n // 8 + 1) * 600 + (n // 80 + 1) * 800 + int(blen.sum()) \
-                    + 31 * len(blobs) + 4096
-                nmax = 2 * n + 4 * (n // 5 + 1) + 2 * (n // 8 + 1) + 3 * (n // 80 + 1) + len(blobs)
-                buf = _scratch("records", (cap,))
-                rec_off, rec_cid, rec_ts = (_scratch(x, (nmax,), np.int64) for x in ("off", "cid", "ts"))
-                nbytes, nm = serialize_block(
-                    k0, k1, periods, cids, tmt, o.sens, o.enc, o.js, o.ms, o.setp, o.pay, o.des, o.spd, o.cc, o.nfti,
-                    o.starts, o.codes, o.duty, ROW_FLOATS, blob, boff, blen,
-                    np.array([b[0] for b in blobs], np.int64), np.array([b[1] for b in blobs], np.int64),
-                    np.array([b[2] for b in blobs], np.int64), buf, rec_off, rec_cid, rec_ts)
-                td = time.perf_counter()
-                timings["encode"] += td - tc
-                writer.write_records(buf, rec_off[:nm], rec_cid[:nm], rec_ts[:nm], nbytes)
-                timings["write"] += time.perf_counter() - td
-                bar.update(last * TICK_NS * 1e-9)
-                if last < k1 - 1:
-                    break
+                _write_block(cr, writer, cid_diag)
+                timings["write"] += time.perf_counter() - tb
+                bar.update(cr.tick * TICK_NS * 1e-9)
             te = time.perf_counter()
             writer.close_fast()
         finally:
@@ -192,7 +201,8 @@ def run_compiled(job: Any, *, params: RobotParams | None = None, out_dir: str | 
         timings["write"] += time.perf_counter() - te
     finally:
         wall = time.perf_counter() - t0
-    bar.close(max(last, 0) * TICK_NS * 1e-9)
+    last = cr.tick
+    bar.close(last * TICK_NS * 1e-9)
     return CompiledRunResult(out, bag_path, end, last, wall, last < end, prm, job_path, robot_file or prm.source, mode,
                              timings=timings)
 
@@ -203,9 +213,5 @@ def warm_up() -> None:
     :func:`scara_design.sweep.run_sweep` calls it before forking its workers, so they inherit the
     loaded code instead of each loading it again at the same time.
     """
-    import tempfile
-
-    from scara_main import jobs_dir
-
     with tempfile.TemporaryDirectory(prefix="scara_warm_") as tmp:
         run_compiled(jobs_dir() / "fig8.yaml", out_dir=tmp, progress=False, end_tick=10)

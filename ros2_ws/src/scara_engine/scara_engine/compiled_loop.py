@@ -1,13 +1,22 @@
-"""The compiled closed loop: the blocks' own kernels called in the schedule's order, ticks k0..k1-1.
+"""The compiled runner: the blocks' own kernels called in the schedule's order, as far as the inputs allow.
 
-:func:`closed_loop` does, at every tick k, what :class:`scara_common.composition.Runner` does with
-the Python faces of the blocks, in the same update order (scara_engine.graph.ORDER, checked by
-:func:`check_order`): plant outputs (``scara_plant.kernel.sense``, ``joint_sample``), main
-(``scara_main.kernel.step`` on the sensors of k - 80), axis (``scara_axis.kernel.step``), servo
-(``scara_servo.kernel.step``), plant update (payload, ``scara_plant.kernel.advance``). No law is
-written here: the loop only moves values between the kernels and into the output arrays the
-recorder serialises (scara_record.records), and copies a block's state record whenever its
-/diagnostics are due (its grid, or the tick on which its fault mark changed).
+:func:`run` does, tick by tick and phase by phase, what :class:`scara_common.composition.Runner`
+does with the Python faces of the blocks, in the same update order (scara_common.graph.ORDER,
+checked by :func:`check_order`): plant outputs (``scara_plant.kernel.sense``, ``joint_sample``), main
+(``scara_main.kernel.step`` on the encoder counts of k - 80), axis (``scara_axis.kernel.step``),
+servo (``scara_servo.kernel.step``), plant update (payload, ``scara_plant.kernel.advance``).
+No law is written here: the loop moves values between the kernels and writes every message
+as an MCAP message record (scara_record.blockwriter) in publication order.
+
+Any set of the blocks may be local (``loc``); the inputs the local blocks need from the others
+come from ring buffers (:class:`Rings`) filled as messages arrive; when one is missing the run
+stops at that phase and returns WAIT, and the next call resumes there (lockstep, never earlier).
+A phase checks all its inputs before it does anything, so a resumed phase runs exactly once.
+Where a block's /diagnostics are due (its grid, or the step on which its fault mark changed) the
+loop copies its state record and writes a placeholder record (channel ``DIAG_CID + block``),
+filled with the status by the caller (scara_engine.compiled for the bag, the ROS hosts for DDS).
+
+Used by the compiled engine (every block local, no ring) and by the ROS hosts of any composition.
 """
 
 from __future__ import annotations
@@ -15,20 +24,47 @@ from __future__ import annotations
 import numba
 import numpy as np
 from scara_axis import kernel as axis_k
+from scara_common.graph import BLOCKS, ORDER
+from scara_common.records import TOPIC_ENCODER
 from scara_main import kernel as main_k
 from scara_plant import kernel as plant_k
+from scara_record.blockwriter import (
+    _CC,
+    _CLOCK,
+    _DES,
+    _ENC,
+    _JS,
+    _MS,
+    _PAY,
+    _SENS,
+    _SETP,
+    _SPD,
+    REC_HEADER,
+    _fixed,
+    _pwm_msg,
+    _rec_head,
+)
 from scara_servo import kernel as servo_k
 
-from scara_engine.graph import ORDER
+__all__ = ["run", "check_order", "Rings", "Records", "Snapshots", "PLANT", "MAIN", "AXIS", "SERVO", "DIAG_CID",
+           "DONE", "WAIT", "FULL", "UNTIL", "ERRORS", "RING", "N_SLOTS"]
 
-__all__ = ["closed_loop", "check_order", "Outputs", "PERIOD", "SLOT"]
+#: block indices of ``loc``, ``marks`` and the diagnostics placeholders
+PLANT, MAIN, AXIS, SERVO = 0, 1, 2, 3
+#: channel id of a /diagnostics placeholder record: DIAG_CID + block index
+DIAG_CID = 60000
+#: return codes of :func:`run`
+DONE, WAIT, FULL, UNTIL = 0, 1, 2, 3
+ERRORS = {-1: "plant state became non-finite", -2: "a servo loop error became non-finite",
+          -3: "an axis position error became non-finite"}
+#: ring slots per external input (a producer is never more than a few samples ahead in lockstep)
+RING = 64
+#: the records one tick can write at most (sensors, encoder, 3 joint-state topics, 3 main topics,
+#: speed and current command, pwm, 4 diagnostics) and their bytes (generous; /scara/pwm <= 1.1 kB)
+N_SLOTS, SLOT_BYTES = 16, 6000
 
-#: the loop's fixed structure (update order and the block periods it assumes), checked against the
-#: schedule at import: phase kinds in order, each with its block
+#: the loop's fixed structure, checked against the schedule at import: phase kinds in order, each with its block
 _ORDER = (("plant", "output"), ("main", "step"), ("axis", "step"), ("servo", "step"), ("plant", "update"))
-#: diagnostics slots: the position of each block's /diagnostics within a tick's messages
-SLOT = {"main": 0, "axis": 1, "servo": 2, "plant": 3}
-_SLOTS = np.array([SLOT[b] for b in ("main", "axis", "servo", "plant")], np.int64)
 
 
 def check_order() -> dict[str, int]:
@@ -40,175 +76,339 @@ def check_order() -> dict[str, int]:
 
 
 PERIOD = check_order()
+#: periods the loop reads: main, axis, servo speed loop (its current-command output), encoder, joint states
+PERIODS = np.array([PERIOD["main"], PERIOD["axis"], BLOCKS["servo"].output("/scara/current_command").period,
+                    BLOCKS["plant"].output(TOPIC_ENCODER).period,
+                    BLOCKS["plant"].output("/scara/joint_states").period], np.int64)
+#: /diagnostics grid of each block (PLANT, MAIN, AXIS, SERVO)
+DIAG_TICKS = np.array([BLOCKS[b].diagnostics_period for b in ("plant", "main", "axis", "servo")], np.int64)
 
 
-class Outputs:
-    """Per-block output arrays of :func:`closed_loop` for ``n`` ticks (rows block-relative)."""
+class Rings:
+    """Ring buffers of the inputs that come from outside the local blocks (slot = sample index % RING;
+    a slot holds a sample when its stamp matches). ``put_*`` fill them from decoded messages."""
 
-    def __init__(self, n: int, js_period: int, diag_max: int) -> None:
-        p = PERIOD
-        self.sens = np.zeros((n, 8))                       # counts, current codes
-        self.enc = np.zeros((-(-n // p["axis"]), 4))       # encoder counts every 1.6 ms
-        self.js = np.zeros((-(-n // js_period), 12))       # q, qd, tau_link
-        self.ms = np.zeros((-(-n // js_period), 12))       # theta_m, omega_m, tau_m
-        nm = -(-n // p["main"])
-        self.setp = np.zeros((nm, 4))                      # S_n
-        self.pay = np.zeros((nm, 1))                       # kg
-        self.des = np.zeros((nm, 8))                       # q_des, qd_des
-        self.spd = np.zeros((-(-n // p["axis"]), 12))      # D/A codes, volts, drive enable
-        self.cc = np.zeros((-(-n // 5), 8))                # speed, I_d
-        self.nfti = np.zeros(n, np.int64)
-        self.starts = np.zeros((n, 17), np.int64)
-        self.codes = np.zeros((n, 17), np.int64)
-        self.duty = np.zeros((n, 4))
-        self.diag_tick = np.zeros(diag_max, np.int64)      # /diagnostics events: tick, slot, snapshot row
-        self.diag_slot = np.zeros(diag_max, np.int64)
-        self.diag_row = np.zeros(diag_max, np.int64)
-        self.main_snap = np.zeros(diag_max, main_k.STATE)
-        self.axis_snap = np.zeros(diag_max, axis_k.STATE)
-        self.servo_snap = np.zeros(diag_max, servo_k.STATE)
-        self.plant_snap = np.zeros(diag_max, plant_k.STATE)
+    def __init__(self) -> None:
+        z = np.zeros
+        self.sens = z((RING, 9), np.int64)           # stamp, counts (4), current codes (4)
+        self.enc = z((RING, 5), np.int64)            # stamp, counts (4)
+        self.setp = z((RING, 5), np.int64)           # stamp, S_n (4)
+        self.pay_stamp = np.full(RING, -1, np.int64)
+        self.pay = z((RING, 7))                      # kg, dynamic constants (6)
+        self.cmd_stamp = np.full(RING, -1, np.int64)
+        self.cmd = z((RING, 5))                      # volts (4), drive enable
+        self.pwm_meta = np.full((RING, 2), -1, np.int64)   # stamp, number of intervals
+        self.pwm_starts = z((RING, 17), np.int64)
+        self.pwm_codes = z((RING, 17), np.int64)
+        self.pwm_duty = z((RING, 4))
+        for a in (self.sens, self.enc, self.setp):
+            a[:, 0] = -1
 
     def args(self) -> tuple:
-        return (self.sens, self.enc, self.js, self.ms, self.setp, self.pay, self.des, self.spd, self.cc, self.nfti,
-                self.starts,
-                self.codes, self.duty, self.diag_tick, self.diag_slot, self.diag_row, self.main_snap, self.axis_snap,
-                self.servo_snap, self.plant_snap)
+        return (self.sens, self.enc, self.setp, self.pay_stamp, self.pay, self.cmd_stamp, self.cmd, self.pwm_meta,
+                self.pwm_starts, self.pwm_codes, self.pwm_duty)
+
+    def put_sensors(self, s) -> None:  # noqa: ANN001
+        r = self.sens[s.tick % RING]
+        r[0], r[1:5], r[5:9] = s.tick, s.counts, s.current_adc
+
+    def put_encoder(self, e) -> None:  # noqa: ANN001
+        r = self.enc[(e.tick // PERIODS[3]) % RING]
+        r[0], r[1:5] = e.tick, e.counts
+
+    def put_setpoint(self, sp) -> None:  # noqa: ANN001
+        r = self.setp[(sp.tick // PERIODS[0]) % RING]
+        r[0], r[1:5] = sp.tick, sp.counts
+
+    def put_payload(self, tick: int, kg: float, k: np.ndarray) -> None:
+        i = (tick // PERIODS[0]) % RING
+        self.pay_stamp[i] = tick
+        self.pay[i, 0], self.pay[i, 1:] = kg, k
+
+    def put_command(self, c) -> None:  # noqa: ANN001
+        i = (c.tick // PERIODS[1]) % RING
+        self.cmd_stamp[i] = c.tick
+        self.cmd[i, :4], self.cmd[i, 4] = c.volts, 1.0 if c.enabled else 0.0
+
+    def put_pwm(self, s) -> None:  # noqa: ANN001
+        i = s.tick % RING
+        n = len(s.starts_ns)
+        self.pwm_meta[i] = s.tick, n
+        self.pwm_starts[i, :n] = s.starts_ns
+        self.pwm_codes[i, :n] = s.codes
+        self.pwm_duty[i] = s.duty
+
+
+class Records:
+    """The output buffer of :func:`run`: MCAP message records back to back, their offsets, channels,
+    log times; ``io`` = [bytes used, records, diagnostics events]."""
+
+    def __init__(self, ticks: int) -> None:
+        n = N_SLOTS * max(ticks, 1) + 64
+        self.buf = np.zeros(SLOT_BYTES * max(ticks, 1) + 65536, np.uint8)
+        self.off = np.zeros(n, np.int64)
+        self.cid = np.zeros(n, np.int64)
+        self.ts = np.zeros(n, np.int64)
+        self.io = np.zeros(3, np.int64)
+
+    def clear(self) -> None:
+        self.io[:] = 0
+
+    def args(self) -> tuple:
+        return self.buf, self.off, self.cid, self.ts, self.io
+
+
+class Snapshots:
+    """State copies of each block at its /diagnostics events (event e: ``state_of(block)[e]``)."""
+
+    def __init__(self, n: int) -> None:
+        self.block = np.zeros(n, np.int64)
+        self.tick = np.zeros(n, np.int64)
+        self.main = np.zeros(n, main_k.STATE)
+        self.axis = np.zeros(n, axis_k.STATE)
+        self.servo = np.zeros(n, servo_k.STATE)
+        self.plant = np.zeros(n, plant_k.STATE)
+
+    def args(self) -> tuple:
+        return self.block, self.tick, self.main, self.axis, self.servo, self.plant
+
+    def state(self, e: int) -> np.ndarray:
+        """The copied state record of event ``e`` (shape (1,))."""
+        arr = (self.plant, self.main, self.axis, self.servo)[int(self.block[e])]
+        return arr[e:e + 1]
 
 
 @numba.njit(cache=True)
-def _main_mark(s):  # pragma: no cover - compiled
-    return s.tripped * 2 + s.disabled
+def _placeholder(buf, off, cid, ts, io, block, tick, tick_ns):  # pragma: no cover - compiled
+    pos, nr = io[0], io[1]
+    off[nr], cid[nr], ts[nr] = pos, DIAG_CID + block, tick * tick_ns
+    _rec_head(buf, pos, DIAG_CID + block, tick * tick_ns, 0)
+    io[0] = pos + REC_HEADER
+    io[1] = nr + 1
 
 
 @numba.njit(cache=True)
-def _servo_mark(s):  # pragma: no cover - compiled
-    n = 0
-    if s.tripped != 0 and s.external_trip == 0:
-        for i in range(4):
-            n += s.trip_kind[i] != 0
-    elif s.tripped != 0:
-        n = 1
-    return n * 2 + s.disabled
+def _record(buf, off, cid_arr, ts_arr, io, t, cids, ts, tm, vals, fbuf, fbytes):  # pragma: no cover - compiled
+    nr = io[1]
+    off[nr], cid_arr[nr], ts_arr[nr] = io[0], cids[t], ts
+    io[0] = _fixed(buf, io[0], t, cids[t], ts, tm, vals, 0, fbuf, fbytes)
+    io[1] = nr + 1
 
 
 @numba.njit(cache=True)
-def closed_loop(k0, k1, end, periods, js_period, diag_ticks, slots, marks, scratch,
-                main_p, main_s, sp_counts, sp_q_next, sp_q_des, sp_qd_des, sp_payload, kdyn,
-                axis_p, axis_s, servo_p, servo_s, plant_p, plant_s,
-                o_sens, o_enc, o_js, o_ms, o_setp, o_pay, o_des, o_spd, o_cc, o_nfti, o_starts, o_codes, o_duty,
-                d_tick, d_slot, d_row, main_snap, axis_snap, servo_snap, plant_snap):  # pragma: no cover
-    """Ticks k0..k1-1 (the plant is not updated at ``end``). Returns (last tick, n diag events, error):
-    error 0, 1 plant state not finite, 2 servo loop error not finite, 3 axis error not finite.
+def run(cur, end, until, max_ticks, loc, marks, hold, tick_ns, periods, diag_ticks,
+        main_p, main_s, sp_counts, sp_q_next, sp_q_des, sp_qd_des, sp_payload, kdyn,
+        axis_p, axis_s, servo_p, servo_s, plant_p, plant_s,
+        r_sens, r_enc, r_setp, r_pay_stamp, r_pay, r_cmd_stamp, r_cmd, r_pwm_meta, r_pwm_starts, r_pwm_codes,
+        r_pwm_duty,
+        tm, cids, rowf, buf, off, cid, ts_arr, io,
+        snap_block, snap_tick, snap_main, snap_axis, snap_servo, snap_plant):  # pragma: no cover - compiled
+    """Run from the cursor ``cur`` = [tick, phase] as far as the inputs allow (see the module docstring).
 
-    ``periods`` int64 (4,): main, axis, servo speed loop, plant (ticks); ``diag_ticks`` (4,): the
-    /diagnostics grid of main, axis, servo, plant; ``marks`` (4,) the fault marks last seen (in/out);
-    ``scratch`` int64 (16,): counts, codes, measured counts of the last main tick, S_n (in/out).
-    Each block's kernel records are passed as (params, state); the main controller's table as its
-    columns with ``kdyn`` (rows, 6) the plant's dynamic constants of each row's payload.
+    ``end``: the last tick (every local block runs at it, the plant is not updated); ``until``: stop at
+    the start of this tick (UNTIL); ``max_ticks``: at most this many ticks per call (FULL; the
+    output buffers hold that many). ``periods`` (:data:`PERIODS`) and ``diag_ticks``
+    (:data:`DIAG_TICKS`): the schedule's grids. ``loc`` int64 (5,): 1 where the block (PLANT, MAIN,
+    AXIS, SERVO) is local; ``loc[4]`` 1: the servo no longer waits for external speed commands.
+    ``marks`` (4,): the fault marks last seen; ``hold`` int64 (16,): the values held across calls
+    (counts, current codes, the measured counts of the last main tick, S_n). Returns DONE, WAIT,
+    FULL, UNTIL or a negative error (ERRORS).
     """
-    p_main, p_axis, p_speed = periods[0], periods[1], periods[2]
-    counts = scratch[0:4]
-    codes = scratch[4:8]
-    measured = scratch[8:12]
-    sp = scratch[12:16]
+    p_main, p_axis, p_cc, p_enc, p_js = periods[0], periods[1], periods[2], periods[3], periods[4]
+    d_plant, d_main, d_axis, d_servo = diag_ticks[0], diag_ticks[1], diag_ticks[2], diag_ticks[3]
+    counts = hold[0:4]
+    codes = hold[4:8]
+    meas = hold[8:12]
+    sp = hold[12:16]
     js = np.zeros((7, 4))
     out_q = np.zeros(4)
     out_qd = np.zeros(4)
-    cmd_volts = np.zeros(4)
-    have_measured = k0 > 0
-    nd = 0
-    ms = main_s[0]
-    axs = axis_s[0]
-    svs = servo_s[0]
-    for k in range(k0, k1):
-        r = k - k0
-        # plant outputs of Y(t_k)
-        plant_k.sense(plant_p, plant_s, counts, codes)
-        for i in range(4):
-            o_sens[r, i] = counts[i]
-            o_sens[r, 4 + i] = codes[i]
-        if k % p_axis == 0:
-            for i in range(4):
-                o_enc[r // p_axis, i] = counts[i]
-        if k % js_period == 0:
-            jr = r // js_period
-            plant_k.joint_sample(plant_p, plant_s, js)
-            for i in range(4):
-                o_js[jr, i] = js[0, i]
-                o_js[jr, 4 + i] = js[1, i]
-                o_js[jr, 8 + i] = js[6, i]
-                o_ms[jr, i] = js[3, i]
-                o_ms[jr, 4 + i] = js[4, i]
-                o_ms[jr, 8 + i] = js[5, i]
-        # main: the setpoint of the period, on the sensors of k - 80
-        if k % p_main == 0:
-            row = k // p_main
-            kg = main_k.step(main_p, main_s, sp_counts, sp_q_next, sp_q_des, sp_qd_des, sp_payload, k,
-                             have_measured, k - p_main, measured, sp, out_q, out_qd)
-            mr = r // p_main
-            for i in range(4):
-                o_setp[mr, i] = sp[i]
-                o_des[mr, i] = out_q[i]
-                o_des[mr, 4 + i] = out_qd[i]
-                measured[i] = counts[i]
-            o_pay[mr, 0] = kg
-            have_measured = True
-            m = _main_mark(ms)
-            if m != marks[0] or k % diag_ticks[0] == 0:
-                marks[0] = m
-                main_snap[nd] = ms
-                d_tick[nd], d_slot[nd], d_row[nd] = k, slots[0], row
-                nd += 1
-        # axis
-        have_cmd = False
-        if k % p_axis == 0:
-            if axis_k.step(axis_p, axis_s, k, counts, k % p_main == 0, sp) < 0:
-                return k, nd, 3
-            ar = r // p_axis
-            for i in range(4):
-                o_spd[ar, i] = axs.da[i]
-                o_spd[ar, 4 + i] = axs.volts[i]
-                o_spd[ar, 8 + i] = 1.0 if axs.enabled != 0 else 0.0
-                cmd_volts[i] = axs.volts[i]
-            m = axs.tripped
-            if m != marks[1] or k % diag_ticks[1] == 0:
-                marks[1] = m
-                axis_snap[nd] = axs
-                d_tick[nd], d_slot[nd], d_row[nd] = k, slots[1], 0
-                nd += 1
-        # servo: the held speed command at its speed and axis samples
-        have_cmd = k % p_speed == 0 or k % p_axis == 0
-        if servo_k.step(servo_p, servo_s, k, counts, codes, have_cmd, cmd_volts, axs.enabled) < 0:
-            return k, nd, 2
-        if k % p_speed == 0:
-            cr = r // p_speed
-            for i in range(4):
-                o_cc[cr, i] = svs.w_meas[i]
-                o_cc[cr, 4 + i] = svs.i_d[i]
-        nf = svs.nfti
-        o_nfti[r] = nf
-        for j in range(nf):
-            o_starts[r, j] = svs.starts[j]
-            o_codes[r, j] = svs.codes[j]
-        for i in range(4):
-            o_duty[r, i] = svs.pwm_duty[i]
-        m = _servo_mark(svs)
-        if m != marks[2] or k % diag_ticks[2] == 0:
-            marks[2] = m
-            servo_snap[nd] = svs
-            d_tick[nd], d_slot[nd], d_row[nd] = k, slots[2], 0
-            nd += 1
-        # plant update: the payload of the period, then [t_k, t_k+1)
-        if k % p_main == 0:
-            row = k // p_main
-            plant_k.set_constants(plant_p, plant_s, kdyn[row], sp_payload[row])
-        if k % diag_ticks[3] == 0:
-            plant_snap[nd] = plant_s[0]
-            d_tick[nd], d_slot[nd], d_row[nd] = k, slots[3], 0
-            nd += 1
-        if k >= end:
-            return k, nd, 0
-        if plant_k.advance(plant_p, plant_s, nf, svs.starts, svs.codes) != plant_k.OK:
-            return k, nd, 1
-    return k1 - 1, nd, 0
+    vrow = np.zeros((1, 12))
+    cmd = np.zeros(5)
+    fbuf = np.empty(1)
+    fbytes = fbuf.view(np.uint8)
+    ms, axs, svs = main_s[0], axis_s[0], servo_s[0]
+    ran = 0
+    while True:
+        k, ph = cur[0], cur[1]
+        ts = k * tick_ns
+        if ph == 0:
+            if k >= until:
+                return UNTIL
+            if ran >= max_ticks:
+                return FULL
+            # ---- plant outputs of Y(t_k)
+            if loc[0] != 0:
+                plant_k.sense(plant_p, plant_s, counts, codes)
+                for i in range(4):
+                    vrow[0, i] = counts[i]
+                    vrow[0, 4 + i] = codes[i]
+                _record(buf, off, cid, ts_arr, io, _SENS, cids, ts, tm, vrow, fbuf, fbytes)
+                if k % p_enc == 0:
+                    _record(buf, off, cid, ts_arr, io, _ENC, cids, ts, tm, vrow, fbuf, fbytes)
+                if k % p_js == 0:
+                    plant_k.joint_sample(plant_p, plant_s, js)
+                    for i in range(4):
+                        vrow[0, i], vrow[0, 4 + i], vrow[0, 8 + i] = js[0, i], js[1, i], js[6, i]
+                    _record(buf, off, cid, ts_arr, io, _JS, cids, ts, tm, vrow, fbuf, fbytes)
+                    for i in range(4):
+                        vrow[0, i], vrow[0, 4 + i], vrow[0, 8 + i] = js[3, i], js[4, i], js[5, i]
+                    _record(buf, off, cid, ts_arr, io, _MS, cids, ts, tm, vrow, fbuf, fbytes)
+                    _record(buf, off, cid, ts_arr, io, _CLOCK, cids, ts, tm, vrow, fbuf, fbytes)
+            cur[1] = 1
+            ph = 1
+        if ph == 1:
+            # ---- main: the setpoint of the period, on the encoder counts of k - 80
+            if loc[1] != 0 and k % p_main == 0 and k <= end:
+                have_meas = k >= p_main
+                if have_meas and loc[0] == 0:
+                    j = ((k - p_main) // p_enc) % RING
+                    if r_enc[j, 0] != k - p_main:
+                        return WAIT
+                    for i in range(4):
+                        meas[i] = r_enc[j, 1 + i]
+                kg = main_k.step(main_p, main_s, sp_counts, sp_q_next, sp_q_des, sp_qd_des, sp_payload, k,
+                                 have_meas, k - p_main, meas, sp, out_q, out_qd)
+                for i in range(4):
+                    vrow[0, i] = sp[i]
+                _record(buf, off, cid, ts_arr, io, _SETP, cids, ts, tm, vrow, fbuf, fbytes)
+                vrow[0, 0] = kg
+                _record(buf, off, cid, ts_arr, io, _PAY, cids, ts, tm, vrow, fbuf, fbytes)
+                for i in range(4):
+                    vrow[0, i], vrow[0, 4 + i] = out_q[i], out_qd[i]
+                _record(buf, off, cid, ts_arr, io, _DES, cids, ts, tm, vrow, fbuf, fbytes)
+                if loc[0] != 0:
+                    for i in range(4):
+                        meas[i] = counts[i]
+                m = ms.tripped * 2 + ms.disabled
+                if m != marks[1] or k % d_main == 0:
+                    marks[1] = m
+                    e = io[2]
+                    snap_block[e], snap_tick[e] = 1, k
+                    snap_main[e] = ms
+                    io[2] = e + 1
+                    _placeholder(buf, off, cid, ts_arr, io, 1, k, tick_ns)
+            cur[1] = 2
+            ph = 2
+        if ph == 2:
+            # ---- axis, on the encoder counts of k and the setpoint of the period
+            if loc[2] != 0 and k % p_axis == 0 and k <= end:
+                if loc[0] == 0:
+                    j = (k // p_enc) % RING
+                    if r_enc[j, 0] != k:
+                        return WAIT
+                if loc[1] == 0 and k % p_main == 0:
+                    j = (k // p_main) % RING
+                    if r_setp[j, 0] != k:
+                        return WAIT
+                    for i in range(4):
+                        sp[i] = r_setp[j, 1 + i]
+                if loc[0] == 0:
+                    for i in range(4):
+                        counts[i] = r_enc[(k // p_enc) % RING, 1 + i]
+                if axis_k.step(axis_p, axis_s, k, counts, k % p_main == 0, sp) < 0:
+                    return -3
+                for i in range(4):
+                    vrow[0, i], vrow[0, 4 + i] = axs.da[i], axs.volts[i]
+                    vrow[0, 8 + i] = 1.0 if axs.enabled != 0 else 0.0
+                _record(buf, off, cid, ts_arr, io, _SPD, cids, ts, tm, vrow, fbuf, fbytes)
+                m = axs.tripped
+                if m != marks[2] or k % d_axis == 0:
+                    marks[2] = m
+                    e = io[2]
+                    snap_block[e], snap_tick[e] = 2, k
+                    snap_axis[e] = axs
+                    io[2] = e + 1
+                    _placeholder(buf, off, cid, ts_arr, io, 2, k, tick_ns)
+            cur[1] = 3
+            ph = 3
+        if ph == 3:
+            # ---- servo: Sensors(k) and the speed command in force at its speed and axis samples
+            if loc[3] != 0 and k <= end:
+                need_cmd = k % p_cc == 0 or k % p_axis == 0
+                if loc[0] == 0 and r_sens[k % RING, 0] != k:
+                    return WAIT
+                if need_cmd and loc[2] == 0 and loc[4] != 0:
+                    need_cmd = False    # the stream was given up (watchdog): the held command stays
+                if need_cmd and loc[2] == 0:
+                    j = (k // p_axis) % RING
+                    if r_cmd_stamp[j] != k - k % p_axis:
+                        return WAIT
+                if loc[0] == 0:
+                    for i in range(4):
+                        counts[i], codes[i] = r_sens[k % RING, 1 + i], r_sens[k % RING, 5 + i]
+                if need_cmd:
+                    if loc[2] != 0:
+                        for i in range(4):
+                            cmd[i] = axs.volts[i]
+                        cmd[4] = axs.enabled
+                    else:
+                        for i in range(5):
+                            cmd[i] = r_cmd[(k // p_axis) % RING, i]
+                if servo_k.step(servo_p, servo_s, k, counts, codes, 1 if need_cmd else 0, cmd[:4],
+                                1 if cmd[4] != 0 else 0) < 0:
+                    return -2
+                if k % p_cc == 0:
+                    for i in range(4):
+                        vrow[0, i], vrow[0, 4 + i] = svs.w_meas[i], svs.i_d[i]
+                    _record(buf, off, cid, ts_arr, io, _CC, cids, ts, tm, vrow, fbuf, fbytes)
+                nr = io[1]
+                off[nr], cid[nr], ts_arr[nr] = io[0], cids[9], ts
+                io[0] = _pwm_msg(buf, io[0], cids[9], ts, tm, svs.nfti, svs.starts, svs.codes, svs.pwm_duty, rowf,
+                                 fbuf, fbytes)
+                io[1] = nr + 1
+                m = 0
+                if svs.tripped != 0 and svs.external_trip == 0:
+                    for i in range(4):
+                        m += svs.trip_kind[i] != 0
+                elif svs.tripped != 0:
+                    m = 1
+                m = m * 2 + svs.disabled
+                if m != marks[3] or k % d_servo == 0:
+                    marks[3] = m
+                    e = io[2]
+                    snap_block[e], snap_tick[e] = 3, k
+                    snap_servo[e] = svs
+                    io[2] = e + 1
+                    _placeholder(buf, off, cid, ts_arr, io, 3, k, tick_ns)
+            cur[1] = 4
+            ph = 4
+        if ph == 4:
+            # ---- plant update: the payload of the period, then [t_k, t_k+1) with the PWM of k
+            if loc[0] != 0:
+                pay_j = (k // p_main) % RING
+                if k % p_main == 0 and loc[1] == 0 and r_pay_stamp[pay_j] != k:
+                    return WAIT
+                pw_j = k % RING
+                if k < end and loc[3] == 0 and r_pwm_meta[pw_j, 0] != k:
+                    return WAIT
+                if k % p_main == 0:
+                    if loc[1] != 0:
+                        row = k // p_main
+                        plant_k.set_constants(plant_p, plant_s, kdyn[row], sp_payload[row])
+                    else:
+                        plant_k.set_constants(plant_p, plant_s, r_pay[pay_j, 1:], r_pay[pay_j, 0])
+                if k % d_plant == 0:
+                    e = io[2]
+                    snap_block[e], snap_tick[e] = 0, k
+                    snap_plant[e] = plant_s[0]
+                    io[2] = e + 1
+                    _placeholder(buf, off, cid, ts_arr, io, 0, k, tick_ns)
+                if k >= end:
+                    cur[1] = 5
+                    return DONE
+                if loc[3] != 0:
+                    ok = plant_k.advance(plant_p, plant_s, svs.nfti, svs.starts, svs.codes)
+                else:
+                    ok = plant_k.advance(plant_p, plant_s, r_pwm_meta[pw_j, 1], r_pwm_starts[pw_j],
+                                         r_pwm_codes[pw_j])
+                if ok != plant_k.OK:
+                    return -1
+            elif k >= end:
+                cur[1] = 5
+                return DONE
+            cur[0] = k + 1
+            cur[1] = 0
+            ran += 1
+        if ph >= 5:
+            return DONE

@@ -1,10 +1,9 @@
 """MCAP message records of many fixed-layout messages at once (the compiled engine's recorder).
 
-The in-process engines publish the same messages; the compiled one holds a block of ticks as
-arrays and writes their records in one compiled pass: each fixed-layout topic is its
-scara_record.fastcdr template (:func:`templates`), /scara/pwm (a variable number of points) is
-written by fastcdr.pwm_cdr, and other messages (diagnostics) come pre-serialised.
-:func:`serialize_block` writes them in the publication order of a tick (docs/architecture.md).
+The compiled runner (scara_engine.compiled_loop) writes every message as an MCAP message record
+as it is produced: each fixed-layout topic by its scara_record.fastcdr template (:func:`templates`,
+:func:`_fixed`), /scara/pwm (a variable number of points) by fastcdr.pwm_cdr (:func:`_pwm_msg`);
+/diagnostics (formatted in Python) replace their placeholder records afterwards (:func:`splice`).
 """
 
 from __future__ import annotations
@@ -14,12 +13,11 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 from scara_common import msgfields as mf
-from scara_common.timebase import TICK_NS
 
 from scara_record import fastcdr
 from scara_record.fastcdr import ROW_FLOATS, pwm_cdr
 
-__all__ = ["Templates", "templates", "serialize_block", "T", "N_TEMPLATES", "REC_HEADER", "ROW_FLOATS"]
+__all__ = ["Templates", "templates", "splice", "T", "N_TEMPLATES", "REC_HEADER", "ROW_FLOATS"]
 
 #: template index of each fixed-layout topic (and the /scara/pwm prefix)
 T = {mf.TOPIC_SENSORS: 0, mf.TOPIC_JOINT_STATES: 1, mf.TOPIC_MOTOR_STATES: 2, mf.TOPIC_CLOCK: 3,
@@ -120,69 +118,30 @@ def _pwm_msg(buf, pos, cid, ts, tm, nf, starts, codes, duty, rowf, fbuf, fbytes)
 
 
 @numba.njit(cache=True)
-def _add(rec_off, rec_cid, rec_ts, nm, pos, cid, ts):  # pragma: no cover - compiled
-    rec_off[nm] = pos
-    rec_cid[nm] = cid
-    rec_ts[nm] = ts
-    return nm + 1
-
-
-@numba.njit(cache=True)
-def serialize_block(k0, k1, periods, cids, tm, v_sens, v_enc, v_js, v_ms, v_setp, v_pay, v_des, v_spd, v_cc, nfti,
-                    starts, codes, duty, rowf, blob, blob_off, blob_len, blob_tick, blob_slot, blob_cid, buf, rec_off,
-                    rec_cid, rec_ts):  # pragma: no cover - compiled
-    """MCAP message records of ticks k0..k1-1 into ``buf`` in a tick's publication order.
-
-    Per tick: /scara/sensors; every ``periods[_ENC]`` ticks /scara/encoder; every ``periods[_JS]``
-    ticks joint states, motor states, /clock; every
-    ``periods[_SETP]`` setpoint, payload, desired; then blobs of slot 0 (main's /diagnostics);
-    speed command (every ``periods[_SPD]``), blobs of slot 1; current command (every
-    ``periods[_CC]``), /scara/pwm, blobs of slots 2 and 3. ``cids``: MCAP channel id per template
-    topic; values block-relative (row = (k - k0) // period); ``blob*``: pre-serialised CDR messages
-    with their tick, slot and channel, sorted by (tick, slot). Returns (bytes, messages) written;
-    ``rec_off``/``rec_cid``/``rec_ts`` get each record's offset, channel id and log time.
-    """
-    fbuf = np.empty(1)
-    fbytes = fbuf.view(np.uint8)
-    pos = 0
-    nm = 0
-    bi = 0
-    nb = blob_tick.shape[0]
-    for k in range(k0, k1):
-        ts = k * TICK_NS
-        r = k - k0
-        nm = _add(rec_off, rec_cid, rec_ts, nm, pos, cids[_SENS], ts)
-        pos = _fixed(buf, pos, _SENS, cids[_SENS], ts, tm, v_sens, r, fbuf, fbytes)
-        if k % periods[_ENC] == 0:
-            nm = _add(rec_off, rec_cid, rec_ts, nm, pos, cids[_ENC], ts)
-            pos = _fixed(buf, pos, _ENC, cids[_ENC], ts, tm, v_enc, r // periods[_ENC], fbuf, fbytes)
-        if k % periods[_JS] == 0:
-            for t in (_JS, _MS, _CLOCK):
-                nm = _add(rec_off, rec_cid, rec_ts, nm, pos, cids[t], ts)
-                pos = _fixed(buf, pos, t, cids[t], ts, tm, v_js if t == _JS else v_ms, r // periods[t], fbuf, fbytes)
-        if k % periods[_SETP] == 0:
-            for t in (_SETP, _PAY, _DES):
-                vv = v_setp if t == _SETP else v_pay if t == _PAY else v_des
-                nm = _add(rec_off, rec_cid, rec_ts, nm, pos, cids[t], ts)
-                pos = _fixed(buf, pos, t, cids[t], ts, tm, vv, r // periods[t], fbuf, fbytes)
-        for slot in range(4):
-            if slot == 1 and k % periods[_SPD] == 0:
-                nm = _add(rec_off, rec_cid, rec_ts, nm, pos, cids[_SPD], ts)
-                pos = _fixed(buf, pos, _SPD, cids[_SPD], ts, tm, v_spd, r // periods[_SPD], fbuf, fbytes)
-            if slot == 2:
-                if k % periods[_CC] == 0:
-                    nm = _add(rec_off, rec_cid, rec_ts, nm, pos, cids[_CC], ts)
-                    pos = _fixed(buf, pos, _CC, cids[_CC], ts, tm, v_cc, r // periods[_CC], fbuf, fbytes)
-                nm = _add(rec_off, rec_cid, rec_ts, nm, pos, cids[_PWM], ts)
-                pos = _pwm_msg(buf, pos, cids[_PWM], ts, tm, nfti[r], starts[r], codes[r], duty[r], rowf, fbuf,
-                               fbytes)
-            while bi < nb and blob_tick[bi] == k and blob_slot[bi] == slot:
-                n = blob_len[bi]
-                nm = _add(rec_off, rec_cid, rec_ts, nm, pos, blob_cid[bi], ts)
-                _rec_head(buf, pos, blob_cid[bi], ts, n)
-                d = pos + REC_HEADER
-                o = blob_off[bi]
-                buf[d:d + n] = blob[o:o + n]
-                pos = d + n
-                bi += 1
-    return pos, nm
+def splice(buf, off, cid, n, end, placeholder_from, blob, blob_off, blob_len, blob_cid, out):  # pragma: no cover
+    """Records ``buf[off[0]:end]`` (``n`` of them) into ``out`` with each placeholder record (channel
+    >= ``placeholder_from``, no data) replaced, in order, by a record of the next blob (its channel
+    ``blob_cid``). Returns (bytes written, offsets, channels) of the records in ``out``."""
+    out_off = np.empty(n, np.int64)
+    out_cid = np.empty(n, np.int64)
+    q = 0
+    b = 0
+    for r in range(n):
+        a = off[r]
+        z = off[r + 1] if r + 1 < n else end
+        out_off[r] = q
+        if cid[r] >= placeholder_from:
+            m = blob_len[b]
+            ts = 0
+            for i in range(8):
+                ts |= np.int64(buf[a + 15 + i]) << (8 * i)
+            _rec_head(out, q, blob_cid[b], ts, m)
+            out[q + REC_HEADER:q + REC_HEADER + m] = blob[blob_off[b]:blob_off[b] + m]
+            out_cid[r] = blob_cid[b]
+            q += REC_HEADER + m
+            b += 1
+        else:
+            out[q:q + z - a] = buf[a:z]
+            out_cid[r] = cid[r]
+            q += z - a
+    return q, out_off, out_cid

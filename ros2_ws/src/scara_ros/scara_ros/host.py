@@ -97,7 +97,8 @@ class Host:
         self.nodes = list(nodes)
         self.stats = stats
         lasts = [n.last_tick for n in self.nodes if n.last_tick is not None]
-        self.runner = Runner([n.core for n in self.nodes], self._emit, last=min(lasts) if lasts else None)
+        self.last = min(lasts) if lasts else None
+        self.runner = self.make_runner()
         local = tuple(n.core.SCHEDULE.block for n in self.nodes)
         self._node_of_topic: dict[str, BlockNode] = {}
         self._node_of_name = {n.get_name(): n for n in self.nodes}
@@ -111,10 +112,18 @@ class Host:
             self._add_publisher(n, TOPIC_DIAGNOSTICS)
         self._need[TOPIC_DIAGNOSTICS] = ()
         self._gated: set[tuple[str, str]] = set()
-        for topic in self.runner.external:
+        for topic in self.external_topics():
             reader = next(n for n in self.nodes if any(i.topic == topic for i in n.core.SCHEDULE.inputs))
             reader.create_subscription(topic_class(topic), topic, self._receiver(topic), CONTROL, raw=True)
         self.tick = 0
+
+    def make_runner(self) -> Any:
+        """The runner of the blocks (here scara_common.composition.Runner over their Python faces)."""
+        return Runner([n.core for n in self.nodes], self._emit, last=self.last)
+
+    def external_topics(self) -> list[str]:
+        """The topics the local blocks read from other processes."""
+        return list(self.runner.external)
 
     # ------------------------------------------------------------------ publishing
 
@@ -130,10 +139,6 @@ class Host:
         """Publish ``value`` on ``topic`` at tick ``stamp`` from ``node`` (its first message of a topic
         after :meth:`wait_subscribers`): CDR bytes of the template codec for the fixed-layout topics
         (the reference serialiser's bytes), the message layer for the others."""
-        key = (node.get_name(), topic)
-        if key not in self._gated and topic != TOPIC_ROBOT_DESCRIPTION:
-            self.wait_subscribers(node, topic)
-            self._gated.add(key)
         st = self.stats
         old = st.switch(tickstats.PHASE["convert"]) if st is not None else 0
         if topic in fastcdr.ENCODABLE:
@@ -141,10 +146,21 @@ class Host:
         else:
             w = msgfields.encode(topic, stamp, value)
             data = to_msg(w) if topic == TOPIC_ROBOT_DESCRIPTION else to_cdr(w)
+        if st is not None:
+            st.switch(old)
+        self.publish_data(node, topic, stamp, data)
+
+    def publish_data(self, node: BlockNode, topic: str, stamp: int, data: Any) -> None:
+        """Publish a serialised message (CDR bytes, or the rclpy message of /robot_description)."""
+        key = (node.get_name(), topic)
+        if key not in self._gated and topic != TOPIC_ROBOT_DESCRIPTION:
+            self.wait_subscribers(node, topic)
+            self._gated.add(key)
+        st = self.stats
         if st is None:
             self._pubs[key].publish(data)
             return
-        st.switch(tickstats.PHASE["publish"])
+        old = st.switch(tickstats.PHASE["publish"])
         t0 = st.t
         self._pubs[key].publish(data)
         st.switch(old)
@@ -246,6 +262,10 @@ class Host:
                 if f is not None:
                     n.on_watchdog(self, name, f)
 
+    def drop_input(self, block: str, name: str) -> None:
+        """Stop waiting for ``block``'s input ``name`` (a watchdog gave up on its stream)."""
+        self.runner.drop_input(block, name)
+
     def emit_diagnostics_now(self, node: BlockNode) -> None:
         """/diagnostics of ``node`` at the current tick if its fault mark changed outside a step."""
         block = node.core.SCHEDULE.block
@@ -265,11 +285,13 @@ class Host:
         self.pump()
 
 
-def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = None) -> int:
+def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = None,
+              host_class: type[Host] | None = None) -> int:
     """``main()`` of a process of block nodes (or the recorder): init, build, spin until SIGINT/SIGTERM
     or a failure (past their last tick the blocks wait idle).
 
-    Exit codes: 0 on SIGINT/SIGTERM; 2 when a
+    ``host_class``: the host of the block nodes (default :class:`Host`). Exit codes: 0 on
+    SIGINT/SIGTERM; 2 when a
     parameter is refused (the message names node and parameter); 1 on any other error (reported on
     /diagnostics as ERROR by the node whose block failed).
     """
@@ -285,7 +307,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
         blocks = [n for n in nodes if isinstance(n, BlockNode)]
         stats = tickstats.enabled("+".join(n.get_name() for n in nodes))
         if blocks:
-            host = Host(blocks, stats=stats)
+            host = (host_class or Host)(blocks, stats=stats)
             host.start()
         else:
             for n in nodes:

@@ -41,7 +41,7 @@ ENV = "SCARA_TICK_STATS"
 PHASES = ("wait", "take", "decode", "step", "convert", "publish", "write")
 PHASE = {p: i for i, p in enumerate(PHASES)}
 _I = PHASE
-TIMED_TOPICS = (c.TOPIC_SENSORS, c.TOPIC_PWM, c.TOPIC_SPEED_COMMAND, c.TOPIC_SETPOINT, c.TOPIC_PAYLOAD)
+TIMED_TOPICS = (c.TOPIC_SENSORS, c.TOPIC_ENCODER, c.TOPIC_PWM, c.TOPIC_SPEED_COMMAND, c.TOPIC_SETPOINT, c.TOPIC_PAYLOAD)
 _ns = time.perf_counter_ns
 
 

@@ -37,7 +37,7 @@ class ServoNode(BlockNode):
         """Disable once the awaited speed command is late, then run on without speed commands."""
         self.core.disable(fault)
         self.get_logger().error(f"{fault.message}: driver disabled (PWM off), running on without speed commands")
-        host.runner.drop_input("servo", "speed_command")
+        host.drop_input("servo", "speed_command")
         del self.watchdogs["speed_command"]
         host.pump()
 

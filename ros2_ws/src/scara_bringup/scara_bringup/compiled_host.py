@@ -1,0 +1,208 @@
+"""The block nodes of one process on the compiled runner: a tick's compute costs what it costs in the
+compiled engine.
+
+:class:`CompiledHost` is :class:`scara_ros.host.Host` with its runner replaced by
+:class:`scara_engine.compiled.CompiledRunner` (scara_engine.compiled_loop: the block kernels in
+the schedule's order, messages written as records while they are produced): the messages the
+local blocks need from other processes are decoded (scara_record.fastcdr) into the runner's
+rings; each run goes as far as the inputs allow, and its records are published on their topics by
+the nodes that own them, those another process waits for first (the encoder counts for the axis,
+the PWM for the plant), then the rest, each topic in its order. /diagnostics placeholders become
+the block's ``status()`` of the copied state. The lockstep, the recorded messages and their order
+per topic are those of the Python host and of the in-process engines (tests/test_ros_compose.py).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from scara_common.composition import TOPIC_DIAGNOSTICS, Diagnostics
+from scara_common.graph import BLOCKS, readers
+from scara_common.records import (
+    TOPIC_ENCODER,
+    TOPIC_PAYLOAD,
+    TOPIC_PWM,
+    TOPIC_ROBOT_DESCRIPTION,
+    TOPIC_SENSORS,
+    TOPIC_SETPOINT,
+    TOPIC_SPEED_COMMAND,
+)
+from scara_common.timebase import TICK_NS
+from scara_engine import compiled_loop as loop
+from scara_engine.compiled import CompiledRunner
+from scara_record.blockwriter import REC_HEADER, T
+from scara_ros import tickstats
+from scara_ros.host import BlockNode, Host
+from scara_ros.rclpy_msgs import cdr_stamp_tick, from_cdr
+
+__all__ = ["CompiledHost"]
+
+_TOPIC_OF_CID = {cid: topic for topic, cid in T.items()}
+
+
+class CompiledHost(Host):
+    """Run ``nodes`` (block nodes of one process) on the compiled runner; see the module docstring."""
+
+    def make_runner(self) -> CompiledRunner:
+        blocks = {n.core.SCHEDULE.block: n.core for n in self.nodes}
+        params = self.nodes[0].robot
+        cr = CompiledRunner(params, blocks, end_tick=self.last, block_ticks=256)
+        self._local = set(blocks)
+        return cr
+
+    def external_topics(self) -> list[str]:
+        local = self._local
+        out = []
+        for n in self.nodes:
+            for i in n.core.SCHEDULE.inputs:
+                src = next((s.block for s in BLOCKS.values() if any(o.topic == i.topic for o in s.outputs)), None)
+                if src not in local and i.topic not in out:
+                    out.append(i.topic)
+        return out
+
+    def _critical(self) -> set[int]:
+        """Record channels (template indices) another process waits for: published first."""
+        local = tuple(self._local)
+        return {T[t] for t in T if readers(t, besides=local)}
+
+    # ------------------------------------------------------------------ receiving
+
+    def _receiver(self, topic: str) -> Any:
+        rings = self.runner.rings
+        cr = self.runner
+        put = {
+            TOPIC_SENSORS: rings.put_sensors, TOPIC_ENCODER: rings.put_encoder, TOPIC_SETPOINT: rings.put_setpoint,
+            TOPIC_SPEED_COMMAND: rings.put_command, TOPIC_PWM: rings.put_pwm,
+            TOPIC_PAYLOAD: lambda p: rings.put_payload(p.tick, p.kg, cr.constants(float(p.kg))),
+        }[topic]
+        grid = min(i.hold for n in self.nodes for i in n.core.SCHEDULE.inputs if i.topic == topic)
+        watch = [wd for n in self.nodes for name, wd in n.watchdogs.items()
+                 if n.core.SCHEDULE.input(name).topic == topic]
+        st = self.stats
+
+        def on_raw(data: bytes) -> None:
+            stamp = cdr_stamp_tick(data)
+            if stamp is not None and stamp % grid:   # no local block reads this sample
+                return
+            old = st.switch(tickstats.PHASE["decode"]) if st is not None else 0
+            value = from_cdr(topic, data)
+            put(value)
+            if st is not None:
+                st.switch(old)
+                st.arrived(topic, value.tick)
+            for wd in watch:
+                wd.arm()
+            self.pump()
+
+        return on_raw
+
+    # ------------------------------------------------------------------ running
+
+    def pump(self) -> None:
+        cr = self.runner
+        st = self.stats
+        while True:
+            cr.rec.clear()
+            old = st.switch(tickstats.PHASE["step"]) if st is not None else 0
+            code = cr.run()
+            if st is not None:
+                st.switch(old)
+            self._publish_records()
+            if st is not None:
+                st.close_ticks(cr.tick)
+            if code != loop.FULL:
+                break
+        self.tick = cr.tick
+        self._watch()
+
+    def _publish_records(self) -> None:
+        cr = self.runner
+        rec = cr.rec
+        nbytes, n, nd = (int(x) for x in rec.io)
+        if not n:
+            return
+        off, cid, ts = rec.off[:n].tolist(), rec.cid[:n].tolist(), rec.ts[:n].tolist()
+        ends = off[1:] + [nbytes]
+        buf = rec.buf
+        critical = self._critical_cids
+        first = [r for r in range(n) if cid[r] in critical]
+        rest = [r for r in range(n) if cid[r] not in critical]
+        e = 0
+        diag_at = {}
+        for r in range(n):
+            if cid[r] >= loop.DIAG_CID:
+                diag_at[r] = e
+                e += 1
+        for r in first + rest:
+            c = cid[r]
+            if c >= loop.DIAG_CID:
+                tick, node, status = cr.status(diag_at[r])
+                self._emit(TOPIC_DIAGNOSTICS, tick, Diagnostics(tick, node, status))
+                continue
+            topic = _TOPIC_OF_CID[c]
+            self.publish_data(self._node_of_topic[topic], topic, ts[r] // TICK_NS,
+                              buf[off[r] + REC_HEADER:ends[r]].tobytes())
+
+    @property
+    def _critical_cids(self) -> set[int]:
+        c = getattr(self, "_crit", None)
+        if c is None:
+            c = self._crit = self._critical()
+        return c
+
+    def _waiting_for(self) -> list[str]:
+        """The external topics the runner waits for now (mirror of the loop's checks at its cursor)."""
+        cr = self.runner
+        if cr.done:
+            return []
+        k, ph = cr.tick, int(cr.cur[1])
+        r, loc = cr.rings, cr.loc
+        out = []
+        if ph == 3 and loc[3]:
+            if not loc[0] and r.sens[k % loop.RING, 0] != k:
+                out.append(TOPIC_SENSORS)
+            if (k % 5 == 0 or k % 8 == 0) and not loc[2] and not loc[4] and \
+                    r.cmd_stamp[(k // 8) % loop.RING] != k - k % 8:
+                out.append(TOPIC_SPEED_COMMAND)
+        if ph == 4 and loc[0]:
+            if k % 80 == 0 and not loc[1] and r.pay_stamp[(k // 80) % loop.RING] != k:
+                out.append(TOPIC_PAYLOAD)
+            if not loc[3] and r.pwm_meta[k % loop.RING, 0] != k:
+                out.append(TOPIC_PWM)
+        if ph in (1, 2):
+            out.append("(an input of main or axis)")   # no watchdog watches those
+        return out
+
+    def _watch(self) -> None:
+        waiting = self._waiting_for()
+        k = self.runner.tick
+        for n in self.nodes:
+            for name, wd in n.watchdogs.items():
+                topic = n.core.SCHEDULE.input(name).topic
+                wd.watch(k if waiting == [topic] else None)
+
+    def emit_diagnostics_now(self, node: BlockNode) -> None:
+        """/diagnostics of ``node`` at the current tick (its core was tripped from outside)."""
+        k = self.runner.tick
+        self._emit(TOPIC_DIAGNOSTICS, k, Diagnostics(k, node.get_name(), node.core.status()))
+
+    def drop_input(self, block: str, name: str) -> None:
+        """Stop waiting for ``block``'s input ``name`` (the compiled runner can give up the servo's speed
+        command only: the stream a watchdog gives up on)."""
+        if (block, name) != ("servo", "speed_command"):
+            raise ValueError(f"the compiled host can give up the servo's speed command only, not {block}.{name}")
+        self.runner.drop_speed_command()
+
+    def start(self) -> None:
+        """/robot_description (the plant's, latched; the compiled runner writes the per-tick messages), then
+        what needs no input yet."""
+        for n in self.nodes:
+            n.get_logger().info("ready")
+            if n.core.SCHEDULE.block == "plant":
+                self.publish(n, TOPIC_ROBOT_DESCRIPTION, 0, n.core.robot_description())
+        self.pump()
+
+    def current_node(self) -> BlockNode:
+        ph = int(self.runner.cur[1])
+        block = {0: "plant", 1: "main", 2: "axis", 3: "servo", 4: "plant"}.get(ph, "plant")
+        return next((n for n in self.nodes if n.core.SCHEDULE.block == block), self.nodes[0])
