@@ -311,6 +311,7 @@ def test_bad_input_exits_2_before_anything_starts(no_nodes, tmp_path, capsys, en
     assert not out.exists()
 
 
+@pytest.mark.ros
 def test_recorder_crash_after_closing_the_bag_is_a_warning_not_a_failure(tmp_path, monkeypatch, capfd):
     """A crash in the ROS teardown after the bag is complete (seen once: SIGSEGV) loses nothing."""
     import scara_bringup.launcher as launcher

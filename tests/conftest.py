@@ -1,0 +1,39 @@
+"""Suite-wide rule: a test that starts a ROS 2 node carries ``@pytest.mark.ros``.
+
+``-m "not ros"`` must deselect every test that starts nodes (README). For each test without the
+marker the node guard (``tests/nodeguard``) is on, in this process and, through ``PYTHONPATH``
+and ``sitecustomize``, in every Python process the test starts (launcher, scripts, their nodes):
+creating an rclpy node there fails the test, naming the node and the command that created it.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+GUARD_DIR = Path(__file__).resolve().parent / "nodeguard"
+sys.path.insert(0, str(GUARD_DIR))
+import scara_node_guard  # noqa: E402
+
+scara_node_guard.install()
+
+
+@pytest.fixture(autouse=True)
+def _nodes_need_the_ros_marker(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory,
+                               monkeypatch: pytest.MonkeyPatch):
+    if request.node.get_closest_marker("ros") is not None:
+        yield
+        return
+    reports = tmp_path_factory.mktemp("nodeguard")
+    monkeypatch.setenv(scara_node_guard.ENV, str(reports))
+    path = os.environ.get("PYTHONPATH", "")
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(p for p in (str(GUARD_DIR), path) if p))
+    yield
+    started = sorted(reports.iterdir())
+    if started:
+        lines = [f"{p.stem}: {p.read_text().strip()}" for p in started]
+        pytest.fail("this test starts ROS 2 nodes but is not marked @pytest.mark.ros:\n  " + "\n  ".join(lines),
+                    pytrace=False)
