@@ -1,10 +1,14 @@
-"""scripts/bench --quick: the JSON has every documented key with values of the right types.
+"""scripts/bench --quick: every documented figure is measured on the runs it names, or null with a real reason.
 
-Behaviour only (no speed assertions: wall-clock numbers depend on the machine and its load).
+Behaviour only (no speed assertions: wall-clock numbers depend on the machine and its load). A
+figure this machine can measure must be measured: the in-process and sweep figures always, the
+ROS figures whenever rclpy is importable (it is a pinned requirement); ``null`` plus a reason is
+accepted only for what the machine cannot measure.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -12,9 +16,15 @@ import sys
 from pathlib import Path
 
 import pytest
+from scara_common.timebase import TICK_NS
 from scara_design import bench
 
 ROOT = Path(__file__).resolve().parents[1]
+TICK_S = TICK_NS * 1e-9
+CAN_RUN_ROS = importlib.util.find_spec("rclpy") is not None
+ROS_KEYS = ("ros_switched_rtf", "ros_startup_s", "ros_hop_latency_us")
+# the --quick lengths (bench.run_bench): in-process runs to tick 400, cost ratio 800 vs 200 ticks, ROS to 100
+QUICK_INPROCESS_TICKS, QUICK_SHORT, QUICK_LONG, QUICK_ROS_TICKS = 400, 200, 800, 100
 
 
 def _positive(x: object) -> bool:
@@ -22,56 +32,82 @@ def _positive(x: object) -> bool:
 
 
 @pytest.fixture(scope="module")
-def quick(tmp_path_factory: pytest.TempPathFactory) -> dict:
+def quick(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, str]:
     out = tmp_path_factory.mktemp("bench") / "bench.json"
     env = dict(os.environ, NUMBA_CACHE_DIR=str(ROOT / ".cache" / "numba"), MPLBACKEND="Agg")
     r = subprocess.run([sys.executable, "-m", "scara_design.bench", "--quick", "--out", str(out)], env=env,
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     assert str(out) in r.stdout
-    for key in bench.KEYS:  # the printed table names every measurement
-        assert key in r.stdout
-    return json.loads(out.read_text())
+    return json.loads(out.read_text()), r.stdout
 
 
-def test_every_documented_key(quick: dict) -> None:
-    assert set(bench.KEYS) <= set(quick)
-    assert quick["quick"] is True
+@pytest.mark.ros
+def test_every_documented_key_is_printed_and_measured(quick) -> None:
+    res, stdout = quick
+    assert set(bench.KEYS) <= set(res) and res["quick"] is True
+    table = stdout[stdout.index("measurement"):]
+    for key in bench.KEYS:
+        line = next(ln for ln in table.splitlines() if ln.startswith(key + " "))
+        if key in ROS_KEYS and not CAN_RUN_ROS:
+            continue
+        assert "null" not in line, line
 
 
-def test_rates_and_costs_are_positive_numbers(quick: dict) -> None:
-    for key in ("inprocess_switched_rtf", "inprocess_averaged_rtf", "plant_period_us", "reference_numpy_rtf",
-                "cost_per_sim_s_ratio_long_vs_short"):
-        assert _positive(quick[key]), (key, quick[key])
-    assert quick["sweep_speedup"] is None and quick["sweep_speedup_reason"] or _positive(quick["sweep_speedup"])
+@pytest.mark.ros
+def test_in_process_figures_come_from_the_runs_they_name(quick) -> None:
+    res, _ = quick
+    for mode in ("switched", "averaged"):
+        for key in (f"inprocess_{mode}", f"inprocess_reference_{mode}"):
+            r = res[key]
+            assert r["sim_s"] == pytest.approx(QUICK_INPROCESS_TICKS * TICK_S), key   # ran to the asked tick
+            assert _positive(r["wall_s"]) and res[f"{key}_rtf"] == pytest.approx(r["sim_s"] / r["wall_s"])
+        assert len(res[f"inprocess_{mode}"]["rtf_samples"]) == 1          # --quick: one repeat
+    assert _positive(res["plant_period_us"]) and _positive(res["reference_numpy_rtf"])
+    lvs = res["long_vs_short"]
+    assert [r["ticks"] for r in lvs["short"]] == [QUICK_SHORT] and [r["ticks"] for r in lvs["long"]] == [QUICK_LONG]
+    assert res["cost_per_sim_s_ratio_long_vs_short"] == pytest.approx(
+        lvs["long_wall_per_sim_s"] / lvs["short_wall_per_sim_s"])
+    assert _positive(res["peak_rss_mb"]["inprocess"])
+    sw = res["sweep"]                                                     # a sweep can always be measured
+    assert sw["runs"] == 8 and _positive(sw["wall_1_worker_s"]) and _positive(sw["wall_2_workers_s"])
+    assert res["sweep_speedup"] == pytest.approx(sw["wall_1_worker_s"] / sw["wall_2_workers_s"])
 
 
-def test_ros_values_or_reasons(quick: dict) -> None:
-    # either a measurement or null with a reason key
-    for key in ("ros_switched_rtf", "ros_startup_s"):
-        v = quick[key]
-        assert _positive(v) or (v is None and quick.get("ros_switched_rtf_reason")), (key, v)
-    hop = quick["ros_hop_latency_us"]
-    if hop is None:
-        assert quick["ros_hop_latency_us_reason"]
-    else:
-        assert _positive(hop["median"]) and _positive(hop["p99"]) and hop["p99"] >= hop["median"]
+@pytest.mark.ros
+def test_ros_figures_are_measured_on_the_graph(quick) -> None:
+    res, _ = quick
+    if not CAN_RUN_ROS:   # the only case where null is acceptable: no rclpy on this machine
+        assert all(res[k] is None and res[f"{k}_reason"] for k in ROS_KEYS)
+        return
+    ros = res["ros"]
+    assert ros["sim_s"] == pytest.approx(QUICK_ROS_TICKS * TICK_S)
+    assert 0 < ros["tick_wall_s"] < ros["wall_s"]
+    assert res["ros_switched_rtf"] == pytest.approx(ros["sim_s"] / ros["tick_wall_s"])
+    assert _positive(res["ros_startup_s"]) and res["ros_startup_s"] == ros["startup_s"]
+    assert set(ros["cpu_s"]) == {"plant", "servo", "axis", "main", "recorder"}
+    assert all(_positive(v) for v in ros["cpu_s"].values())
+    hop = res["ros_hop_latency_us"]
+    assert hop["samples"] > 0 and _positive(hop["median"]) and hop["p99"] >= hop["median"]
+    rss = res["peak_rss_mb"]["ros"]
+    assert set(rss) == {"plant", "servo", "axis", "main", "recorder"} and all(_positive(v) for v in rss.values())
 
 
-def test_peak_rss_and_machine(quick: dict) -> None:
-    rss = quick["peak_rss_mb"]
-    assert _positive(rss["inprocess"])
-    if rss["ros"] is not None:
-        assert all(_positive(v) for v in rss["ros"].values())
-        assert {"plant", "servo", "axis", "main", "recorder"} <= set(rss["ros"])
-    m = quick["machine"]
-    assert m["cores"] == os.cpu_count()
-    for key in ("cpu_model", "python", "numpy", "numba", "rclpy"):
-        assert key in m
-    assert m["python"] == ".".join(map(str, sys.version_info[:3]))
+@pytest.mark.ros
+def test_a_reason_only_explains_a_missing_figure(quick) -> None:
+    res, _ = quick
+    reasons = {k[:-len("_reason")]: v for k, v in res.items() if k.endswith("_reason")}
+    for key, why in reasons.items():
+        assert key in bench.KEYS and res[key] is None, (key, res.get(key))
+        assert isinstance(why, str) and why.strip(), key
+    assert not reasons if CAN_RUN_ROS else set(reasons) == set(ROS_KEYS)
+    m = res["machine"]
+    assert m["cores"] == os.cpu_count() and m["python"] == ".".join(map(str, sys.version_info[:3]))
+    for key in ("cpu_model", "numpy", "numba", "rclpy", "rosbags"):
+        assert m[key], key
 
 
-def test_bench_table_prints_null_for_missing(capsys: pytest.CaptureFixture[str]) -> None:
+def test_bench_table_prints_null_and_the_reason_for_missing(capsys: pytest.CaptureFixture[str]) -> None:
     res = {k: None for k in bench.KEYS}
     res["ros_switched_rtf_reason"] = "no launcher"
     res["plant_period_us"] = 12.5

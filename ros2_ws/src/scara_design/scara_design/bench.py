@@ -26,6 +26,9 @@ numbers in docs/performance.md). RTF = simulated s / wall s.
 ``machine``                                 cores, CPU model, Python, numpy, numba, rclpy, rosbags versions
 =========================================== ===================================================================
 
+A figure that could not be measured is ``null`` with ``<key>_reason`` saying why (the exception,
+the failed run's message, or ``skipped (--no-ros)``); a measured figure has no reason key.
+
 ``--quick`` shortens every run (tests); ``--profile`` adds a cProfile table of the in-process
 tick loop grouped by core (plant, servo, axis, main, wire encoding, CDR, bag writing) and a ROS
 table (``ros.profile``: :func:`ros_profile` of a second, instrumented ROS run,
@@ -300,6 +303,8 @@ def _ros(job: Path, out: Path, stop_tick: int | None, profile: bool = False) -> 
     rss = {names.get(k, k): round(v, 1) for k, v in watch.peak.items()}
     res = {"rtf": sim / run_wall if run_wall > 0 else None, "startup_s": short.wall_time_s, "sim_s": sim,
            "wall_s": full.wall_time_s, "tick_wall_s": run_wall, "cpu_s": full.cpu_s, "rss_mb": rss}
+    if res["rtf"] is None:
+        res["reason"] = f"no ticking wall time measured (first /clock to last message: {run_wall} s)"
     if profile:   # a second, instrumented run (scara_ros.tickstats): the timed run above stays plain
         pr = run_ros(job, None, out / "profiled", "switched", progress=False, stop_tick=stop_tick, summarize=False,
                      tick_stats=True)
@@ -563,11 +568,13 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True, profile: bool
                 res["ros_timing_method"] = ("tick wall = RosRunResult.ticking_wall_s (first /clock to the last "
                                             "expected message); start-up = wall of a stop_tick 0 run")
                 if res["ros_switched_rtf"] is None:
-                    res["ros_switched_rtf_reason"] = rr.get("reason", "")
+                    res["ros_switched_rtf_reason"] = rr.get("reason") or "the ROS run gave no measurement"
             except Exception as exc:
                 res["ros_switched_rtf_reason"] = f"{type(exc).__name__}: {exc}"
         else:
-            res["ros_switched_rtf_reason"] = "skipped (--no-ros)"
+            res["ros_switched_rtf_reason"] = res["ros_hop_latency_us_reason"] = "skipped (--no-ros)"
+        if res["ros_startup_s"] is None:   # the start-up run is part of the graph measurement
+            res["ros_startup_s_reason"] = res.get("ros_switched_rtf_reason") or "the start-up run gave no measurement"
     res["machine"] = _machine()
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=2, default=str) + "\n")
