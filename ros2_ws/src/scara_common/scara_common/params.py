@@ -28,6 +28,8 @@ DEG = math.pi / 180.0
 MM = 1e-3
 
 DEFAULT_PATH = Path(__file__).resolve().parent / "config" / "scara.yaml"
+# libyaml's safe loader when PyYAML has it (10x faster, same YAML 1.1 safe types), else the Python one
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 class ParameterError(ValueError):
@@ -367,7 +369,7 @@ def load_robot(path: str | Path | None = None) -> RobotParams:
     except OSError as exc:
         raise ParameterError(path, "<file>", f"cannot read: {exc.strerror or exc}") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_YAML_LOADER)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else "<file>"
@@ -404,6 +406,11 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
             izz = m * (k * k - c * c)
         else:  # Z, W: CoM on the vertical axis
             izz = m * k * k
+        if not (math.isfinite(izz) and izz > 0):   # e.g. a denormal or huge mass/radius: under- or overflow
+            raise ParameterError(
+                path, f"table2_links.radius_of_gyration_m[{i}]",
+                f"gives a link inertia of {izz} kg m^2 with mass {m} kg: must be positive and finite",
+            )
         links.append(LinkParams(float(m), float(k), float(c), float(izz)))
 
     drive_cur_limit = tuple(float(x) for x in asm["current_limit_A"])
