@@ -107,8 +107,16 @@ def test_fig7_runs_full_range(fig7):
     tol = [math.radians(0.05), math.radians(0.05), 0.05e-3, math.radians(0.05)]
     for i in range(4):
         assert max(reached[i]) < tol[i], f"axis {i} did not cover its range: {reached[i]}"
-    peak = np.abs(qd).max(axis=0) * np.array([180 / math.pi, 180 / math.pi, 1e3, 180 / math.pi])
-    print(f"fig7: peak joint speeds A, B, W (deg/s), Z (mm/s): {peak.round(2)}")
+    peak = np.abs(qd).max(axis=0)
+    print(f"fig7: peak joint speeds A, B, Z (mm/s), W (deg/s): "
+          f"{(peak * np.array([180 / math.pi, 180 / math.pi, 1e3, 180 / math.pi])).round(2)}")
+    # "at maximum speed": every motion is speed 100, so the plan runs each joint at its Table 1
+    # maximum, and the robot follows it there: within 1 % (measured 0.1-0.3 % above, the speed
+    # loop's overshoot while the position loop's lag closes)
+    vmax = np.array([j.max_speed for j in params.joints])
+    plan_peak = np.abs(plan.sample(t)[1]).max(axis=0)      # (the profile is stretched to whole ticks: <= max)
+    assert np.all(plan_peak <= vmax * (1 + 1e-12)) and np.allclose(plan_peak, vmax, rtol=1e-3, atol=0)
+    assert np.all(np.abs(peak / vmax - 1.0) < 0.01), peak / vmax
 
 
 def _smooth(x: np.ndarray, n: int) -> np.ndarray:
@@ -236,3 +244,15 @@ def test_lin_circ_job_ends_home(lin_circ):
     params, plan, res, _, q, _ = lin_circ
     assert np.linalg.norm(_tool_mm(params, q[-1]) - _tool_mm(params, plan.q_end)) < 0.05
     assert Path(res.summary["bag"]).is_dir()
+
+
+# --------------------------------------------------------------------------- every shipped job
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in JOBS.glob("*.yaml")))
+def test_shipped_jobs_trip_nothing(request, name):
+    """Normal runs trip no protection (docs/faults.md): summary.json ``faults`` is empty, ``tripped`` false.
+    (Each shipped job has its fixture above: a new job without one fails here.)"""
+    _, _, res, _, _, _ = request.getfixturevalue(name)
+    assert res.summary["faults"] == [] and res.summary["tripped"] is False
+    assert not res.interrupted and res.summary["end_tick"] == res.end_tick

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scara_common import msgfields as wire
-from scara_common.params import load_robot
+from scara_common.params import AXES, load_robot
 from scara_common.records import PwmSchedule, Setpoint, SpeedCommand
 from scara_common.timebase import TICK_NS
 from scara_design import report
@@ -97,6 +97,105 @@ def test_report_has_every_plot_and_self_contained_html(synthetic):
     text = index.read_text()
     assert "current_limit" in text          # fault table
     assert "final_tcp_error_mm" in text      # summary table
+
+
+@pytest.fixture(scope="module")
+def plotted(synthetic):
+    """What each PNG of write_report shows: per axes, its lines (label, x, y) as drawn at savefig."""
+    from matplotlib.figure import Figure
+
+    run_dir, truth = synthetic
+    shown: dict[str, list[list[tuple[str, np.ndarray, np.ndarray]]]] = {}
+    real = Figure.savefig
+
+    def savefig(fig, fname, *a, **k):
+        shown[Path(fname).stem] = [[(ln.get_label(), np.array(ln.get_xdata(), float), np.array(ln.get_ydata(), float))
+                                    for ln in ax.get_lines()] for ax in fig.axes]
+        return real(fig, fname, *a, **k)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(Figure, "savefig", savefig)
+        index = report.write_report(run_dir)
+    return shown, report.load_run(run_dir), truth, index
+
+
+def _line(axes, label: str):
+    found = [(x, y) for lbl, x, y in axes if lbl == label]
+    assert len(found) == 1, (label, [lbl for lbl, _, _ in axes])
+    return found[0]
+
+
+def _levels(axes) -> set[float]:
+    """y of every horizontal reference line (axhline: two equal y values)."""
+    return {round(float(y[0]), 9) for _, x, y in axes if len(y) == 2 and y[0] == y[1] and list(x) == [0, 1]}
+
+
+def test_every_plot_shows_the_quantity_it_names(plotted):
+    """Each PNG is drawn from the run's data in the units its docstring names, with its limits and the fault."""
+    shown, run, truth, _ = plotted
+    p = truth["params"]
+    assert set(shown) == set(report.PLOTS)
+    deg = 180.0 / math.pi
+    kt = p.motor_array("kt_Nm_per_A")
+    for i, axes in enumerate(shown["motor_torque"]):
+        x, y = _line(axes, f"{AXES[i]} motor torque")
+        np.testing.assert_array_equal(x, run.t_motor)
+        np.testing.assert_allclose(y, (0.1, 0.0, -0.05, 0.0)[i])          # K_t I_a as recorded
+        rated, peak = p.motors[i].rated_torque_Nm, p.drive.current_limit_A[i] * kt[i]
+        assert {round(v, 9) for v in (rated, -rated, peak, -peak)} <= _levels(axes)
+    for i, axes in enumerate(shown["motor_current"]):
+        _, y = _line(axes, f"{AXES[i]} current")
+        np.testing.assert_allclose(y, (0.1, 0.0, -0.05, 0.0)[i] / kt[i])
+        lim = p.drive.current_limit_A[i]
+        assert {round(lim, 9), round(-lim, 9)} <= _levels(axes)
+    # only the moving axis A; positions in deg
+    (axes,) = shown["joint_position"]
+    _, y = _line(axes, "actual")
+    np.testing.assert_allclose(y, run.q[:, 0] * deg)
+    x, y = _line(axes, "desired (16 ms samples)")
+    np.testing.assert_allclose(x, run.t_des)
+    np.testing.assert_allclose(y, 0.5 * run.t_des**2 * deg)
+    (axes,) = shown["joint_velocity"]
+    np.testing.assert_allclose(_line(axes, "actual")[1], run.t_joint * deg)          # qd = t rad/s
+    (axes,) = shown["position_difference"]
+    np.testing.assert_allclose(_line(axes, "A desired - actual")[1], 1e-4 * deg, atol=1e-9)
+    (axes,) = shown["velocity_difference"]
+    np.testing.assert_allclose(_line(axes, "A desired - actual")[1], 0.0, atol=1e-9)
+    err = report.tcp_error_mm(run)
+    for k, axes in enumerate(shown["tcp_error"]):
+        lbl = "XY"[k]
+        np.testing.assert_allclose(_line(axes, f"{lbl} error")[1], err[:, k])
+        assert {0.05, -0.05} <= _levels(axes)
+    bus = p.drive.bus_voltage_V
+    for i, axes in enumerate(shown["supply_voltage"]):
+        _, v = _line(axes, f"{AXES[i]} mean voltage (V)")
+        _, d = _line(axes, "commanded duty x DCV (V)")
+        np.testing.assert_allclose(v, 0.25 * bus if i == 0 else 0.0)       # 50 us of +DCV per 200 us
+        np.testing.assert_allclose(d, 0.3 * bus if i == 0 else 0.0)
+        assert {bus, -bus} <= _levels(axes)
+    vmax = p.drive.speed_command_vmax_V
+    for i, axes in enumerate(shown["speed_command"]):
+        wmax = p.motors[i].max_speed_rad_s
+        x, y = _line(axes, f"{AXES[i]} speed command")
+        np.testing.assert_allclose(x, run.t_cmd)
+        np.testing.assert_allclose(y, (100 * 10.0 / 2048 if i == 0 else 0.0) / vmax * wmax)
+        np.testing.assert_allclose(_line(axes, "motor speed")[1], 100 * run.t_motor if i == 0 else 0.0)
+        assert {round(wmax, 9), round(-wmax, 9)} <= _levels(axes)
+    # the summary's fault (0.1 s) is marked on every time axis of every plot
+    for name, figure in shown.items():
+        for axes in figure:
+            assert any(len(x) == 2 and list(x) == [0.1, 0.1] for _, x, _ in axes), name
+
+
+def test_html_embeds_the_pngs_and_tabulates_summary_and_faults(plotted):
+    _, _, _, index = plotted
+    text = index.read_text()
+    parser = _Imgs()
+    parser.feed(text)
+    pngs = [base64.b64decode(src.split(",", 1)[1]) for src in parser.srcs]
+    assert pngs == [(index.parent / f"{name}.png").read_bytes() for name in report.PLOTS]   # each plot, in order
+    assert "<td>final_tcp_error_mm</td><td>0.01</td>" in text and "<td>ticks</td><td>960</td>" in text
+    assert "<td>current_limit</td>" in text and "<td>0.1</td>" in text    # the fault row
 
 
 def test_loaded_run_values(synthetic):
