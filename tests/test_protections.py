@@ -386,3 +386,107 @@ def test_reset_clears_trips(params):
     assert servo.tripped and servo.status()["level"] == "2"
     servo.reset()
     assert not servo.tripped and servo.faults == [] and servo.status()["state"] == "ok"
+
+
+def test_reset_clears_an_axis_trip(params):
+    ax = AxisController(params, start_counts=(0, 0, 0, 0))
+    lim, n = params.protection.following_error_limit_counts[0], params.protection.following_error_samples
+    for i in range(n):   # A: e = lim + 1 on n consecutive samples
+        ax.step(8 * i, (-(lim + 1), 0, 0, 0), _origin(0) if i == 0 else None)
+    assert ax.tripped and ax.status()["level"] == "2" and not ax.last_command.enabled
+    ax.reset()
+    assert not ax.tripped and ax.faults == [] and ax.disabled_by is None
+    st = ax.status()
+    assert st["level"] == "0" and st["state"] == "ok" and st["faults"] == "0"
+    fresh = AxisController(params, start_counts=(0, 0, 0, 0))
+    for k in (0, 8, 16):   # from tick 0 again, exactly as a new controller
+        sp = _origin(0) if k == 0 else None
+        got, want = ax.step(k, (-50, 20, 0, 7), sp), fresh.step(k, (-50, 20, 0, 7), sp)
+        assert got == want and got.enabled
+
+
+def test_reset_clears_a_main_trip(params, tmp_path):
+    plan = _plan(params, tmp_path, {"p0": [0, 0, 0, 0], "p1": [10, 0, 0, 0]}, "  - {type: ptp, to: p1, speed: 10}")
+    main = MainController(params, plan)
+    main.step(0)
+    assert main.check_measured(80, [125 * DEG, 0, 0, 0]) is not None
+    held = main.step(80)
+    assert main.tripped and held.qd_des == (0.0,) * 4 and main.status()["phase"] == "stopped"
+    main.reset()
+    assert not main.tripped and main.faults == [] and main.disabled_by is None
+    assert main.status()["state"] == "ok" and main.status()["phase"] == "idle"
+    fresh = MainController(params, plan)
+    assert [main.step(k) for k in (0, 80, 160)] == [fresh.step(k) for k in (0, 80, 160)]
+    assert main.step(240).qd_des != (0.0,) * 4          # moving again, not holding
+
+
+def test_reset_clears_a_plant_trip_and_a_late_pwm_is_applied_with_the_bridges_off(params):
+    """A tripped plant ignores every schedule (bridges freewheel): a PWM that still arrives changes
+    nothing; reset() restores the initial state and the need for a schedule."""
+    from scara_servo.pwm import PwmGenerator
+
+    gen = PwmGenerator(params)
+    y0 = Plant(params).state
+    y0[8] = 100.0                                    # A motor spinning: the freewheel brakes it
+    late, off = Plant(params), Plant(params)
+    for p in (late, off):
+        p.set_state(y0)
+        p.trip(Fault(0, "plant", None, "watchdog"))
+    for k in range(50):
+        late.advance(k, gen.schedule(k, (0.9, -0.9, 0.9, 0.9)))   # full drive arrives late
+        off.advance(k, None)
+    np.testing.assert_array_equal(late.state, off.state)
+    assert late.joint_state().omega_m[0] < 100.0
+    late.reset()
+    fresh = Plant(params)
+    assert not late.tripped and late.faults == [] and late.status()["state"] == "ok"
+    np.testing.assert_array_equal(late.state, fresh.state)
+    assert late.sense(0) == fresh.sense(0)
+    with pytest.raises(ValueError):
+        late.advance(0, None)                        # untripped again: the schedule is required
+    s = gen.schedule(0, (0.5, 0.0, 0.0, 0.0))
+    late.advance(0, s)
+    fresh.advance(0, s)
+    np.testing.assert_array_equal(late.state, fresh.state)
+
+
+def test_reset_clears_a_servo_disable_from_outside(params):
+    servo = ServoDriver(params)
+    servo.step(0, Plant(params).sense(0), (1.0, 0.0, 0.0, 0.0))
+    servo.disable()                                  # axis trip: disabled_by, no fault of its own
+    assert servo.safe_state and servo.disabled_by is not None and not servo.faults
+    servo.reset()
+    assert not servo.safe_state and servo.disabled_by is None and servo.status()["state"] == "ok"
+
+
+def test_default_tick_watchdogs_are_the_robot_files_and_never_expire_in_lockstep(params):
+    """protection.watchdog_ms of the shipped robot file in whole ticks (docs/faults.md: servo 4.8 ms =
+    24 ticks, plant 1.0 ms = 5 ticks); the servo's is longer than the oldest speed command a lockstep
+    servo ever uses (a command every 8 ticks: at most 7 old), the plant's than one PWM period."""
+    import yaml
+    from scara_common.params import DEFAULT_PATH
+    from scara_common.timebase import TICK_NS
+
+    wd = yaml.safe_load(DEFAULT_PATH.read_text())["protection"]["watchdog_ms"]
+    pr = params.protection
+    assert pr.servo_watchdog_ticks * TICK_NS == round(wd["servo_speed_command"] * 1e6)
+    assert pr.plant_watchdog_ticks * TICK_NS == round(wd["plant_pwm"] * 1e6)
+    assert (pr.servo_watchdog_ticks, pr.plant_watchdog_ticks) == (24, 5)     # the documented defaults
+    assert pr.servo_watchdog_ticks > params.timing.position_ticks - 1 and pr.plant_watchdog_ticks >= 1
+    servo_wd = Watchdog(pr.servo_watchdog_ticks, "servo", what="speed command")
+    plant_wd = Watchdog(pr.plant_watchdog_ticks, "plant", what="pwm")
+    for k in range(0, 2000):           # the lockstep rhythm: a command every 8 ticks, a PWM every tick
+        if k % 8 == 0:
+            servo_wd.kick(k)
+        plant_wd.kick(k)
+        assert servo_wd.check(k) is None and plant_wd.check(k) is None
+
+
+def test_default_wall_watchdogs_are_ordered_below_the_stall_timeout():
+    """Node defaults (docs/faults.md): servo 2 s < plant 3 s < the launcher's 5 s stall timeout, so a
+    stopped stream is caught by the servo first and every trip is recorded before the run stops."""
+    from scara_bringup.launcher import STALL_TIMEOUT_S
+    from scara_ros.watchdog import PLANT_TIMEOUT_S, SERVO_TIMEOUT_S
+
+    assert (SERVO_TIMEOUT_S, PLANT_TIMEOUT_S, STALL_TIMEOUT_S) == (2.0, 3.0, 5.0)
+    assert SERVO_TIMEOUT_S < PLANT_TIMEOUT_S < STALL_TIMEOUT_S
