@@ -206,11 +206,42 @@ def ros_env(domain_id: int) -> dict[str, str]:
     return env
 
 
+def _prctl() -> Any:
+    """libc ``prctl`` (Linux), loaded in the launcher: a forked child must not import anything."""
+    try:
+        import ctypes
+
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+
+
+_PRCTL = _prctl()
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_launcher(launcher_pid: int) -> Any:
+    """``preexec_fn`` of a node: SIGTERM to it when the launcher dies (``PR_SET_PDEATHSIG``).
+
+    A launcher killed outright (SIGKILL, OOM: no ``finally``, no ``atexit``) releases its domain
+    lock with its death; its nodes must not go on publishing in that domain, where the next run
+    may start. SIGTERM is the nodes' clean stop (the recorder closes its bag).
+    """
+    def preexec() -> None:
+        if _PRCTL is not None:
+            _PRCTL(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        if os.getppid() != launcher_pid:   # it died before the prctl took effect
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    return preexec
+
+
 def start_node(which: str, ros_args: list[str], env: dict[str, str], log: IO[bytes]) -> subprocess.Popen:
-    """Start one node (``python -m <module> --ros-args ...``) in its own process group."""
+    """Start one node (``python -m <module> --ros-args ...``) in its own process group; it gets
+    SIGTERM if the launcher dies (:func:`_die_with_launcher`)."""
     cmd = [sys.executable, "-m", MODULES[which], "--ros-args", *ros_args]
     return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_die_with_launcher(os.getpid()))
 
 
 def _reap(p: subprocess.Popen, cpu: dict[int, float]) -> bool:
