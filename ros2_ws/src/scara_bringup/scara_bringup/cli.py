@@ -6,7 +6,9 @@
 
 Default job: the shipped Fig. 8 job (scara_main/jobs/fig8.yaml). Default out:
 ``runs/<job>-<engine>-<UTC timestamp>``. Default engine: ``ros`` when
-``scara_bringup.launcher.run_ros`` exists, else ``inprocess``. The robot file and the job are
+``scara_bringup.launcher.run_ros`` exists, else ``inprocess``. ``--external-plant``: the graph
+joins the running driver's domain, ``ROS_DOMAIN_ID`` (required; every other ROS run takes a free
+domain of its own). The robot file and the job are
 validated (and the job planned) before anything starts: on error the CLI prints
 ``error: <file>: <line/key>: <reason>``, exits 2 and leaves no run directory.
 Exit status: 0 complete (also when a protection tripped: summary.json lists the faults),
@@ -23,6 +25,7 @@ import importlib
 import importlib.util
 import json
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -135,6 +138,13 @@ def main(argv: list[str] | None = None) -> int:
         return _fail("--fast: only with --engine inprocess")
     if args.external_plant and engine != "ros":
         return _fail("--external-plant: only with --engine ros")
+    domain_id = None
+    if args.external_plant:   # the driver is already running: the graph joins its domain
+        raw = os.environ.get("ROS_DOMAIN_ID", "")
+        if not raw.strip().isdigit() or not 0 <= int(raw) <= 232:
+            return _fail("--external-plant: set ROS_DOMAIN_ID (0..232) to the domain of the running driver, "
+                         f"got {raw!r}")
+        domain_id = int(raw)
     if args.stall_timeout is not None and not args.stall_timeout > 0:
         return _fail(f"--stall-timeout: must be > 0 s, got {args.stall_timeout}")
     run_ros = None
@@ -154,8 +164,14 @@ def main(argv: list[str] | None = None) -> int:
     progress = not args.no_progress
     if engine == "ros":
         extra = {} if args.stall_timeout is None else {"stall_timeout_s": args.stall_timeout}
-        res = run_ros(job, args.robot, out, pwm_mode=args.pwm, external_plant=args.external_plant,
-                      progress=progress, **extra)
+        from scara_bringup.launcher import RosRunError
+
+        try:
+            res = run_ros(job, args.robot, out, pwm_mode=args.pwm, external_plant=args.external_plant,
+                          progress=progress, domain_id=domain_id, **extra)
+        except RosRunError as exc:   # nothing ran: e.g. the driver's domain is locked by another run
+            print(f"error: ROS run failed: {exc}", file=sys.stderr)
+            return 1
         summary, ok, interrupted = res.summary, res.returncode == 0, res.interrupted
         stop_signal = res.stop_signal
         if res.failed_node is not None or (res.returncode != 0 and stop_signal is None):
