@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 from pathlib import Path
 
 import pytest
@@ -47,8 +48,25 @@ def _rows(out: Path) -> dict[str, dict[str, str]]:
 
 @pytest.fixture(scope="module")
 def first_sweep(spec_path):
+    """The 4-run sweep on 2 workers. Each run first waits (in its worker) until a second run has
+    started too: the runs must overlap, however slow the loaded machine starts the workers (with a
+    single worker the barrier times out and the rows say so)."""
+    import multiprocessing
+
+    import scara_engine.compiled as compiled
+
+    parent, real = os.getpid(), compiled.run_compiled
+    together = multiprocessing.get_context("fork").Barrier(2, timeout=120)
+
+    def paired(*a, **k):
+        if os.getpid() != parent:   # a worker (the parent's warm-up run does not wait)
+            together.wait()
+        return real(*a, **k)
+
     out = spec_path.parent / "out"
-    res = sweep.run_sweep(spec_path, out, workers=2, progress=False)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(compiled, "run_compiled", paired)     # inherited by the forked workers
+        res = sweep.run_sweep(spec_path, out, workers=2, progress=False)
     return out, res
 
 
@@ -78,9 +96,11 @@ def test_sweep_csv_columns_and_rows(first_sweep, spec_path):
     # a bigger A motor (2x rated torque) halves the torque ratio at the same gains
     by = {(r["gains_si.speed_kp_A_s_per_rad[0]"], r["motor.A"]): r for r in rows.values()}
     assert float(by["0.6", "alt_400W"]["peak_torque_ratio"]) < float(by["0.6", "paper_A_200W"]["peak_torque_ratio"])
-    # ran in parallel: two worker processes appear in the execution log
+    # ran in parallel (the fixture's barrier: two runs at once): two worker processes in the log
     pids = {line.split()[1] for line in (out / sweep.LOG_NAME).read_text().splitlines()}
-    assert len(pids) == 2
+    assert len(pids) == 2 and str(os.getpid()) not in pids
+    for rid in rows:                              # keep_bags defaults to false: only the run's files stay
+        assert not (out / "runs" / rid / "bag").exists() and (out / "runs" / rid / "summary.json").is_file()
     for m in sweep.METRICS:
         assert (out / f"plot_{m}.png").read_bytes()[:4] == b"\x89PNG"
     best = res["best"]
