@@ -15,11 +15,13 @@ so a recorder killed with SIGKILL loses at most the messages since the last chec
 100 ticks, 0.3 s of wall time); :func:`scara_record.bag.recover_bag` rebuilds a readable bag from
 the flushed chunks (the launcher does it when the recorder dies).
 
-Parameters: ``out`` (bag directory, must not exist), ``topics`` (default: every topic of
-docs/interfaces.md), ``progress_file`` (JSON written atomically every ``progress_every``
-/clock messages, after 0.1 s without messages and at close: ``{"clock_tick", "counts", "last",
-"closed"}``, ``last`` = the highest tick recorded per topic; read by the launcher, which
-tells from it which node a stalled lockstep waits for).
+Parameters: ``out`` (bag directory, must not exist), ``topics`` (the topics written into the bag;
+default: every topic of docs/interfaces.md; the recorder subscribes to every contract topic
+whatever the subset, so a node started with ``record`` finds it on each topic it publishes and
+waits for it, docs/ros.md "Start-up"; messages of the other topics are dropped), ``progress_file``
+(JSON written atomically every ``progress_every`` /clock messages, after 0.1 s without messages and
+at close: ``{"clock_tick", "counts", "last", "closed"}``, ``last`` = the highest tick recorded per
+topic; read by the launcher, which tells from it which node a stalled lockstep waits for).
 """
 
 from __future__ import annotations
@@ -47,6 +49,10 @@ def _topics_check(v: list[str]) -> str | None:
     return f"unknown topics {bad} (known: {sorted(TOPIC_TYPES)})" if bad else None
 
 
+def _drop(data: bytes) -> None:
+    """A topic outside the recorded subset: taken (so the publisher's reliable queue drains) and dropped."""
+
+
 class RecorderNode(Node):
     wake_period_s = 0.1   # progress is refreshed after 0.1 s without messages
 
@@ -66,9 +72,10 @@ class RecorderNode(Node):
         self.clock_tick = -1
         self.last: dict[str, int] = {}
         self._n_clock = 0
-        for topic, msgtype in topics.items():
+        for topic, msgtype in TOPIC_TYPES.items():   # all: the publishers' `record` gate waits for us on each
             qos = LATCHED if topic == TOPIC_ROBOT_DESCRIPTION else CONTROL
-            self.create_subscription(msg_class(msgtype), topic, self._writer(topic, msgtype), qos, raw=True)
+            on_raw = self._writer(topic, msgtype) if topic in topics else _drop
+            self.create_subscription(msg_class(msgtype), topic, on_raw, qos, raw=True)
         self._progress(closed=False)
         self.get_logger().info(f"recording {len(topics)} topics into {self.p['out']}")
 
