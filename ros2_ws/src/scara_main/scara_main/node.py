@@ -46,6 +46,9 @@ class MainNode(ScaraNode):
         for topic in (TOPIC_SETPOINT, TOPIC_PAYLOAD, TOPIC_DESIRED, TOPIC_DIAGNOSTICS):
             self.publisher(topic)
         self.subscribe(TOPIC_SENSORS, self._on_sensors, raw=True)
+
+    def start(self) -> None:
+        """Setpoint 0 (once its reader is matched)."""
         self._publish(0)
 
     def _on_sensors(self, data: bytes) -> None:

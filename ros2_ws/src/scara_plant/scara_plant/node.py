@@ -102,7 +102,11 @@ class PlantNode(ScaraNode):
             self.publisher(topic)
         self.subscribe(TOPIC_PWM, lambda b: self._offer("pwm", convert.pwm_from_cdr(b)), raw=True)
         self.subscribe(TOPIC_PAYLOAD, lambda m: self._offer("payload", wire.decode_payload(m)))
-        self.send(wire.encode_robot_description(Robot(self.robot).urdf(kg)))
+        self._urdf = Robot(self.robot).urdf(kg)
+
+    def start(self) -> None:
+        """/robot_description, then the samples of tick 0 (once sensors' readers are matched)."""
+        self.send(wire.encode_robot_description(self._urdf))
         self._sample(0)
 
     def _offer(self, key: str, rec: Any) -> None:

@@ -112,10 +112,13 @@ class WaitSetLoop:
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
-    """``main()`` of a SCARA node: init, build, spin until SIGINT or ``node.finished``.
+    """``main()`` of a SCARA node: init, build, ``node.start()`` (if any), spin until SIGINT or ``node.finished``.
 
+    ``start()`` sends the node's first messages (they may wait for subscribers): it runs once the
+    node is built, so a failure there is reported on /diagnostics like any later one.
     Exit codes: 0 on SIGINT/SIGTERM or when the node reports ``finished``; 2 when a
-    parameter is refused (the message names the parameter); 1 on any other error.
+    parameter is refused (the message names the parameter); 1 on any other error (logged, and a
+    /diagnostics ERROR status naming it once the node is built).
     """
     rclpy.init(args=sys.argv if args is None else args)
     node = None
@@ -125,6 +128,9 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     try:
         node = factory()
         node.get_logger().info("ready")
+        start = getattr(node, "start", None)
+        if start is not None:
+            start()
         loop = WaitSetLoop(node, wake_period_s=getattr(node, "wake_period_s", 1.0))
         stats = tickstats.attach(node, loop)   # None unless SCARA_TICK_STATS is set
         loop.spin(lambda: bool(getattr(node, "finished", False)))
