@@ -4,11 +4,18 @@ Unit part (no ROS): :class:`scara_ros.watchdog.WallWatchdog` on a fake clock and
 ``Lockstep.drop``. Graph part: a node SIGSTOPped mid-run (``run_ros`` in a thread, own
 ROS_DOMAIN_ID, bounded waits, everything killed by PID at teardown):
 
-- servo stopped -> the plant waits for /scara/pwm k, trips after its timeout (bridges off),
-  the trip is in the bag's /diagnostics and in summary.json, then the launcher stops the run
-  naming the servo as stalled;
-- axis stopped -> the servo waits for the speed command, disables (PWM off) and runs on with
-  zero output to the end of the run, the plant does not trip, the launcher names the axis.
+- servo stopped -> the plant waits for /scara/pwm k, trips after its (default) timeout (bridges
+  off), blocked in rcl_wait meanwhile, the trip is in the bag's /diagnostics and in summary.json,
+  then the launcher stops the run naming the servo as stalled;
+- axis stopped -> the servo waits for the speed command, disables (PWM off) after its (default)
+  timeout and runs on with zero output to the end of the run, the plant does not trip, the
+  launcher names the axis;
+- servo stopped, then continued after the plant tripped -> its late PWMs are applied with the
+  bridges off (the motors brake) and the run completes.
+
+These runs use the nodes' default watchdog timeouts and the launcher's default stall timeout (the
+documented defaults are what they check), except the last (a short plant timeout, no servo one).
+Timing bounds follow from the ordering servo < plant < stall, not from the machine's speed.
 """
 
 from __future__ import annotations
@@ -22,18 +29,18 @@ from pathlib import Path
 
 import pytest
 from rosbags.rosbag2 import Reader
-from scara_bringup.launcher import PIDS_FILE, run_ros
+from scara_bringup.launcher import PIDS_FILE, STALL_TIMEOUT_S, run_ros
 from scara_common import msgfields as wire
 from scara_common import records as c
 from scara_common.faults import faults_from_status
+from scara_common.params import load_robot
 from scara_common.timebase import TICK_NS
 from scara_record import cdr as messages
 from scara_ros.lockstep import Input, Lockstep
-from scara_ros.watchdog import WallWatchdog, check_timeout
+from scara_ros.watchdog import PLANT_TIMEOUT_S, SERVO_TIMEOUT_S, WallWatchdog, check_timeout
 
 SHORT = Path(__file__).parent / "data" / "ros_short.yaml"
-SERVO_S, PLANT_S, STALL_S = 1.0, 1.5, 3.0   # servo < plant < launcher stall (docs/faults.md)
-MARGIN_S = 1.0                               # scheduling slack of a trip on 2 loaded cores
+SERVO_S, PLANT_S, STALL_S = SERVO_TIMEOUT_S, PLANT_TIMEOUT_S, STALL_TIMEOUT_S   # the defaults: servo < plant < stall
 
 
 # ------------------------------------------------------------------ WallWatchdog (fake clock)
@@ -129,10 +136,13 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def _cpu_s(pid: int) -> float:
-    """utime + stime of a process (s), from /proc."""
-    f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+def _main_thread(pid: int) -> tuple[float, int]:
+    """(CPU s, context switches) of a process's main thread (the one spinning the wait set), from /proc."""
+    task = Path(f"/proc/{pid}/task/{pid}")
+    f = (task / "stat").read_text().rsplit(")", 1)[1].split()
+    status = dict(line.split(":", 1) for line in (task / "status").read_text().splitlines() if ":" in line)
+    switches = int(status["voluntary_ctxt_switches"]) + int(status["nonvoluntary_ctxt_switches"])
+    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK"), switches
 
 
 @pytest.fixture
@@ -152,10 +162,7 @@ class Run:
 
         def go() -> None:
             try:
-                self.result = run_ros(job, None, out, progress=False, stall_timeout_s=STALL_S, timeout_s=120,
-                                      handle_signals=False, node_params={
-                                          "servo": {"watchdog_timeout_s": SERVO_S},
-                                          "plant": {"watchdog_timeout_s": PLANT_S}}, **kw)
+                self.result = run_ros(job, None, out, progress=False, timeout_s=120, handle_signals=False, **kw)
             except BaseException as exc:  # noqa: BLE001 - reported by join()
                 self.error = exc
 
@@ -231,16 +238,18 @@ def test_stopped_servo_trips_the_plant_watchdog_then_the_launcher_names_the_serv
     pids = run.pids(300)
     os.kill(pids["servo"], signal.SIGSTOP)
     t_stop = time.monotonic()
-    cpu0 = _cpu_s(pids["plant"])
+    cpu0, sw0 = _main_thread(pids["plant"])
     time.sleep(PLANT_S + 1.0)              # the plant waited, tripped, and waits on (stall at PLANT_S + STALL_S)
-    cpu_idle = _cpu_s(pids["plant"]) - cpu0
+    cpu1, sw1 = _main_thread(pids["plant"])
     waited = time.monotonic() - t_stop
-    res = run.join()
+    res = run.join(STALL_S + 60.0)
     assert res.returncode == 1 and res.failed_node == "servo", res.message
     assert "stalled" in res.message
     assert not [n for n, pid in pids.items() if _alive(pid)]
-    # blocked in rcl_wait, woken only by its deadline: far from a busy loop (which burns ~the wall time)
-    assert cpu_idle < 0.2 * waited, (cpu_idle, waited)
+    # blocked in rcl_wait, woken by its deadline and the 1 s wake period: a handful of wakeups and almost
+    # no CPU. A polling loop wakes ~1000 times a second; a spinning one burns CPU or, starved on loaded
+    # cores, is preempted hundreds of times a second.
+    assert sw1 - sw0 < 100 and cpu1 - cpu0 < 0.05 * waited, (sw1 - sw0, cpu1 - cpu0, waited)
 
     ticks, diags, _ = _bag(res.bag)
     trips = _watchdog_statuses(diags, "scara_plant")
@@ -253,7 +262,8 @@ def test_stopped_servo_trips_the_plant_watchdog_then_the_launcher_names_the_serv
     # (a publish goes to its readers one after the other, and the servo can be frozen in between:
     # the recorder may miss pwm k - 1, or hold pwm k that never reached the plant)
     assert ticks[c.TOPIC_PWM][-1] in (f.tick, f.tick - 1, f.tick - 2) and f.tick in ticks[c.TOPIC_SENSORS]
-    assert v["timeout_s"] == f"{PLANT_S:g}" and PLANT_S <= float(v["pwm_wait_s"]) < PLANT_S + MARGIN_S
+    # the default timeout; never early, and before the launcher's stall timeout (else nothing is recorded)
+    assert v["timeout_s"] == f"{PLANT_S:g}" and PLANT_S <= float(v["pwm_wait_s"]) < STALL_S
     assert dict((x.key, x.value) for x in st.values)["state"] == "tripped"
 
     summary = json.loads((res.run_dir / "summary.json").read_text())
@@ -271,7 +281,7 @@ def test_stopped_axis_disables_the_servo_which_runs_on_with_the_pwm_off(runs, lo
     runs.append(run)
     pids = run.pids(300)
     os.kill(pids["axis"], signal.SIGSTOP)
-    res = run.join()
+    res = run.join(STALL_S + 60.0)
     assert res.returncode == 1 and res.failed_node == "axis", res.message
     assert not [n for n, pid in pids.items() if _alive(pid)]
 
@@ -281,8 +291,8 @@ def test_stopped_axis_disables_the_servo_which_runs_on_with_the_pwm_off(runs, lo
     stamp, st, f = trips[0]
     assert f.unit == "servo" and stamp == f.tick
     v = dict(f.values)
-    assert v["waiting_for_tick"] == str(f.tick) and v["timeout_s"] == f"{SERVO_S:g}"
-    assert SERVO_S <= float(v["speed_command_wait_s"]) < SERVO_S + MARGIN_S
+    assert v["waiting_for_tick"] == str(f.tick) and v["timeout_s"] == f"{SERVO_S:g}"   # the default
+    assert SERVO_S <= float(v["speed_command_wait_s"]) < PLANT_S     # caught before the power stage gives up
     # tick k needed a speed command the axis never sent: k % 5 == 0 or k % 8 == 0, its stamp missing
     # (the recorder may hold that command itself: the axis was frozen after delivering it to the
     # recorder and before delivering it to the servo, so the last recorded one is need or need - 8)
@@ -302,3 +312,43 @@ def test_stopped_axis_disables_the_servo_which_runs_on_with_the_pwm_off(runs, lo
     assert ("servo", "watchdog") in kinds and ("axis", "stalled") in kinds, kinds
     assert ("plant", "watchdog") not in kinds
     assert summary["failure"]["node"] == "axis"
+
+
+@pytest.mark.ros
+def test_a_pwm_after_the_plant_trip_is_applied_with_the_bridges_off_and_the_run_ends(runs, long_job, tmp_path):
+    """Servo stopped until the plant's watchdog tripped, then continued: its PWMs arrive late; the plant
+    integrates them with every bridge off (the motors brake: I = -K_b w / R) and the run completes."""
+    stop, plant_s = 1500, 1.0
+    out = tmp_path / "run"
+    run = Run(long_job, out, stop_tick=stop, stall_timeout_s=30.0,
+              node_params={"plant": {"watchdog_timeout_s": plant_s}, "servo": {"watchdog_timeout_s": 0.0}})
+    runs.append(run)
+    pids = run.pids(300)
+    os.kill(pids["servo"], signal.SIGSTOP)
+    deadline = time.monotonic() + 30
+    log = out / "logs" / "plant.log"
+    while "bridges off" not in log.read_text(errors="replace") and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.kill(pids["servo"], signal.SIGCONT)
+    assert "bridges off" in log.read_text(errors="replace")
+    res = run.join()
+    assert res.returncode == 0 and not res.interrupted, res.message
+    ticks, diags, pwm = _bag(res.bag)
+    (stamp, _, f), *_ = _watchdog_statuses(diags, "scara_plant")
+    assert ticks[c.TOPIC_SENSORS][-1] == stop and ticks[c.TOPIC_PWM] == list(range(stop + 1))
+    late = [m for k, m in pwm if k >= f.tick]
+    assert any(any(s != 0 for p in m.points for s in p.positions) for m in late)   # the servo still switches
+    last_plant = [st for _, st in diags if st.name == "scara_plant"][-1]
+    assert dict((x.key, x.value) for x in last_plant.values)["state"] == "tripped"
+    # freewheeling, not driven: at the end (>= 100 ms after the trip) each armature current is the
+    # dynamic-braking current -K_b w / R within 15 % (it lags w by L / R, 0.4-1.6 ms)
+    p = load_robot()
+    from scara_record import bag as bagmod
+
+    _, _, omega, tau = bagmod.joint_state_arrays(res.bag, c.TOPIC_MOTOR_STATES)
+    assert stop - f.tick >= 500
+    for i, m in enumerate(p.motors):
+        i_a, brake = tau[-1, i] / m.kt_Nm_per_A, -m.kb_V_s_per_rad * omega[-1, i] / m.resistance_ohm
+        assert abs(i_a - brake) <= 0.15 * abs(brake) + 1e-3, (i, i_a, brake)
+    summary = json.loads((res.run_dir / "summary.json").read_text())
+    assert [(x["unit"], x["kind"]) for x in summary["faults"]] == [("plant", "watchdog")]
