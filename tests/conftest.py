@@ -1,4 +1,5 @@
-"""Suite-wide rule: a test that starts a ROS 2 node carries ``@pytest.mark.ros``.
+"""Suite-wide rules: a test that starts a ROS 2 node carries ``@pytest.mark.ros``; child processes run
+with this process's numpy CPU features.
 
 ``-m "not ros"`` must deselect every test that starts nodes (README). For each test without the
 marker the node guard (``tests/nodeguard``) is on, in this process and, through ``PYTHONPATH``
@@ -19,6 +20,11 @@ sys.path.insert(0, str(GUARD_DIR))
 import scara_node_guard  # noqa: E402
 
 scara_node_guard.install()
+
+# Tests compare runs of scripts/* (which source scripts/env.sh) with runs in this process: both must
+# use the same numpy code paths. env.sh keeps NPY_DISABLE_CPU_FEATURES when it is set, even empty,
+# so a suite started without scripts/test (not pinned) gives unpinned children too.
+os.environ.setdefault("NPY_DISABLE_CPU_FEATURES", "")
 
 
 @pytest.fixture(autouse=True)
