@@ -155,19 +155,23 @@ def _bag_statuses(bag: Path) -> list[tuple[int, object]]:
 def test_any_other_fault_is_a_diagnostics_error_and_exit_1(spawn, tmp_path):
     """The plant alone (q0 + stop_tick mode) cannot publish its first sensors (no servo, axis, main):
     after start_timeout_s it fails with a TimeoutError, reports it on /diagnostics (ERROR) and exits 1.
-    The recorder (scripts/record, /diagnostics only) started first holds that last status."""
+    The recorder (scripts/record, /diagnostics only) started first holds that last status (``record``:
+    the status waits for the recorder to be matched, as every first message does)."""
     bag = tmp_path / "bag"
     rec, rec_log = spawn("--out", str(bag), "/diagnostics", script=RECORD)
     _wait_for(rec_log, rec, ("recording",))
     p, log = spawn("plant", "--ros-args", "-p", "q0:=[0.0, 0.0, 0.0, 0.0]", "-p", "stop_tick:=10",
-                   "-p", "start_timeout_s:=2.0")
+                   "-p", "start_timeout_s:=3.0", "-p", "record:=true")
     assert p.wait(timeout=60) == 1, log.read_text(errors="replace")
     assert "TimeoutError" in log.read_text(errors="replace")
-    time.sleep(0.5)   # delivered before the plant exited; give the recorder a moment to take it
+    deadline = time.monotonic() + 10   # acknowledged before the plant exited: wait until the recorder wrote it
+    while _recovered_counts(bag, tmp_path).get(c.TOPIC_DIAGNOSTICS, 0) < 1 and time.monotonic() < deadline:
+        time.sleep(0.2)
     os.kill(rec.pid, signal.SIGINT)
     assert rec.wait(timeout=15) == 0
     statuses = _bag_statuses(bag)
-    assert [st.name for _, st in statuses] == ["scara_plant"], statuses
+    assert [st.name for _, st in statuses] == ["scara_plant"], (statuses, log.read_text(errors="replace"),
+                                                                 rec_log.read_text(errors="replace"))
     (tick, st), = statuses
     assert st.level == 2 and st.message.startswith("TimeoutError: /scara/sensors: subscribers not ready")
     assert tick == 0                                            # the tick it was computing: sensors 0

@@ -20,12 +20,14 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerGuardCondition
 from scara_common import msgfields as wire
 from scara_common.records import (
+    TOPIC_DIAGNOSTICS,
     TOPIC_PAYLOAD,
     TOPIC_PWM,
     TOPIC_ROBOT_DESCRIPTION,
@@ -46,6 +48,7 @@ __all__ = ["WaitSetLoop", "run_node", "ScaraNode", "CONTRACT_READERS", "RECORDER
 #: recorder) are matched, so nothing published at start-up is lost (reliable, volatile).
 CONTRACT_READERS = {TOPIC_SENSORS: 3, TOPIC_PWM: 1, TOPIC_PAYLOAD: 1, TOPIC_SPEED_COMMAND: 1, TOPIC_SETPOINT: 1}
 RECORDER_NODE = "scara_recorder"
+FAULT_ACK_S = 2.0   # bound on the wait for a dying node's last /diagnostics to be acknowledged
 
 
 class WaitSetLoop:
@@ -256,9 +259,14 @@ class ScaraNode(Node):
         return False
 
     def fault(self, tick: int, exc: BaseException) -> None:
-        """Report a fault on /diagnostics (level ERROR), best effort, before the node dies."""
+        """Report a fault on /diagnostics (level ERROR), best effort, before the node dies.
+
+        The node exits right after: the status is published, then its readers' acknowledgement
+        awaited (reliable QoS, at most ``FAULT_ACK_S``), or the middleware's teardown may drop it.
+        """
         try:
             self.send_diagnostics(tick, {}, level=wire.LEVEL_ERROR, message=f"{type(exc).__name__}: {exc}")
+            self._pubs[TOPIC_DIAGNOSTICS].wait_for_all_acked(Duration(seconds=FAULT_ACK_S))
         except Exception:  # the fault itself is what matters
             pass
 
