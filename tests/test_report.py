@@ -84,9 +84,9 @@ def synthetic(tmp_path_factory):
     return run_dir, truth
 
 
-def test_report_has_every_plot_and_self_contained_html(synthetic):
+def test_report_has_every_plot_and_self_contained_html(synthetic, plotted):
     run_dir, _ = synthetic
-    index = report.write_report(run_dir)
+    index = plotted[3]                       # write_report(run_dir), drawn once for both tests
     assert index == run_dir / "report" / "index.html"
     for name in report.PLOTS:
         png = run_dir / "report" / f"{name}.png"
