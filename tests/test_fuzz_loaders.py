@@ -165,11 +165,10 @@ def _check_accepted_robot(p: RobotParams, raw: dict) -> None:
         assert _close(m.gear_ratio, right / left)
     d = p.drive
     assert d.bus_voltage_V > 0 and d.speed_command_vmax_V > 0 and d.pwm_timer_resolution_ns > 0
-    assert d.pwm_carrier_period_ns > 0 and p.timing.tick_ns % d.pwm_carrier_period_ns == 0
+    assert d.pwm_carrier_period_ns > 0 and timebase.TICK_NS % d.pwm_carrier_period_ns == 0
     assert 0 <= 4 * d.dead_time_ns < d.pwm_carrier_period_ns and 0 <= 4 * d.storage_time_ns < d.pwm_carrier_period_ns
     assert all(0 < lim < fs for lim, fs in zip(d.current_limit_A, d.current_adc_full_scale_A, strict=True))
     assert all(v >= 0 for _, v in _numbers(p.gains))
-    assert p.timing == timebase_timing()
     pr = p.protection
     assert pr is not None
     assert all(lim < oc < fs for lim, oc, fs in zip(d.current_limit_A, pr.overcurrent_A, d.current_adc_full_scale_A,
@@ -177,14 +176,6 @@ def _check_accepted_robot(p: RobotParams, raw: dict) -> None:
     assert pr.following_error_samples >= 1 and all(c >= 1 for c in pr.following_error_limit_counts)
     assert pr.servo_watchdog_ticks >= 1 and pr.plant_watchdog_ticks >= 1
     assert all(t > 0 for t in pr.thermal_time_constant_s) and all(m >= 0 for m in pr.soft_limit_margin)
-
-
-def timebase_timing():
-    """The fixed multirate schedule (scara_common.timebase) every robot file must have."""
-    from scara_common.params import Timing
-
-    return Timing(timebase.TICK_NS, timebase.CURRENT_TICKS, timebase.SPEED_TICKS, timebase.POSITION_TICKS,
-                  timebase.MAIN_TICKS)
 
 
 def _wrap(a: float) -> float:

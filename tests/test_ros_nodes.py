@@ -214,16 +214,17 @@ def test_graph_started_by_hand_with_a_params_file_and_recorded_subset(spawn, tmp
         f"/scara_axis:\n  ros__parameters:\n    job: {JOB}\n"
         f"/scara_plant:\n  ros__parameters:\n    q0: [{q0}]\n    stop_tick: {stop}\n"
         f"    payload_kg: {plan.payload_at(0.0)!r}\n")
+    ref = run_inprocess(JOB, out_dir=tmp_path / "ref", progress=False, end_tick=stop)
+    with Reader(ref.bag) as r:
+        want_counts = {conn.topic: conn.msgcount for conn in r.connections if conn.topic in RECORDED}
     bag = tmp_path / "bag"
     rec, rec_log = spawn("--out", str(bag), *RECORDED, script=RECORD)
     _wait_for(rec_log, rec, ("recording",))
     nodes = {n: spawn(n, "--ros-args", "--params-file", str(params)) for n in ("main", "axis", "servo", "plant")}
-    _wait_for(nodes["plant"][1], nodes["plant"][0], (f"reached stop_tick {stop}",), timeout_s=120)
-    ref = run_inprocess(JOB, out_dir=tmp_path / "ref", progress=False, end_tick=stop)
-    with Reader(ref.bag) as r:
-        want_counts = {conn.topic: conn.msgcount for conn in r.connections if conn.topic in RECORDED}
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 120     # the graph runs to stop_tick and idles; the recorder flushes when idle
     while _recovered_counts(bag, tmp_path) != want_counts and time.monotonic() < deadline:
+        for n, (p, log) in nodes.items():
+            assert p.poll() is None, f"{n} ended early: {log.read_text(errors='replace')}"
         time.sleep(0.5)
     os.kill(rec.pid, signal.SIGINT)
     assert rec.wait(timeout=15) == 0, rec_log.read_text(errors="replace")
