@@ -9,6 +9,7 @@ import csv
 import json
 import math
 import os
+import re
 import subprocess
 from pathlib import Path
 
@@ -58,15 +59,18 @@ def test_report_command_writes_the_report_of_a_run(tmp_path):
 
     summarize_run(run_inprocess(job, out_dir=run_dir, mode="averaged", progress=False))
     assert report.load_run(run_dir).params.source == str(run_dir / "robot.yaml")   # the run's own, by default
-    other = tmp_path / "other.yaml"                                                 # --robot overrides it
-    other.write_text(DEFAULT_PATH.read_text())
+    other = tmp_path / "other.yaml"       # --robot overrides it: a following-error limit of 4321 counts on A
+    other.write_text(re.sub(r"following_error_limit_counts: \[\s*\d+,", "following_error_limit_counts: [4321,",
+                            DEFAULT_PATH.read_text(), count=1))
     r = _script("report", str(run_dir), "--robot", str(other))
     assert r.returncode == 0, r.stderr
     index = run_dir / "report" / "index.html"
     assert r.stdout.strip() == str(index)
     html = index.read_text()
     assert html.count("data:image/png;base64,") == len(report.PLOTS)
-    assert f"Robot file: {other}." in html
+    rows = json.loads((run_dir / "report" / "verdicts.json").read_text())["rows"]
+    fe = next(row for row in rows if row["name"] == "following error")
+    assert fe["axes"]["A"]["limit"] == 4321.0                # the verdicts were judged on the --robot file
     for name in report.PLOTS:
         assert (run_dir / "report" / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
 

@@ -5,14 +5,16 @@ from __future__ import annotations
 import base64
 import json
 import math
+from dataclasses import dataclass
 from html.parser import HTMLParser
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scara_common import msgfields as wire
+from scara_common.kinematics import joint_to_counts
 from scara_common.params import AXES, load_robot
-from scara_common.records import PwmSchedule, Setpoint, SpeedCommand
+from scara_common.records import PwmSchedule, Sensors, Setpoint, SpeedCommand
 from scara_common.timebase import TICK_NS
 from scara_design import report
 from scara_record.bag import BagWriter
@@ -31,8 +33,11 @@ def _synthetic_run(run_dir: Path, n_ticks: int = 960) -> dict:
             q_des = (0.5 * t * t, 0.0, 0.01, 0.0)
             qd_des = (t, 0.0, 0.0, 0.0)
             if k % 80 == 0:
-                sp = Setpoint(k, (0, 0, 0, 0), 0.0, q_des, qd_des)
+                q_next = (0.5 * (t + 0.016) ** 2, 0.0, 0.01, 0.0)     # S_n: counts of q_des at the period's end
+                sp = Setpoint(k, joint_to_counts(p, q_next, rounding="nearest"), 0.0, q_des, qd_des)
                 bw.write(wire.encode_desired(sp))
+                bw.write(wire.encode_setpoint(sp))
+            bw.write(wire.encode_sensors(Sensors(k, joint_to_counts(p, (q_des[0] - 1e-4, 0.0, 0.01, 0.0)), (0,) * 4)))
             if k % 8 == 0:
                 bw.write(wire.encode_speed_command(SpeedCommand(k, (100, 0, 0, 0), (100 * 10.0 / 2048, 0.0, 0.0, 0.0))))
             if k % 5 == 0:
@@ -42,11 +47,16 @@ def _synthetic_run(run_dir: Path, n_ticks: int = 960) -> dict:
             # motor A +DCV for 50 us of the 200 us period: mean voltage 0.25 DCV
             bw.write(wire.encode_pwm(PwmSchedule(k, (0, 50_000, 100_000), ((0, 0, 0, 0), (1, 0, 0, 0), (0, 0, 0, 0)),
                                                  (0.3, 0.0, 0.0, 0.0))))
+    import scara_main
+
+    # the paper's Fig. 8 job (a copy): the report names the paper's figures
+    (run_dir / "job.yaml").write_text((Path(scara_main.__file__).parent / "jobs" / "fig8.yaml").read_text())
     summary = {"final_tcp_error_mm": 0.01, "ticks": n_ticks,
                "faults": [{"time_s": 0.1, "unit": "servo", "axis": "A", "kind": "current_limit"}]}
     (run_dir / "summary.json").write_text(json.dumps(summary))
     truth["t_end"] = n_ticks * TICK_NS * 1e-9
     truth["params"] = p
+    truth["bag"] = run_dir / "bag"
     return truth
 
 
@@ -97,6 +107,27 @@ def test_report_has_every_plot_and_self_contained_html(synthetic, plotted):
     text = index.read_text()
     assert "current_limit" in text          # fault table
     assert "final_tcp_error_mm" in text      # summary table
+    titles = _titles(run_dir)
+    assert "Fig." not in titles["motor_torque"]     # Fig. 7 is the fig7 job's case only
+    for name, fig in (("joint_position", "Fig. 8"), ("joint_velocity", "Fig. 8"), ("position_difference", "Fig. 9"),
+                      ("velocity_difference", "Fig. 10"), ("tcp_error", "Fig. 11")):
+        assert fig in titles[name], (name, titles[name])
+
+
+def _titles(run_dir: Path) -> dict[str, str]:
+    """The figure titles the report stores as PNG text (tEXt 'Title')."""
+    out = {}
+    for name in report.PLOTS:
+        data = (run_dir / "report" / f"{name}.png").read_bytes()
+        pos, title = 8, ""
+        while pos < len(data):
+            n = int.from_bytes(data[pos:pos + 4], "big")
+            kind, body = data[pos + 4:pos + 8], data[pos + 8:pos + 8 + n]
+            if kind == b"tEXt" and body.startswith(b"Title\0"):
+                title = body[6:].decode("latin-1")
+            pos += 12 + n
+        out[name] = title
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -105,12 +136,13 @@ def plotted(synthetic):
     from matplotlib.figure import Figure
 
     run_dir, truth = synthetic
-    shown: dict[str, list[list[tuple[str, np.ndarray, np.ndarray]]]] = {}
+    shown: dict[str, list[Axes]] = {}
     real = Figure.savefig
 
     def savefig(fig, fname, *a, **k):
-        shown[Path(fname).stem] = [[(ln.get_label(), np.array(ln.get_xdata(), float), np.array(ln.get_ydata(), float))
-                                    for ln in ax.get_lines()] for ax in fig.axes]
+        shown[Path(fname).stem] = [
+            Axes([(ln.get_label(), np.array(ln.get_xdata(), float), np.array(ln.get_ydata(), float))
+                  for ln in ax.get_lines()], [t.get_text() for t in ax.texts]) for ax in fig.axes]
         return real(fig, fname, *a, **k)
 
     with pytest.MonkeyPatch.context() as mp:
@@ -119,72 +151,94 @@ def plotted(synthetic):
     return shown, report.load_run(run_dir), truth, index
 
 
-def _line(axes, label: str):
-    found = [(x, y) for lbl, x, y in axes if lbl == label]
-    assert len(found) == 1, (label, [lbl for lbl, _, _ in axes])
+@dataclass
+class Axes:
+    """What one matplotlib axes showed: its lines (label, x, y) and its texts."""
+
+    lines: list[tuple[str, np.ndarray, np.ndarray]]
+    texts: list[str]
+
+
+def _line(axes: Axes, label: str, prefix: bool = False):
+    found = [(x, y) for lbl, x, y in axes.lines if lbl == label or (prefix and lbl.startswith(label))]
+    assert len(found) == 1, (label, [lbl for lbl, _, _ in axes.lines])
     return found[0]
 
 
-def _levels(axes) -> set[float]:
-    """y of every horizontal reference line (axhline: two equal y values)."""
-    return {round(float(y[0]), 9) for _, x, y in axes if len(y) == 2 and y[0] == y[1] and list(x) == [0, 1]}
+def _limit_shown(axes: Axes, value: float, label: str) -> None:
+    """A +-limit is drawn (two horizontal lines at +-value) or named with its value in the off-scale note."""
+    levels = {round(float(y[0]), 9) for _, x, y in axes.lines if len(y) == 2 and y[0] == y[1] and list(x) == [0, 1]}
+    drawn = {round(value, 9), round(-value, 9)} <= levels
+    noted = any(f"{label} +-{value:.4g}" in t for t in axes.texts)
+    assert drawn != noted, (label, value, levels, axes.texts)          # one or the other, never lost
 
 
 def test_every_plot_shows_the_quantity_it_names(plotted):
-    """Each PNG is drawn from the run's data in the units its docstring names, with its limits and the fault."""
+    """Each PNG is drawn from the run's data in the units its docstring names, with its limits (drawn
+    near the signal, else noted with their value) and the fault on every time axis."""
+    from scara_design.summary import summarize
+    from scara_design.traces import load_traces
+
     shown, run, truth, _ = plotted
     p = truth["params"]
     assert set(shown) == set(report.PLOTS)
     deg = 180.0 / math.pi
     kt = p.motor_array("kt_Nm_per_A")
+    torque = (0.1, 0.0, -0.05, 0.0)
     for i, axes in enumerate(shown["motor_torque"]):
         x, y = _line(axes, f"{AXES[i]} motor torque")
         np.testing.assert_array_equal(x, run.t_motor)
-        np.testing.assert_allclose(y, (0.1, 0.0, -0.05, 0.0)[i])          # K_t I_a as recorded
-        rated, peak = p.motors[i].rated_torque_Nm, p.drive.current_limit_A[i] * kt[i]
-        assert {round(v, 9) for v in (rated, -rated, peak, -peak)} <= _levels(axes)
+        np.testing.assert_allclose(y, torque[i])                            # K_t I_a as recorded
+        _limit_shown(axes, p.motors[i].rated_torque_Nm, "rated")
+        _limit_shown(axes, p.drive.current_limit_A[i] * kt[i], "peak capacity (current limit x $K_t$)")
     for i, axes in enumerate(shown["motor_current"]):
-        _, y = _line(axes, f"{AXES[i]} current")
-        np.testing.assert_allclose(y, (0.1, 0.0, -0.05, 0.0)[i] / kt[i])
-        lim = p.drive.current_limit_A[i]
-        assert {round(lim, 9), round(-lim, 9)} <= _levels(axes)
+        np.testing.assert_allclose(_line(axes, f"{AXES[i]} current")[1], torque[i] / kt[i])
+        _limit_shown(axes, p.drive.current_limit_A[i], "current limit")
     # only the moving axis A; positions in deg
     (axes,) = shown["joint_position"]
-    _, y = _line(axes, "actual")
-    np.testing.assert_allclose(y, run.q[:, 0] * deg)
+    np.testing.assert_allclose(_line(axes, "actual")[1], run.q[:, 0] * deg)
     x, y = _line(axes, "desired (16 ms samples)")
     np.testing.assert_allclose(x, run.t_des)
     np.testing.assert_allclose(y, 0.5 * run.t_des**2 * deg)
     (axes,) = shown["joint_velocity"]
     np.testing.assert_allclose(_line(axes, "actual")[1], run.t_joint * deg)          # qd = t rad/s
-    (axes,) = shown["position_difference"]
-    np.testing.assert_allclose(_line(axes, "A desired - actual")[1], 1e-4 * deg, atol=1e-9)
+    # the following error r_k - counts(k) in counts at the axis samples; its maximum is summary.json's
+    (axes,) = [a for a in shown["position_difference"] if a.lines]
+    traces = load_traces(truth["bag"], p)
+    x, y = _line(axes, "A: $r_k$ - counts(k)", prefix=True)
+    np.testing.assert_allclose(x, traces.t_fe)
+    np.testing.assert_array_equal(y, traces.fe_counts[:, 0])
+    fe_max = summarize(truth["bag"].parent, "inprocess", None, 1.0, params=p, write=False)[
+        "max_following_error_pulses"]["A"]
+    assert fe_max > 0 and abs(y).max() == fe_max
+    _, y = _line(axes, f"max |.| = {fe_max} counts", prefix=True)
+    assert abs(y[0]) == fe_max
     (axes,) = shown["velocity_difference"]
-    np.testing.assert_allclose(_line(axes, "A desired - actual")[1], 0.0, atol=1e-9)
+    np.testing.assert_allclose(_line(axes, "A desired - actual", prefix=True)[1], 0.0, atol=1e-9)
     err = report.tcp_error_mm(run)
-    for k, axes in enumerate(shown["tcp_error"]):
-        lbl = "XY"[k]
-        np.testing.assert_allclose(_line(axes, f"{lbl} error")[1], err[:, k])
-        assert {0.05, -0.05} <= _levels(axes)
+    for k, axes in enumerate(shown["tcp_error"][:2]):
+        np.testing.assert_allclose(_line(axes, f"{'XY'[k]} error")[1], err[:, k])
     bus = p.drive.bus_voltage_V
     for i, axes in enumerate(shown["supply_voltage"]):
         _, v = _line(axes, f"{AXES[i]} mean voltage (V)")
         _, d = _line(axes, "commanded duty x DCV (V)")
         np.testing.assert_allclose(v, 0.25 * bus if i == 0 else 0.0)       # 50 us of +DCV per 200 us
         np.testing.assert_allclose(d, 0.3 * bus if i == 0 else 0.0)
-        assert {bus, -bus} <= _levels(axes)
+        _limit_shown(axes, bus, "DCV")
     vmax = p.drive.speed_command_vmax_V
-    for i, axes in enumerate(shown["speed_command"]):
+    left = shown["speed_command"][0::2]                                      # 4 x 2 grid: command | difference
+    for i, axes in enumerate(left):
         wmax = p.motors[i].max_speed_rad_s
-        x, y = _line(axes, f"{AXES[i]} speed command")
+        x, y = _line(axes, "speed command")
         np.testing.assert_allclose(x, run.t_cmd)
         np.testing.assert_allclose(y, (100 * 10.0 / 2048 if i == 0 else 0.0) / vmax * wmax)
-        np.testing.assert_allclose(_line(axes, "motor speed")[1], 100 * run.t_motor if i == 0 else 0.0)
-        assert {round(wmax, 9), round(-wmax, 9)} <= _levels(axes)
+        np.testing.assert_allclose(_line(axes, "motor speed (1 ms)")[1], 100 * run.t_motor if i == 0 else 0.0)
+        _limit_shown(axes, wmax, "max speed (D/A full scale)")
     # the summary's fault (0.1 s) is marked on every time axis of every plot
     for name, figure in shown.items():
         for axes in figure:
-            assert any(len(x) == 2 and list(x) == [0.1, 0.1] for _, x, _ in axes), name
+            if axes.lines:
+                assert any(len(x) == 2 and list(x) == [0.1, 0.1] for _, x, _ in axes.lines), name
 
 
 def test_html_embeds_the_pngs_and_tabulates_summary_and_faults(plotted):
@@ -237,8 +291,10 @@ def test_report_of_an_engine_run(tmp_path):
     job.write_text("job: short\npoints:\n  p0: {joints: [0.0, 30.0, 10.0, 0.0]}\n"
                    "  p1: {joints: [2.0, 30.0, 10.0, 0.0]}\nstart: p0\n"
                    "motions:\n  - {type: ptp, to: p1, speed: 100, accel: 100, payload: 1.0}\nsettle: 0.05\n")
+    from scara_design.summary import summarize_run
+
     run_dir = tmp_path / "run"
-    run_inprocess(job, out_dir=run_dir, mode="averaged", progress=False)
+    summarize_run(run_inprocess(job, out_dir=run_dir, mode="averaged", progress=False))
     index = report.write_report(run_dir)
     for name in report.PLOTS:
         png = run_dir / "report" / f"{name}.png"
@@ -246,22 +302,60 @@ def test_report_of_an_engine_run(tmp_path):
     assert len(_check_html(index)) == len(report.PLOTS)
     run = report.load_run(run_dir)
     assert report.moving_axes(run) == [0]
+    _check_verdicts_and_paths(run_dir, index)
     assert len(run.t_pwm) >= 5 * (len(run.t_joint) - 1)  # one schedule per 0.2 ms tick
     # the averaged plant applies exactly the schedule's mean voltage; it stays within the bus
     assert abs(run.v_mean).max() <= run.params.drive.bus_voltage_V
     # the raw-CDR fast path of /scara/pwm gives what the generic decoder gives, value for value
-    import scara_ros.rclpy_msgs as convert
+    from scara_record import fastcdr as convert
 
     calls = []
-    real = convert.pwm_from_cdr_fast
+    real = convert.pwm_from_bytes
     convert_fast = lambda data: calls.append(1) or real(data)  # noqa: E731
     try:
-        convert.pwm_from_cdr_fast = convert_fast
+        convert.pwm_from_bytes = convert_fast
         fast = report.load_run(run_dir)
-        convert.pwm_from_cdr_fast = lambda data: None     # every message through wire.decode_pwm
+        convert.pwm_from_bytes = lambda data: None     # every message through wire.decode_pwm
         generic = report.load_run(run_dir)
     finally:
-        convert.pwm_from_cdr_fast = real
+        convert.pwm_from_bytes = real
     assert len(calls) == len(fast.t_pwm) > 0
     for name in ("t_pwm", "duty", "v_mean", "t_cmd", "cmd_volts", "q"):
         np.testing.assert_array_equal(getattr(fast, name), getattr(generic, name))
+
+
+def _check_verdicts_and_paths(run_dir: Path, index: Path) -> None:
+    """verdicts.json repeats summary.json's numbers; the Fig. 9 trace peaks at the table's following
+    error; the page shows no absolute path of this machine; a non-paper job names no paper figure."""
+    from scara_design.traces import load_traces
+
+    s = json.loads((run_dir / "summary.json").read_text())
+    v = json.loads((run_dir / "report" / "verdicts.json").read_text())
+    rows = {r["name"]: r["axes"] for r in v["rows"]}
+    for a in ("A", "B", "Z", "W"):
+        assert rows["peak torque"][a]["value"] == s["peak_motor_torque_nm"][a]
+        assert rows["RMS torque"][a]["value"] == s["rms_motor_torque_nm"][a]
+        assert rows["RMS torque"][a]["limit"] == s["rated_motor_torque_nm"][a]
+        assert rows["following error"][a]["value"] == s["max_following_error_pulses"][a]
+    assert v["final_tcp_error"]["value"] == s["final_tcp_error_mm"]
+    run = report.load_run(run_dir)
+    tr = load_traces(run_dir / "bag", run.params)
+    assert list(np.abs(tr.fe_counts).max(axis=0)) == [s["max_following_error_pulses"][a] for a in "ABZW"]
+    text = index.read_text()
+    assert str(run_dir) not in text and str(run_dir.parent) not in text and "/work/" not in text
+    assert report.paper_case(run_dir, s) is None
+    assert all(t and "Fig." not in t for t in _titles(run_dir).values())
+
+
+def test_paper_case_is_recognised_by_the_job_content(tmp_path):
+    import scara_main
+
+    jobs = Path(scara_main.__file__).parent / "jobs"
+    (tmp_path / "job.yaml").write_text("# a copy under another name\n" + (jobs / "fig8.yaml").read_text())
+    assert report.paper_case(tmp_path, {}) == "fig8"
+    assert report.paper_case(tmp_path, {"job": str(jobs / "fig7.yaml")}) == "fig8"   # the run dir's copy wins
+    (tmp_path / "job.yaml").unlink()
+    assert report.paper_case(tmp_path, {"job": str(jobs / "fig7.yaml")}) == "fig7"
+    edited = (jobs / "fig8.yaml").read_text().replace("speed: 90", "speed: 80")
+    (tmp_path / "job.yaml").write_text(edited)
+    assert report.paper_case(tmp_path, {}) is None
