@@ -119,3 +119,34 @@ def test_pwm_decode_refuses_invalid_schedules():
         assert fastcdr.decode(mf.TOPIC_PWM, cdr.fields_to_cdr(mf.JOINT_TRAJECTORY, fields)) is None
     assert fastcdr.decode(mf.TOPIC_PWM, cdr.wire_to_cdr(mf.encode_pwm(good))) == good
     assert not math.isnan(good.duty[0])
+
+
+def test_pwm_codec_is_thread_safe():
+    """Two threads encode and decode different schedules at once (a sweep on a dask cluster runs its
+    engines in one process's threads): every result is its own schedule's, never the other's."""
+    import sys
+    import threading
+
+    gen = PwmGenerator(load_robot())
+    scheds = [gen.schedule(0, (0.31, -0.22, 0.13, 0.47)), gen.schedule(1, (-0.1, 0.5, 0.0, 0.2))]
+    data = [fastcdr.pwm_bytes(s) for s in scheds]
+    want = [fastcdr.pwm_from_bytes(d) for d in data]
+    assert want[0] != want[1]
+    wrong: list[int] = []
+
+    def work(i: int) -> None:
+        for _ in range(5000):
+            if fastcdr.pwm_from_bytes(data[i]) != want[i] or fastcdr.pwm_bytes(scheds[i]) != data[i]:
+                wrong.append(i)
+
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)          # switch threads as often as the interpreter can
+    try:
+        threads = [threading.Thread(target=work, args=(i,)) for i in range(2)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(timeout=60)
+    finally:
+        sys.setswitchinterval(old)
+    assert not wrong, f"{len(wrong)} results of the other thread's schedule"
