@@ -176,7 +176,7 @@ _PR_SET_PDEATHSIG = 1
 
 
 def _die_with_launcher(launcher_pid: int) -> Any:
-    """``preexec_fn`` of a node: SIGTERM to it when the launcher dies (``PR_SET_PDEATHSIG``).
+    """``preexec_fn`` of a node (and the recorder): SIGTERM to it when the launcher dies (``PR_SET_PDEATHSIG``).
 
     A launcher killed outright (SIGKILL, OOM: no ``finally``, no ``atexit``) releases its domain
     lock with its death; its nodes must not go on publishing in that domain, where the next run
@@ -448,7 +448,8 @@ class _Run:
         self._launch("recorder", lambda f: subprocess.Popen(
             [sys.executable, "-m", MODULES["recorder"], "--ros-args", *_p("out", self.bag.resolve()),
              *_p("progress_file", self.progress_file.resolve())],
-            env=self.env, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True))
+            env=self.env, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
+            preexec_fn=_die_with_launcher(os.getpid())))
         deadline = time.monotonic() + 30.0
         while _read_progress(self.progress_file) is None and got_signal["sig"] is None:
             if self.procs["recorder"].poll() is not None or time.monotonic() > deadline:
