@@ -5,7 +5,8 @@ J dw/dt = K_t i - b w - tau_g (Z: the weight of the Z/W links through the screw)
 J_m + J_link / n^2, the applied voltage averaged over each /scara/pwm period (bridge state x
 DCV x on-time / 0.2 ms), explicit Euler with 20 sub-steps. Senses encoder counts
 (floor(theta_m CPR / 2 pi)) and current A/D codes at each tick, publishes /scara/sensors every
-tick and /clock every 5 ticks, waits for /scara/pwm of tick k before integrating it.
+tick, /scara/encoder (the counts) every 8 ticks and /clock every 5 ticks, waits for /scara/pwm of
+tick k before integrating it.
 
 ``python tests/ros_rigid_driver.py STOP_TICK Q0_A Q0_B Q0_Z Q0_W`` (joint units rad, rad, m, rad).
 """
@@ -62,15 +63,18 @@ class RigidDriver:
         self.pwm: dict[int, JointTrajectory] = {}
         self.node = rclpy.create_node("rigid_driver")
         self.pub_s = self.node.create_publisher(JointState, "/scara/sensors", QOS)
+        self.pub_e = self.node.create_publisher(JointState, "/scara/encoder", QOS)
         self.pub_c = self.node.create_publisher(Clock, "/clock", QOS)
         self.node.create_subscription(JointTrajectory, "/scara/pwm", lambda m: self.pwm.__setitem__(
             (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) // TICK_NS, m), QOS)
         self.node.create_subscription(JointState, "/scara/payload", lambda m: None, QOS)
 
     def wait_ready(self, timeout_s: float = 60.0) -> None:
-        """The three controllers and the recorder read /scara/sensors; the recorder reads /clock."""
+        """The servo and the recorder read /scara/sensors, the axis, main and the recorder /scara/encoder;
+        the recorder reads /clock."""
         deadline = time.monotonic() + timeout_s
-        while self.pub_s.get_subscription_count() < 4 or self.pub_c.get_subscription_count() < 1:
+        while (self.pub_s.get_subscription_count() < 2 or self.pub_e.get_subscription_count() < 3
+               or self.pub_c.get_subscription_count() < 1):
             if time.monotonic() > deadline:
                 raise TimeoutError("controllers did not subscribe")
             time.sleep(0.02)
@@ -85,6 +89,12 @@ class RigidDriver:
                                                   round_half_away(self.i[a] / self.adc_fs[a] * self.adc_half))))
                     for a in range(4)]
         self.pub_s.publish(s)
+        if k % 8 == 0:
+            e = JointState()
+            e.header.stamp = s.header.stamp
+            e.name = NAMES
+            e.position = list(s.position)
+            self.pub_e.publish(e)
         if k % 5 == 0:
             c = Clock()
             c.clock.sec, c.clock.nanosec = divmod(k * TICK_NS, 10**9)
