@@ -5,8 +5,8 @@ J dw/dt = K_t i - b w - tau_g (Z: the weight of the Z/W links through the screw)
 J_m + J_link / n^2, the applied voltage averaged over each /scara/pwm period (bridge state x
 DCV x on-time / 0.2 ms), explicit Euler with 20 sub-steps. Senses encoder counts
 (floor(theta_m CPR / 2 pi)) and current A/D codes at each tick, publishes /scara/sensors every
-tick, /scara/encoder (the counts) every 8 ticks and /clock every 5 ticks, waits for /scara/pwm of
-tick k before integrating it.
+tick, /scara/encoder every 8 ticks and /clock every 5 ticks, waits for /scara/pwm of tick k before
+integrating it.
 
 ``python tests/ros_rigid_driver.py STOP_TICK Q0_A Q0_B Q0_Z Q0_W`` (joint units rad, rad, m, rad).
 """
@@ -70,8 +70,8 @@ class RigidDriver:
         self.node.create_subscription(JointState, "/scara/payload", lambda m: None, QOS)
 
     def wait_ready(self, timeout_s: float = 60.0) -> None:
-        """The servo and the recorder read /scara/sensors, the axis, main and the recorder /scara/encoder;
-        the recorder reads /clock."""
+        """The servo and the recorder read /scara/sensors, the axis and main controllers and the
+        recorder /scara/encoder; the recorder reads /clock."""
         deadline = time.monotonic() + timeout_s
         while (self.pub_s.get_subscription_count() < 2 or self.pub_e.get_subscription_count() < 3
                or self.pub_c.get_subscription_count() < 1):
