@@ -5,14 +5,16 @@ from __future__ import annotations
 import base64
 import json
 import math
+from dataclasses import dataclass
 from html.parser import HTMLParser
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scara_common import msgfields as wire
-from scara_common.params import load_robot
-from scara_common.records import PwmSchedule, Setpoint, SpeedCommand
+from scara_common.kinematics import joint_to_counts
+from scara_common.params import AXES, load_robot
+from scara_common.records import PwmSchedule, Sensors, Setpoint, SpeedCommand
 from scara_common.timebase import TICK_NS
 from scara_design import report
 from scara_record.bag import BagWriter
@@ -31,8 +33,11 @@ def _synthetic_run(run_dir: Path, n_ticks: int = 960) -> dict:
             q_des = (0.5 * t * t, 0.0, 0.01, 0.0)
             qd_des = (t, 0.0, 0.0, 0.0)
             if k % 80 == 0:
-                sp = Setpoint(k, (0, 0, 0, 0), 0.0, q_des, qd_des)
+                q_next = (0.5 * (t + 0.016) ** 2, 0.0, 0.01, 0.0)     # S_n: counts of q_des at the period's end
+                sp = Setpoint(k, joint_to_counts(p, q_next, rounding="nearest"), 0.0, q_des, qd_des)
                 bw.write(wire.encode_desired(sp))
+                bw.write(wire.encode_setpoint(sp))
+            bw.write(wire.encode_sensors(Sensors(k, joint_to_counts(p, (q_des[0] - 1e-4, 0.0, 0.01, 0.0)), (0,) * 4)))
             if k % 8 == 0:
                 bw.write(wire.encode_speed_command(SpeedCommand(k, (100, 0, 0, 0), (100 * 10.0 / 2048, 0.0, 0.0, 0.0))))
             if k % 5 == 0:
@@ -51,6 +56,7 @@ def _synthetic_run(run_dir: Path, n_ticks: int = 960) -> dict:
     (run_dir / "summary.json").write_text(json.dumps(summary))
     truth["t_end"] = n_ticks * TICK_NS * 1e-9
     truth["params"] = p
+    truth["bag"] = run_dir / "bag"
     return truth
 
 
@@ -88,9 +94,9 @@ def synthetic(tmp_path_factory):
     return run_dir, truth
 
 
-def test_report_has_every_plot_and_self_contained_html(synthetic):
+def test_report_has_every_plot_and_self_contained_html(synthetic, plotted):
     run_dir, _ = synthetic
-    index = report.write_report(run_dir)
+    index = plotted[3]                       # write_report(run_dir), drawn once for both tests
     assert index == run_dir / "report" / "index.html"
     for name in report.PLOTS:
         png = run_dir / "report" / f"{name}.png"
@@ -122,6 +128,128 @@ def _titles(run_dir: Path) -> dict[str, str]:
             pos += 12 + n
         out[name] = title
     return out
+
+
+@pytest.fixture(scope="module")
+def plotted(synthetic):
+    """What each PNG of write_report shows: per axes, its lines (label, x, y) as drawn at savefig."""
+    from matplotlib.figure import Figure
+
+    run_dir, truth = synthetic
+    shown: dict[str, list[Axes]] = {}
+    real = Figure.savefig
+
+    def savefig(fig, fname, *a, **k):
+        shown[Path(fname).stem] = [
+            Axes([(ln.get_label(), np.array(ln.get_xdata(), float), np.array(ln.get_ydata(), float))
+                  for ln in ax.get_lines()], [t.get_text() for t in ax.texts]) for ax in fig.axes]
+        return real(fig, fname, *a, **k)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(Figure, "savefig", savefig)
+        index = report.write_report(run_dir)
+    return shown, report.load_run(run_dir), truth, index
+
+
+@dataclass
+class Axes:
+    """What one matplotlib axes showed: its lines (label, x, y) and its texts."""
+
+    lines: list[tuple[str, np.ndarray, np.ndarray]]
+    texts: list[str]
+
+
+def _line(axes: Axes, label: str, prefix: bool = False):
+    found = [(x, y) for lbl, x, y in axes.lines if lbl == label or (prefix and lbl.startswith(label))]
+    assert len(found) == 1, (label, [lbl for lbl, _, _ in axes.lines])
+    return found[0]
+
+
+def _limit_shown(axes: Axes, value: float, label: str) -> None:
+    """A +-limit is drawn (two horizontal lines at +-value) or named with its value in the off-scale note."""
+    levels = {round(float(y[0]), 9) for _, x, y in axes.lines if len(y) == 2 and y[0] == y[1] and list(x) == [0, 1]}
+    drawn = {round(value, 9), round(-value, 9)} <= levels
+    noted = any(f"{label} +-{value:.4g}" in t for t in axes.texts)
+    assert drawn != noted, (label, value, levels, axes.texts)          # one or the other, never lost
+
+
+def test_every_plot_shows_the_quantity_it_names(plotted):
+    """Each PNG is drawn from the run's data in the units its docstring names, with its limits (drawn
+    near the signal, else noted with their value) and the fault on every time axis."""
+    from scara_design.summary import summarize
+    from scara_design.traces import load_traces
+
+    shown, run, truth, _ = plotted
+    p = truth["params"]
+    assert set(shown) == set(report.PLOTS)
+    deg = 180.0 / math.pi
+    kt = p.motor_array("kt_Nm_per_A")
+    torque = (0.1, 0.0, -0.05, 0.0)
+    for i, axes in enumerate(shown["motor_torque"]):
+        x, y = _line(axes, f"{AXES[i]} motor torque")
+        np.testing.assert_array_equal(x, run.t_motor)
+        np.testing.assert_allclose(y, torque[i])                            # K_t I_a as recorded
+        _limit_shown(axes, p.motors[i].rated_torque_Nm, "rated")
+        _limit_shown(axes, p.drive.current_limit_A[i] * kt[i], "peak capacity (current limit x $K_t$)")
+    for i, axes in enumerate(shown["motor_current"]):
+        np.testing.assert_allclose(_line(axes, f"{AXES[i]} current")[1], torque[i] / kt[i])
+        _limit_shown(axes, p.drive.current_limit_A[i], "current limit")
+    # only the moving axis A; positions in deg
+    (axes,) = shown["joint_position"]
+    np.testing.assert_allclose(_line(axes, "actual")[1], run.q[:, 0] * deg)
+    x, y = _line(axes, "desired (16 ms samples)")
+    np.testing.assert_allclose(x, run.t_des)
+    np.testing.assert_allclose(y, 0.5 * run.t_des**2 * deg)
+    (axes,) = shown["joint_velocity"]
+    np.testing.assert_allclose(_line(axes, "actual")[1], run.t_joint * deg)          # qd = t rad/s
+    # the following error r_k - counts(k) in counts at the axis samples; its maximum is summary.json's
+    (axes,) = [a for a in shown["position_difference"] if a.lines]
+    traces = load_traces(truth["bag"], p)
+    x, y = _line(axes, "A: $r_k$ - counts(k)", prefix=True)
+    np.testing.assert_allclose(x, traces.t_fe)
+    np.testing.assert_array_equal(y, traces.fe_counts[:, 0])
+    fe_max = summarize(truth["bag"].parent, "inprocess", None, 1.0, params=p, write=False)[
+        "max_following_error_pulses"]["A"]
+    assert fe_max > 0 and abs(y).max() == fe_max
+    _, y = _line(axes, f"max |.| = {fe_max} counts", prefix=True)
+    assert abs(y[0]) == fe_max
+    (axes,) = shown["velocity_difference"]
+    np.testing.assert_allclose(_line(axes, "A desired - actual", prefix=True)[1], 0.0, atol=1e-9)
+    err = report.tcp_error_mm(run)
+    for k, axes in enumerate(shown["tcp_error"][:2]):
+        np.testing.assert_allclose(_line(axes, f"{'XY'[k]} error")[1], err[:, k])
+    bus = p.drive.bus_voltage_V
+    for i, axes in enumerate(shown["supply_voltage"]):
+        _, v = _line(axes, f"{AXES[i]} mean voltage (V)")
+        _, d = _line(axes, "commanded duty x DCV (V)")
+        np.testing.assert_allclose(v, 0.25 * bus if i == 0 else 0.0)       # 50 us of +DCV per 200 us
+        np.testing.assert_allclose(d, 0.3 * bus if i == 0 else 0.0)
+        _limit_shown(axes, bus, "DCV")
+    vmax = p.drive.speed_command_vmax_V
+    left = shown["speed_command"][0::2]                                      # 4 x 2 grid: command | difference
+    for i, axes in enumerate(left):
+        wmax = p.motors[i].max_speed_rad_s
+        x, y = _line(axes, "speed command")
+        np.testing.assert_allclose(x, run.t_cmd)
+        np.testing.assert_allclose(y, (100 * 10.0 / 2048 if i == 0 else 0.0) / vmax * wmax)
+        np.testing.assert_allclose(_line(axes, "motor speed (1 ms)")[1], 100 * run.t_motor if i == 0 else 0.0)
+        _limit_shown(axes, wmax, "max speed (D/A full scale)")
+    # the summary's fault (0.1 s) is marked on every time axis of every plot
+    for name, figure in shown.items():
+        for axes in figure:
+            if axes.lines:
+                assert any(len(x) == 2 and list(x) == [0.1, 0.1] for _, x, _ in axes.lines), name
+
+
+def test_html_embeds_the_pngs_and_tabulates_summary_and_faults(plotted):
+    _, _, _, index = plotted
+    text = index.read_text()
+    parser = _Imgs()
+    parser.feed(text)
+    pngs = [base64.b64decode(src.split(",", 1)[1]) for src in parser.srcs]
+    assert pngs == [(index.parent / f"{name}.png").read_bytes() for name in report.PLOTS]   # each plot, in order
+    assert "<td>final_tcp_error_mm</td><td>0.01</td>" in text and "<td>ticks</td><td>960</td>" in text
+    assert "<td>current_limit</td>" in text and "<td>0.1</td>" in text    # the fault row
 
 
 def test_loaded_run_values(synthetic):

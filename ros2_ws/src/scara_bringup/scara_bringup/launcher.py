@@ -19,6 +19,7 @@ run the same way (``stop_signal``); summary.json then says ``interrupted: true``
 from __future__ import annotations
 
 import atexit
+import ctypes
 import fcntl
 import json
 import math
@@ -177,10 +178,39 @@ def ros_env(domain_id: int) -> dict[str, str]:
 HOSTS = ("compiled", "python")
 
 
+def _prctl() -> Any:
+    """libc ``prctl`` (Linux), loaded in the launcher: a forked child must not import anything."""
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+
+
+_PRCTL = _prctl()
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_launcher(launcher_pid: int) -> Any:
+    """``preexec_fn`` of a node (and the recorder): SIGTERM to it when the launcher dies (``PR_SET_PDEATHSIG``).
+
+    A launcher killed outright (SIGKILL, OOM: no ``finally``, no ``atexit``) releases its domain
+    lock with its death; its nodes must not go on publishing in that domain, where the next run
+    may start. SIGTERM is the nodes' clean stop (the recorder closes its bag).
+    """
+    def preexec() -> None:
+        if _PRCTL is not None:
+            _PRCTL(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        if os.getppid() != launcher_pid:   # it died before the prctl took effect
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    return preexec
+
+
 def start_process(group: tuple[str, ...], params_file: Path, env: dict[str, str], log: IO[bytes],
                   host: str = "compiled") -> subprocess.Popen:
     """Start the nodes of ``group`` in one process (scara_bringup.compose; with the Python host a single
-    node runs its own module, as ``ros2 run``) in its own process group, parameters from ``params_file``."""
+    node runs its own module, as ``ros2 run``) in its own process group, parameters from ``params_file``; it
+    gets SIGTERM if the launcher dies (:func:`_die_with_launcher`)."""
     if host not in HOSTS:
         raise ValueError(f"host must be one of {HOSTS}, got {host!r}")
     if host == "python" and len(group) == 1:
@@ -189,7 +219,7 @@ def start_process(group: tuple[str, ...], params_file: Path, env: dict[str, str]
         mod = ["scara_bringup.compose", *(["--python-host"] if host == "python" else []), *group]
     cmd = [sys.executable, "-m", *mod, "--ros-args", "--params-file", str(params_file)]
     return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_die_with_launcher(os.getpid()))
 
 
 def process_groups(compose: Sequence[Sequence[str]] = (), *, external_plant: bool = False
@@ -443,7 +473,8 @@ class _Run:
         self._launch("recorder", lambda f: subprocess.Popen(
             [sys.executable, "-m", MODULES["recorder"], "--ros-args", *_p("out", self.bag.resolve()),
              *_p("progress_file", self.progress_file.resolve())],
-            env=self.env, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True))
+            env=self.env, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
+            preexec_fn=_die_with_launcher(os.getpid())))
         deadline = time.monotonic() + 30.0
         while _read_progress(self.progress_file) is None and got_signal["sig"] is None:
             if self.procs["recorder"].poll() is not None or time.monotonic() > deadline:

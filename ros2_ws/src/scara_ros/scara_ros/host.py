@@ -27,6 +27,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -48,6 +49,7 @@ from scara_ros.watchdog import WallWatchdog
 __all__ = ["BlockNode", "Host", "run_nodes", "RECORDER_NODE"]
 
 RECORDER_NODE = "scara_recorder"
+FAULT_ACK_S = 2.0   # bound on the wait for a dying node's last /diagnostics to be acknowledged
 
 def _decoder(topic: str) -> Callable[[bytes], Any]:
     """CDR -> the value a block takes (scara_ros.rclpy_msgs.from_cdr)."""
@@ -273,6 +275,14 @@ class Host:
             self._emit(TOPIC_DIAGNOSTICS, self.runner.tick, Diagnostics(self.runner.tick, node.get_name(),
                                                                         node.core.status()))
 
+    def wait_acked(self, node: BlockNode, topic: str, timeout_s: float) -> bool:
+        """Wait (at most ``timeout_s``) until every matched reader acknowledged ``node``'s messages on
+        ``topic`` (reliable QoS); False on timeout or error. A dying node calls it for its last words."""
+        try:
+            return bool(self._pubs[(node.get_name(), topic)].wait_for_all_acked(Duration(seconds=timeout_s)))
+        except Exception:  # noqa: BLE001 - best effort, the process is going down
+            return False
+
     def current_node(self) -> BlockNode:
         """The node whose block the runner is at (the one a failure is reported on)."""
         block = self.runner.order[min(self.runner._phase, len(self.runner.order) - 1)].block
@@ -293,7 +303,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     ``host_class``: the host of the block nodes (default :class:`Host`). Exit codes: 0 on
     SIGINT/SIGTERM; 2 when a
     parameter is refused (the message names node and parameter); 1 on any other error (reported on
-    /diagnostics as ERROR by the node whose block failed).
+    /diagnostics as ERROR by the node whose block failed, acknowledged by its readers before the
+    teardown, at most ``FAULT_ACK_S``).
     """
     rclpy.init(args=sys.argv if args is None else args)
     nodes: list[Node] = []
@@ -321,15 +332,20 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
         print(f"[ERROR] {exc}", file=sys.stderr)
         code = 2
     except Exception as exc:  # a fault: log it through the node whose block failed
-        if host is not None:
+        if nodes and not nodes[0].context.ok():   # SIGINT/SIGTERM shut the context down mid-call (e.g. a publish)
+            code = 0
+        elif host is not None:
             node = host.current_node()
             node.get_logger().fatal(f"{type(exc).__name__}: {exc}")
             node.fault(host.tick, exc, lambda t, v: host._emit(t, host.tick, v))   # type: ignore[union-attr]
+            host.wait_acked(node, TOPIC_DIAGNOSTICS, FAULT_ACK_S)   # before the teardown can drop it
+            code = 1
         elif nodes:
             nodes[0].get_logger().fatal(f"{type(exc).__name__}: {exc}")
+            code = 1
         else:
             print(f"[FATAL] {type(exc).__name__}: {exc}", file=sys.stderr)
-        code = 1
+            code = 1
     finally:
         if stats is not None:
             stats.dump()
