@@ -9,17 +9,15 @@
 
   <exec_depend>scara_common</exec_depend>
   <exec_depend>scara_ros</exec_depend>
+  <exec_depend>scara_record</exec_depend>
+  <exec_depend>scara_engine</exec_depend>
+  <exec_depend>scara_design</exec_depend>
   <exec_depend>scara_main</exec_depend>
   <exec_depend>scara_axis</exec_depend>
   <exec_depend>scara_servo</exec_depend>
   <exec_depend>scara_plant</exec_depend>
+  <!-- scara_axis, scara_servo, scara_plant: the launcher starts their nodes as processes -->
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>trajectory_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -8,18 +8,13 @@
   <license>Apache-2.0</license>
 
   <exec_depend>scara_common</exec_depend>
-  <exec_depend>scara_ros</exec_depend>
   <exec_depend>scara_main</exec_depend>
   <exec_depend>scara_axis</exec_depend>
   <exec_depend>scara_servo</exec_depend>
   <exec_depend>scara_plant</exec_depend>
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>trajectory_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>scara_record</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <!-- pip-only, pinned in requirements.txt (no rosdep key that resolves on Jazzy, Ubuntu 24.04): numba -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -8,7 +8,10 @@
   <license>Apache-2.0</license>
 
   <exec_depend>scara_common</exec_depend>
+  <exec_depend>scara_record</exec_depend>
+  <!-- the message packages: rclpy_msgs imports them by name; builtin_interfaces: the header stamps -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
