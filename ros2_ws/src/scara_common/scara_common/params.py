@@ -22,7 +22,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
+
+from scara_common import timebase as tb
 
 AXES = ("A", "B", "Z", "W")
 JOINT_NAMES = ("joint_a", "joint_b", "joint_z", "joint_w")
@@ -175,8 +178,6 @@ class RobotParams:
 
     def motor_array(self, attr: str):
         """Per-axis numpy array of a :class:`MotorParams` attribute."""
-        import numpy as np
-
         return np.array([getattr(m, attr) for m in self.motors], dtype=float)
 
 
@@ -515,8 +516,6 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
     # The multirate schedule is the paper's, fixed in scara_common.timebase (the blocks' declared
     # schedules, scara_common.graph, and the topic contract are built on it): the robot file states
     # Table 4's sampling times for the record, and they must be those.
-    from scara_common import timebase as tb
-
     got = (tick_ns,
            _ns(path, "table4_control.sampling_time_ms.speed", sampling["speed"] * 1e-3, tick_ns),
            _ns(path, "table4_control.sampling_time_ms.position", sampling["position"] * 1e-3, tick_ns),
@@ -596,9 +595,6 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
     )
 
 
-POSITION_PERIOD_TICKS = 8   # the fixed 1.6 ms position period (timebase.POSITION_TICKS, checked above)
-
-
 def _protection(path: Path, pr: dict[str, Any], drive: DriveParams, tick_ns: int) -> ProtectionParams:
     """``protection:`` in SI; the overcurrent trip lies between the current limit and the A/D full scale."""
     oc = tuple(float(x) for x in pr["overcurrent_A"])
@@ -609,7 +605,7 @@ def _protection(path: Path, pr: dict[str, Any], drive: DriveParams, tick_ns: int
                 f"must lie above the current limit {drive.current_limit_A[i]} A and below the current A/D "
                 f"full scale {drive.current_adc_full_scale_A[i]} A, got {oc[i]}",
             )
-    pos_ns = POSITION_PERIOD_TICKS * tick_ns
+    pos_ns = tb.POSITION_TICKS * tick_ns
     fe_ns = _ns(path, "protection.following_error_filter_ms", pr["following_error_filter_ms"] * 1e-3)
     if fe_ns % pos_ns:
         raise ParameterError(path, "protection.following_error_filter_ms",

@@ -18,6 +18,7 @@ is short); use the step-by-step engine for interruptible runs.
 
 from __future__ import annotations
 
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -28,6 +29,7 @@ import numpy as np
 from scara_common import msgfields as mf
 from scara_common.params import RobotParams
 from scara_common.timebase import JOINT_STATE_TICKS, TICK_NS
+from scara_main import jobs_dir
 from scara_record import cdr
 from scara_record.bag import BagWriter
 from scara_record.blockwriter import N_TEMPLATES, ROW_FLOATS, T, serialize_block, templates
@@ -203,9 +205,5 @@ def warm_up() -> None:
     :func:`scara_design.sweep.run_sweep` calls it before forking its workers, so they inherit the
     loaded code instead of each loading it again at the same time.
     """
-    import tempfile
-
-    from scara_main import jobs_dir
-
     with tempfile.TemporaryDirectory(prefix="scara_warm_") as tmp:
         run_compiled(jobs_dir() / "fig8.yaml", out_dir=tmp, progress=False, end_tick=10)

@@ -19,6 +19,7 @@ import time
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from sensor_msgs.msg import JointState
 
 from scara_ros.node_base import WaitSetLoop
@@ -30,8 +31,6 @@ def _spinner(node, mode: str):
         loop = WaitSetLoop(node)
         return lambda: loop.spin_once()
     if mode == "events":
-        from rclpy.experimental import EventsExecutor
-
         ex = EventsExecutor()
     else:
         ex = SingleThreadedExecutor()

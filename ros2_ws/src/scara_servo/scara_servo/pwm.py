@@ -30,6 +30,7 @@ import numpy as np
 from scara_common.converters import rha
 from scara_common.params import N_AXES, RobotParams
 from scara_common.records import BRIDGE_ROWS, PwmSchedule
+from scara_common.timebase import TICK_NS
 
 __all__ = ["PwmGenerator", "PwmSchedule", "merge_fti", "PWM_PARAMS", "pwm_params", "pwm_schedule", "MAX_EVENTS",
            "MAX_FTI"]
@@ -54,8 +55,6 @@ def pwm_params(params: RobotParams) -> np.ndarray:
     """The :data:`PWM_PARAMS` record (shape (1,)) of a robot's drive; raises ValueError if the carrier
     does not fit the current period (two whole cycles, edges on the timer grid)."""
     d = params.drive
-    from scara_common.timebase import TICK_NS
-
     carrier, cycles, res = d.pwm_carrier_period_ns, d.pwm_pulses_per_period, d.pwm_timer_resolution_ns
     if cycles * carrier != TICK_NS:
         raise ValueError("the current period must hold a whole number of carrier cycles")
