@@ -8,6 +8,7 @@ rosbags) or scalars. Nothing here knows a topic; all layout decisions live in wi
 
 from __future__ import annotations
 
+import math
 import struct
 from functools import cache, lru_cache
 from typing import Any
@@ -15,10 +16,14 @@ from typing import Any
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
+from scara_common import msgfields as wire
 from scara_common.msgfields import WireMsg
+from scara_common.records import TOPIC_PWM, TOPIC_SENSORS, PwmSchedule, Sensors
+from scara_common.timebase import TICK_NS
 
 __all__ = [
     "typestore", "to_rosbags", "from_rosbags", "serialize", "deserialize", "wire_to_cdr", "fields_to_cdr", "msgdef",
+    "cdr_stamp_tick", "pwm_from_cdr", "pwm_from_cdr_fast", "sensors_from_cdr", "sensors_from_cdr_fast",
 ]
 
 _NAME, _BASE, _ARRAY, _SEQUENCE = 2, 1, 3, 4  # rosbags Nodetype values
@@ -317,3 +322,123 @@ def fields_to_cdr(msgtype: str, fields: Any) -> bytes:
     buf = bytearray(b"\x00\x01\x00\x00")
     _write(buf, msgtype, fields)
     return bytes(buf)
+
+
+# --------------------------------------------------------------------------- CDR fast paths
+# The hot control-path messages travel as CDR bytes written by fields_to_cdr. The parsers below
+# read exactly that layout (a 17-point /scara/pwm in ~20 us instead of ~250 us for a generic
+# deserialisation and wire.decode_pwm) and return None for any other layout, which the caller then
+# decodes the generic way (the ROS-free one: :func:`pwm_from_cdr`, :func:`sensors_from_cdr`; the
+# nodes: rclpy). Results equal the generic decoders' (tests/test_wire.py); PWM rows are the
+# canonical ``wire.BRIDGE_ROWS`` objects.
+
+_POINT = struct.Struct("<I4dIIIiI")        # 4 positions, no velocities/accelerations/effort, Duration
+_JS44 = struct.Struct("<I4dII4d")          # position[4], velocity[0], effort[4] entered at offset 4 (mod 8)
+_JS44_ALIGNED = struct.Struct("<I4x4dII4d")  # the same entered at offset 0 (mod 8): pad before the doubles
+_NS_PER_S = 1_000_000_000
+
+
+def cdr_stamp_tick(data: bytes) -> int | None:
+    """Tick of the ``header.stamp`` at the start of a little-endian CDR message; None if off the grid."""
+    sec, nsec = _TIME.unpack_from(data, 4)
+    ns = sec * _NS_PER_S + nsec
+    if data[1] != 1 or ns < 0 or ns % TICK_NS or nsec >= _NS_PER_S:
+        return None
+    return ns // TICK_NS
+
+
+def _header_end(data: bytes, names: tuple[str, ...]) -> int | None:
+    """Offset after header (empty frame_id) and the name block, or None if the layout differs."""
+    if data[:4] != b"\x00\x01\x00\x00" or data[12:17] != b"\x01\x00\x00\x00\x00":
+        return None
+    block = _names_block(names)
+    if data[20:20 + len(block)] != block:
+        return None
+    return 20 + len(block)
+
+
+def pwm_from_cdr(data: bytes) -> PwmSchedule:
+    """``wire.decode_pwm`` of a /scara/pwm CDR payload: :func:`pwm_from_cdr_fast`, else the generic decoder."""
+    rec = pwm_from_cdr_fast(data)
+    return rec if rec is not None else wire.decode_pwm(deserialize(data, wire.TOPIC_TYPES[TOPIC_PWM]))
+
+
+def pwm_from_cdr_fast(data: bytes) -> PwmSchedule | None:
+    """The ``PwmSchedule`` of a /scara/pwm payload in the layout fields_to_cdr writes, else None."""
+    tick = cdr_stamp_tick(data)
+    pos = _header_end(data, tuple(wire.JOINT_NAMES))
+    if tick is None or pos is None:
+        return None
+    (n,) = _U32.unpack_from(data, pos)
+    pos += 4
+    if not 1 <= n <= wire.MAX_FTI:
+        return None
+    rows = wire.BRIDGE_ROWS
+    starts, states = [], []
+    duty: tuple[float, ...] = ()
+    j = 0
+    try:
+        while j < n:
+            if (pos - 4) & 7 == 4 and len(data) - pos == _POINT.size * (n - j):
+                vals = struct.unpack_from("<" + "I4dIIIiI" * (n - j), data, pos)
+                for i in range(0, len(vals), 10):
+                    cnt, a, b, c, d, nv, na, ne, sec, nsec = vals[i:i + 10]
+                    row = rows.get((a, b, c, d))
+                    if cnt != 4 or nv or na or ne or sec or row is None:
+                        return None
+                    starts.append(nsec)
+                    states.append(row)
+                pos = len(data)
+                break
+            arrays = []
+            for _ in range(4):   # positions, velocities, accelerations, effort
+                pos += (-(pos - 4)) % 4
+                (m,) = _U32.unpack_from(data, pos)
+                pos += 4
+                if m:
+                    pos += (-(pos - 4)) % 8
+                    arrays.append(struct.unpack_from(f"<{m}d", data, pos))
+                    pos += 8 * m
+                else:
+                    arrays.append(())
+            pos += (-(pos - 4)) % 4
+            sec, nsec = _TIME.unpack_from(data, pos)
+            pos += 8
+            row = rows.get(arrays[0]) if len(arrays[0]) == 4 else None
+            if sec or row is None or (len(arrays[3]) != (4 if j == 0 else 0)):
+                return None
+            if j == 0:
+                duty = arrays[3]
+            starts.append(nsec)
+            states.append(row)
+            j += 1
+    except struct.error:
+        return None
+    if pos != len(data) or starts[0] != 0:
+        return None
+    wire._check_schedule(starts, states, TOPIC_PWM)
+    return PwmSchedule(tick, tuple(starts), tuple(states), duty)
+
+
+def sensors_from_cdr(data: bytes) -> Sensors:
+    """``wire.decode_sensors`` of a /scara/sensors CDR payload: the fast path, else the generic decoder."""
+    rec = sensors_from_cdr_fast(data)
+    return rec if rec is not None else wire.decode_sensors(deserialize(data, wire.TOPIC_TYPES[TOPIC_SENSORS]))
+
+
+def sensors_from_cdr_fast(data: bytes) -> Sensors | None:
+    """The ``Sensors`` of a /scara/sensors payload in the layout fields_to_cdr writes (integral counts
+    and codes), else None."""
+    tick = cdr_stamp_tick(data)
+    pos = _header_end(data, tuple(wire.JOINT_NAMES))
+    if tick is None or pos is None:
+        return None
+    fmt = _JS44 if (pos - 4) & 7 == 4 else _JS44_ALIGNED
+    if len(data) - pos != fmt.size:
+        return None
+    np_, a0, a1, a2, a3, nv, ne, e0, e1, e2, e3 = fmt.unpack_from(data, pos)
+    vals = (a0, a1, a2, a3, e0, e1, e2, e3)
+    if np_ != 4 or nv != 0 or ne != 4 or not all(
+            math.isfinite(x) and x == math.floor(x) and abs(x) < wire.MAX_EXACT_INT for x in vals):
+        return None
+    return Sensors(tick, (int(a0), int(a1), int(a2), int(a3)), (int(e0), int(e1), int(e2), int(e3)))
