@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scara_common.kinematics import forward_kinematics
-from scara_design import animation, report
+from scara_design import animation, report, rundata
 
 # every joint moves, so a wrong link, angle sum or Z/W mapping shows
 JOB = """\
@@ -50,7 +50,7 @@ def _expected_mm(params, q) -> tuple[float, float, float, float]:
 
 
 def test_frames_follow_forward_kinematics_of_the_recorded_joints(run_dir):
-    run = report.load_run(run_dir)
+    run = rundata.load_run(run_dir)
     d = animation.animation_frames(run, max_frames=50)
     n = len(d["t"])
     assert 45 <= n <= 51 and d["t"][-1] == pytest.approx(run.t_joint[-1])   # the last sample is a frame
@@ -163,7 +163,7 @@ def test_browser_draws_the_arm_at_forward_kinematics(run_dir, tmp_path):
     browser = _browser()
     if browser is None:
         pytest.skip("no headless browser (chromium) on this machine: apt-get install chromium, or set SCARA_BROWSER")
-    run = report.load_run(run_dir)
+    run = rundata.load_run(run_dir)
     url = (run_dir / "report" / "index.html").resolve().as_uri()
     n = len(animation.animation_frames(run)["t"])
     for k in (0, n // 3, n - 1):

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import yaml
 from scara_common.params import load_robot
-from scara_design import compare, report
+from scara_design import compare, report, rundata
 
 JOB = """\
 job: cmp
@@ -58,7 +58,7 @@ def test_compare_tabulates_each_runs_numbers_and_differences(runs):
     rows = {(r["metric"], r["axis"]): r for r in data["rows"]}
     summaries = [json.loads((d / "summary.json").read_text()) for d in runs]
     for j, (d, s) in enumerate(zip(runs, summaries, strict=True)):
-        run = report.load_run(d)
+        run = rundata.load_run(d)
         tr = load_traces(d / "bag", run.params)
         ripple = current_ripple(tr.t_sens, tr.current_A)
         for k, ax in enumerate("ABZW"):
@@ -68,7 +68,7 @@ def test_compare_tabulates_each_runs_numbers_and_differences(runs):
             assert rows["current_ripple_A", ax]["values"][j] == pytest.approx(ripple[k])
         assert rows["final_tcp_error_mm", "-"]["values"][j] == s["final_tcp_error_mm"]
         # settling: the sweep's definition on the run's own plan
-        plan = report.run_plan(d, s, run.params)
+        plan = rundata.run_plan(d, s, run.params)
         assert plan is not None
         want = run_metrics(d, run.params, plan, run=run)["settling_time_s"]
         assert math.isfinite(want) and rows["settling_time_s", "-"]["values"][j] == pytest.approx(want)

@@ -14,7 +14,8 @@ from scara_common import msgfields as wire
 from scara_common.params import load_robot
 from scara_common.records import PwmSchedule, Setpoint, SpeedCommand
 from scara_common.timebase import TICK_NS
-from scara_design import report
+from scara_design import report, rundata
+from scara_record import cdr
 from scara_record.bag import BagWriter
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -126,23 +127,23 @@ def _titles(run_dir: Path) -> dict[str, str]:
 
 def test_loaded_run_values(synthetic):
     run_dir, truth = synthetic
-    run = report.load_run(run_dir)
+    run = rundata.load_run(run_dir)
     p = truth["params"]
     assert len(run.t_joint) == 193 and len(run.t_des) == 13 and len(run.t_pwm) == 961
     # mean voltage of a 50 us +DCV pulse in a 200 us period
     assert np.allclose(run.v_mean[:, 0], 0.25 * p.drive.bus_voltage_V)
     assert np.allclose(run.v_mean[:, 1:], 0.0)
     # desired q = t^2 / 2 with qd = t: Hermite interpolation is exact for a quadratic
-    q_des, qd_des = report.desired_at(run, run.t_joint)
+    q_des, qd_des = rundata.desired_at(run, run.t_joint)
     assert np.allclose(q_des[:, 0] - run.q[:, 0], 1e-4, atol=1e-12)
     assert np.allclose(qd_des[:, 0], run.t_joint, atol=1e-12)
     # tcp error of a pure A lag of 1e-4 rad at theta2 = 0: |e| = (a1 + a2) * 1e-4 (small angle)
-    err = report.tcp_error_mm(run)
+    err = rundata.tcp_error_mm(run)
     r = (p.a1_m + p.a2_m) * 1e3
     theta = run.q_des[-1, 0]
     assert math.isclose(np.hypot(*err[-1]), 2 * r * math.sin(0.5e-4), rel_tol=1e-6)
     assert math.isclose(err[-1, 1], r * (math.sin(theta) - math.sin(theta - 1e-4)), rel_tol=1e-6)
-    assert report.moving_axes(run) == [0]
+    assert rundata.moving_axes(run) == [0]
 
 
 def test_hermite_reproduces_cubic():
@@ -150,7 +151,7 @@ def test_hermite_reproduces_cubic():
     f = lambda t: 2 * t**3 - t**2 + 0.5 * t - 1  # noqa: E731
     df = lambda t: 6 * t**2 - 2 * t + 0.5  # noqa: E731
     t = np.linspace(-0.2, 2.4, 57)
-    got = report.hermite(t, tk, f(tk), df(tk))
+    got = rundata.hermite(t, tk, f(tk), df(tk))
     tc = np.clip(t, 0.0, 2.0)
     assert np.allclose(got, f(tc), atol=1e-12)
 
@@ -172,25 +173,23 @@ def test_report_of_an_engine_run(tmp_path):
         png = run_dir / "report" / f"{name}.png"
         assert png.read_bytes()[:8] == PNG_MAGIC and png.stat().st_size > 1000
     assert len(_check_html(index)) == len(report.PLOTS)
-    run = report.load_run(run_dir)
-    assert report.moving_axes(run) == [0]
+    run = rundata.load_run(run_dir)
+    assert rundata.moving_axes(run) == [0]
     _check_verdicts_and_paths(run_dir, index)
     assert len(run.t_pwm) >= 5 * (len(run.t_joint) - 1)  # one schedule per 0.2 ms tick
     # the averaged plant applies exactly the schedule's mean voltage; it stays within the bus
     assert abs(run.v_mean).max() <= run.params.drive.bus_voltage_V
     # the raw-CDR fast path of /scara/pwm gives what the generic decoder gives, value for value
-    import scara_ros.rclpy_msgs as convert
-
     calls = []
-    real = convert.pwm_from_cdr_fast
-    convert_fast = lambda data: calls.append(1) or real(data)  # noqa: E731
+    real = cdr.pwm_from_cdr_fast
+    counting = lambda data: calls.append(1) or real(data)  # noqa: E731
     try:
-        convert.pwm_from_cdr_fast = convert_fast
-        fast = report.load_run(run_dir)
-        convert.pwm_from_cdr_fast = lambda data: None     # every message through wire.decode_pwm
-        generic = report.load_run(run_dir)
+        cdr.pwm_from_cdr_fast = counting
+        fast = rundata.load_run(run_dir)
+        cdr.pwm_from_cdr_fast = lambda data: None     # every message through wire.decode_pwm
+        generic = rundata.load_run(run_dir)
     finally:
-        convert.pwm_from_cdr_fast = real
+        cdr.pwm_from_cdr_fast = real
     assert len(calls) == len(fast.t_pwm) > 0
     for name in ("t_pwm", "duty", "v_mean", "t_cmd", "cmd_volts", "q"):
         np.testing.assert_array_equal(getattr(fast, name), getattr(generic, name))
@@ -210,7 +209,7 @@ def _check_verdicts_and_paths(run_dir: Path, index: Path) -> None:
         assert rows["RMS torque"][a]["limit"] == s["rated_motor_torque_nm"][a]
         assert rows["following error"][a]["value"] == s["max_following_error_pulses"][a]
     assert v["final_tcp_error"]["value"] == s["final_tcp_error_mm"]
-    run = report.load_run(run_dir)
+    run = rundata.load_run(run_dir)
     tr = load_traces(run_dir / "bag", run.params)
     assert list(np.abs(tr.fe_counts).max(axis=0)) == [s["max_following_error_pulses"][a] for a in "ABZW"]
     text = index.read_text()

@@ -4,7 +4,7 @@
 the last sample always included) and places every frame with the robot's own kinematics
 (:func:`scara_common.kinematics.forward_kinematics`, :func:`~scara_common.kinematics.elbow_position`,
 link lengths a1, a2 of the robot file); the desired arm is the plan (desired states interpolated
-to the same stamps, :func:`scara_design.report.desired_at`). :func:`animation_html` draws them:
+to the same stamps, :func:`scara_design.rundata.desired_at`). :func:`animation_html` draws them:
 
 - top view (x right, y up, mm, the A axis at the origin): both links, the tool with its yaw
   (phi = A + B + W, the W joint) as a tick, the desired arm as a grey ghost, the TCP trace
@@ -21,13 +21,12 @@ from __future__ import annotations
 
 import json
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from scara_common.kinematics import elbow_position, forward_kinematics
 
-if TYPE_CHECKING:
-    from scara_design.report import RunData
+from scara_design.rundata import RunData, desired_at
 
 __all__ = ["MAX_FRAMES", "animation_frames", "animation_html"]
 
@@ -52,8 +51,6 @@ def _arm_mm(params, q: np.ndarray) -> list[list[float]]:
 
 def animation_frames(run: RunData, max_frames: int = MAX_FRAMES) -> dict[str, Any]:
     """The frames the page plays (JSON-ready): times s, arms mm, Z mm, W and yaw deg, TCP error mm."""
-    from scara_design.report import desired_at
-
     p = run.params
     idx = _frame_index(len(run.t_joint), max_frames)
     t = run.t_joint[idx]

@@ -14,7 +14,7 @@ following_error_counts    summary.json ``max_following_error_pulses``
 rms_following_error       RMS of r_k - counts(k) over the run (counts)
 final_tcp_error_mm        summary.json ``final_tcp_error_mm``
 settling_time_s           entry into the 0.05 mm band for good after the last motion
-                          (:func:`scara_design.sweep.settling_time`; plan from the run's job)
+                          (:func:`scara_design.rundata.settling_time`; plan from the run's job)
 ========================= ===================================================================
 """
 
@@ -32,6 +32,20 @@ from typing import Any
 
 import numpy as np
 from scara_common.params import AXES
+from scara_main.planner import Plan
+
+from scara_design.figures import axes_grid, decimate, finish, own_scale, plt
+from scara_design.rundata import (
+    RunData,
+    load_run,
+    motion_end_s,
+    moving_axes,
+    run_plan,
+    settling_time,
+    tcp_error_norm_mm,
+)
+from scara_design.traces import Traces, current_ripple, load_traces
+from scara_design.verdicts import TCP_SPEC_MM
 
 __all__ = ["AXIS_METRICS", "RUN_METRICS", "PLOTS", "RunSet", "load_compared", "compare_table", "write_compare"]
 
@@ -48,9 +62,9 @@ class RunSet:
 
     label: str
     run_dir: Path
-    run: Any
-    traces: Any
-    plan: Any
+    run: RunData
+    traces: Traces
+    plan: Plan | None
     metrics: dict[str, Any]
 
 
@@ -61,12 +75,6 @@ def _label(run_dir: Path, summary: dict[str, Any]) -> str:
 
 def load_compared(run_dir: str | Path) -> RunSet:
     """Load one run and compute its comparison metrics."""
-    from scara_design.figures import motion_end_s, tcp_error_norm_mm
-    from scara_design.report import load_run, run_plan
-    from scara_design.sweep import settling_time
-    from scara_design.traces import current_ripple, load_traces
-    from scara_design.verdicts import TCP_SPEC_MM
-
     run_dir = Path(run_dir)
     run = load_run(run_dir)
     s = run.summary
@@ -115,18 +123,6 @@ def compare_table(sets: Sequence[RunSet]) -> list[dict[str, Any]]:
 
 
 def _plots(sets: Sequence[RunSet], out: Path) -> dict[str, Path]:
-    from scara_design.figures import (
-        axes_grid,
-        decimate,
-        finish,
-        motion_end_s,
-        own_scale,
-        plt,
-        tcp_error_norm_mm,
-    )
-    from scara_design.report import moving_axes
-    from scara_design.verdicts import TCP_SPEC_MM
-
     pyplot = plt()
     paths = {name: out / f"compare_{name}.png" for name in PLOTS}
     first = sets[0]

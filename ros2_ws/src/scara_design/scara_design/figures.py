@@ -1,4 +1,4 @@
-"""The report's figures (matplotlib, Agg): one PNG per plot of :data:`scara_design.report.PLOTS`.
+"""The report's figures (matplotlib, Agg): one PNG per plot of :data:`PLOTS` (listed in scara_design.report).
 
 Conventions that keep the plots honest at a glance:
 
@@ -16,19 +16,38 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from scara_common.params import AXES, RobotParams
 
+from scara_design.rundata import (
+    RunData,
+    desired_at,
+    motion_end_s,
+    moving_axes,
+    settling_time,
+    tcp_error_mm,
+    tcp_error_norm_mm,
+)
+from scara_design.traces import Traces
 from scara_design.verdicts import TCP_SPEC_MM
 
-if TYPE_CHECKING:
-    from scara_design.report import RunData
-    from scara_design.traces import Traces
+__all__ = ["PLOTS", "MAX_PLOT_POINTS", "plt", "unit", "decimate", "own_scale", "mark_faults", "axes_grid", "finish",
+           "plot_run"]
 
-__all__ = ["MAX_PLOT_POINTS", "plt", "unit", "decimate", "own_scale", "mark_faults", "motion_end_s",
-           "tcp_error_norm_mm", "plot_run"]
+#: the report's plots, one PNG each (described in scara_design.report)
+PLOTS = (
+    "motor_torque",
+    "joint_position",
+    "joint_velocity",
+    "position_difference",
+    "velocity_difference",
+    "tcp_error",
+    "motor_current",
+    "supply_voltage",
+    "speed_command",
+)
 
 MAX_PLOT_POINTS = 4000  # per line; the 5 kHz topics are decimated to this
 NEAR = 1.5              # a limit line within NEAR x the signal's extent is drawn, else noted
@@ -116,32 +135,6 @@ def finish(fig, axs, path: Path, xlabel: str = "time (s)", rect: tuple[float, ..
     fig.clf()
 
 
-def motion_end_s(run: RunData, plan: Any = None) -> float:
-    """End (s) of the last motion: from the plan when given (``Plan.segment_bounds``), else the first
-    desired sample from which the desired state stays at its final value (16 ms resolution)."""
-    if plan is not None and plan.segment_bounds():
-        from scara_common.timebase import TICK_NS
-
-        return plan.segment_bounds()[-1][1] * TICK_NS * 1e-9
-    if len(run.q_des) < 2:
-        return float(run.t_des[0]) if len(run.t_des) else 0.0
-    moving = np.any(np.abs(run.q_des - run.q_des[-1]) > 1e-12, axis=1)
-    idx = np.flatnonzero(moving)
-    return float(run.t_des[idx[-1] + 1]) if len(idx) else float(run.t_des[0])
-
-
-def tcp_error_norm_mm(run: RunData, plan: Any = None) -> np.ndarray:
-    """|P(q_des(t)) - P(q(t))| (x, y, z) in mm at the joint-state stamps; q_des from the plan when
-    given (the sweep's ``settling_time_s`` definition), else the interpolated desired states."""
-    from scara_design.report import desired_at
-    from scara_design.sweep import fk_xyz
-
-    if not len(run.t_joint):
-        return np.zeros(0)
-    q_des = plan.sample(run.t_joint)[0] if plan is not None else desired_at(run, run.t_joint)[0]
-    return np.linalg.norm(fk_xyz(run.params, q_des) - fk_xyz(run.params, run.q), axis=1) * 1e3
-
-
 def _title(base: str, case: str | None, fig: dict[str, str]) -> str:
     return f"{base} ({fig[case]})" if case in fig else base
 
@@ -150,8 +143,6 @@ def plot_run(run: RunData, traces: Traces, out: Path, case: str | None = None, p
              ) -> dict[str, Path]:
     """Write every plot of the run to ``out/<name>.png``; return {name: path}. ``plan``: the run's
     :class:`scara_main.planner.Plan` if known (exact motion end for the settle window)."""
-    from scara_design.report import PLOTS, desired_at, moving_axes, tcp_error_mm
-
     pyplot = plt()
     p = run.params
     faults = run.faults
@@ -257,8 +248,6 @@ def _following_error(pyplot, run: RunData, traces: Traces, moving: list[int], ca
 
 def _tcp_error(pyplot, run: RunData, err: np.ndarray, plan: Any, case: str | None, path: Path) -> None:
     """X and Y error over the run, then a panel zoomed on the settle window with the +-0.05 mm band."""
-    from scara_design.sweep import settling_time
-
     tj = run.t_joint
     band = TCP_SPEC_MM
     norm = tcp_error_norm_mm(run, plan)

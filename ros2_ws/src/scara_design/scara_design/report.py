@@ -34,181 +34,21 @@ import html
 import json
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+import yaml
 from scara_common.params import RobotParams, load_robot
+from scara_main import jobs_dir
 
-__all__ = ["PLOTS", "RunData", "load_run", "hermite", "desired_at", "tcp_error_mm", "paper_case", "run_plan",
-           "write_report", "main"]
+from scara_design.animation import animation_html
+from scara_design.compare import write_compare
+from scara_design.figures import PLOTS, plot_run
+from scara_design.rundata import RunData, load_run, run_plan
+from scara_design.traces import load_traces
+from scara_design.verdicts import verdicts, verdicts_html
 
-PLOTS = (
-    "motor_torque",
-    "joint_position",
-    "joint_velocity",
-    "position_difference",
-    "velocity_difference",
-    "tcp_error",
-    "motor_current",
-    "supply_voltage",
-    "speed_command",
-)
-
-
-@dataclass
-class RunData:
-    """Time series of one run (time in s, per-axis arrays of shape (N, 4), SI units)."""
-
-    params: RobotParams
-    t_joint: np.ndarray            # /scara/joint_states stamps
-    q: np.ndarray                  # rad / m
-    qd: np.ndarray                 # rad/s / m/s
-    t_motor: np.ndarray            # /scara/motor_states stamps
-    motor_speed: np.ndarray        # rad/s
-    motor_torque: np.ndarray       # K_t I_a, N m
-    t_des: np.ndarray              # /scara/desired_joint_states stamps
-    q_des: np.ndarray
-    qd_des: np.ndarray
-    t_cmd: np.ndarray = field(default_factory=lambda: np.zeros(0))   # /scara/speed_command stamps
-    cmd_volts: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
-    t_pwm: np.ndarray = field(default_factory=lambda: np.zeros(0))   # /scara/pwm stamps
-    duty: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))     # commanded duty
-    v_mean: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))   # mean applied voltage, V
-    summary: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def faults(self) -> list[dict[str, Any]]:
-        f = self.summary.get("faults", [])
-        return list(f) if isinstance(f, list) else []
-
-
-# --------------------------------------------------------------------------- analysis
-
-
-def hermite(t: np.ndarray, tk: np.ndarray, yk: np.ndarray, dyk: np.ndarray) -> np.ndarray:
-    """Cubic Hermite interpolation of samples (tk, yk, dyk) at times t (held outside [tk0, tkN]).
-
-    ``yk``, ``dyk`` have shape (M,) or (M, n); returns shape (len(t),) or (len(t), n).
-    """
-    t = np.asarray(t, float)
-    tk = np.asarray(tk, float)
-    yk, dyk = np.asarray(yk, float), np.asarray(dyk, float)
-    if len(tk) == 1:
-        return np.repeat(yk[:1], len(t), axis=0)
-    tc = np.clip(t, tk[0], tk[-1])
-    j = np.clip(np.searchsorted(tk, tc, side="right") - 1, 0, len(tk) - 2)
-    h = tk[j + 1] - tk[j]
-    s = (tc - tk[j]) / h
-    if yk.ndim == 2:
-        s, h = s[:, None], h[:, None]
-    h00 = 2 * s**3 - 3 * s**2 + 1
-    h10 = s**3 - 2 * s**2 + s
-    h01 = -2 * s**3 + 3 * s**2
-    h11 = s**3 - s**2
-    return h00 * yk[j] + h10 * h * dyk[j] + h01 * yk[j + 1] + h11 * h * dyk[j + 1]
-
-
-def desired_at(run: RunData, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Desired (q, qd) interpolated to times ``t`` (s): Hermite for q, linear for qd."""
-    q = hermite(t, run.t_des, run.q_des, run.qd_des)
-    qd = np.stack([np.interp(t, run.t_des, run.qd_des[:, i]) for i in range(4)], axis=1)
-    return q, qd
-
-
-def fk_xy(params: RobotParams, q: np.ndarray) -> np.ndarray:
-    """Tool (x, y) in m of joint samples q (N, 4), Eq. (1)."""
-    t1, t12 = q[:, 0], q[:, 0] + q[:, 1]
-    return np.stack([params.a1_m * np.cos(t1) + params.a2_m * np.cos(t12),
-                     params.a1_m * np.sin(t1) + params.a2_m * np.sin(t12)], axis=1)
-
-
-def tcp_error_mm(run: RunData) -> np.ndarray:
-    """End-effector error FK(desired) - FK(actual) in mm, (N, 2) at the joint-state stamps."""
-    q_des, _ = desired_at(run, run.t_joint)
-    return (fk_xy(run.params, q_des) - fk_xy(run.params, run.q)) * 1e3
-
-
-def moving_axes(run: RunData, tol: float = 1e-9) -> list[int]:
-    """Axes whose desired position changes during the run (all four if none does)."""
-    span = np.ptp(run.q_des, axis=0) if len(run.q_des) else np.zeros(4)
-    axes = [i for i in range(4) if span[i] > tol]
-    return axes or [0, 1, 2, 3]
-
-
-def mean_voltage(params: RobotParams, starts_ns: Sequence[int], states: Sequence[Sequence[int]],
-                 period_ns: int) -> np.ndarray:
-    """Mean applied voltage (V, (4,)) of one PWM schedule: DCV * sum(state_j * width_j) / period.
-
-    The sum is an exact integer (ns), so the result does not depend on the summation order.
-    """
-    ends = (*starts_ns[1:], period_ns)
-    on_ns = [sum(int(st[i]) * (e - s) for s, e, st in zip(starts_ns, ends, states, strict=True))
-             for i in range(4)]
-    return params.drive.bus_voltage_V * np.array(on_ns, float) / period_ns
-
-
-# --------------------------------------------------------------------------- loading
-
-
-def _params_for(run_dir: Path, summary: dict[str, Any]) -> RobotParams:
-    for cand in (run_dir / "robot.yaml", summary.get("robot_file"), summary.get("params_file")):
-        if cand and Path(cand).is_file():
-            return load_robot(cand)
-    return load_robot()
-
-
-def load_run(run_dir: str | Path, params: RobotParams | None = None) -> RunData:
-    """Read ``run_dir/bag`` and ``run_dir/summary.json`` (optional) into a :class:`RunData`."""
-    from scara_common import msgfields as wire
-    from scara_common.records import (
-        TOPIC_DESIRED,
-        TOPIC_JOINT_STATES,
-        TOPIC_MOTOR_STATES,
-        TOPIC_PWM,
-        TOPIC_SPEED_COMMAND,
-    )
-    from scara_common.timebase import TICK_NS
-    from scara_record import bag as bagmod
-    from scara_record import cdr as messages
-    from scara_ros.rclpy_msgs import pwm_from_cdr_fast
-
-    run_dir = Path(run_dir)
-    summary_path = run_dir / "summary.json"
-    summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
-    params = params or _params_for(run_dir, summary)
-    bag_dir = run_dir / "bag"
-    t_cmd, volts, t_pwm, duty, vm = [], [], [], [], []
-
-    def other(topic: str, _log_ns: int, msg: Any) -> None:
-        if topic == TOPIC_SPEED_COMMAND:
-            sc = wire.decode_speed_command(msg)
-            t_cmd.append(sc.tick * TICK_NS * 1e-9)
-            volts.append(sc.volts)
-        else:   # raw CDR: the nodes' fast parser, the generic decoder for any other layout
-            s = pwm_from_cdr_fast(msg)
-            if s is None:
-                s = wire.decode_pwm(messages.typestore().deserialize_cdr(msg, wire.TOPIC_TYPES[TOPIC_PWM]))
-            t_pwm.append(s.tick * TICK_NS * 1e-9)
-            duty.append(s.duty)
-            vm.append(mean_voltage(params, s.starts_ns, s.states, TICK_NS))
-
-    js = bagmod.multi_joint_state_arrays(bag_dir, [TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DESIRED],
-                                         [TOPIC_SPEED_COMMAND, TOPIC_PWM], other, raw_others=[TOPIC_PWM])
-    tj, qj, qdj, _ = js[TOPIC_JOINT_STATES]
-    tm, _, wm, taum = js[TOPIC_MOTOR_STATES]
-    tdes, qdes, qddes, _ = js[TOPIC_DESIRED]
-    return RunData(
-        params=params,
-        t_joint=tj, q=qj, qd=qdj, t_motor=tm, motor_speed=wm, motor_torque=taum,
-        t_des=tdes, q_des=qdes, qd_des=qddes,
-        t_cmd=np.asarray(t_cmd), cmd_volts=np.asarray(volts, float).reshape(-1, 4),
-        t_pwm=np.asarray(t_pwm), duty=np.asarray(duty, float).reshape(-1, 4),
-        v_mean=np.asarray(vm, float).reshape(-1, 4),
-        summary=summary,
-    )
-
+__all__ = ["PLOTS", "paper_case", "write_report", "main"]
 
 # --------------------------------------------------------------------------- HTML
 
@@ -239,10 +79,7 @@ def _fmt(x: Any) -> str:
 def paper_case(run_dir: Path, summary: dict[str, Any]) -> str | None:
     """``"fig7"`` / ``"fig8"`` when the run's job (``run_dir/job.yaml``, else summary ``job``) is the
     paper's case of that figure (the same points, start, motions and settle as the shipped job), else None."""
-    import scara_main
-    import yaml
-
-    jobs = Path(scara_main.__file__).resolve().parent / "jobs"
+    jobs = jobs_dir()
     cand = [run_dir / "job.yaml", summary.get("job")]
     path = next((Path(c) for c in cand if c and Path(c).is_file()), None)
     if path is None:
@@ -256,21 +93,6 @@ def paper_case(run_dir: Path, summary: dict[str, Any]) -> str | None:
                 return case
     except (OSError, yaml.YAMLError):
         return None
-    return None
-
-
-def run_plan(run_dir: Path, summary: dict[str, Any], params: RobotParams):
-    """The run's :class:`scara_main.planner.Plan` from ``run_dir/job.yaml`` (else summary ``job``) and
-    ``params``, None when no job file is there (a sweep run) or it no longer plans."""
-    from scara_main.job import load_job
-    from scara_main.planner import Plan
-
-    for cand in (run_dir / "job.yaml", summary.get("job")):
-        if cand and Path(cand).is_file():
-            try:
-                return Plan(params, load_job(cand, params))
-            except (OSError, ValueError):
-                return None
     return None
 
 
@@ -311,9 +133,6 @@ CAPTIONS = {
 
 
 def _html(run: RunData, run_dir: Path, pngs: dict[str, Path], case: str | None) -> str:
-    from scara_design.animation import animation_html
-    from scara_design.verdicts import verdicts, verdicts_html
-
     esc = html.escape
     s = run.summary
     job = _shown_path(str(s.get("job")), run_dir) if s.get("job") else "-"
@@ -364,10 +183,6 @@ def write_report(run_dir: str | Path, params: RobotParams | None = None, run: Ru
 
     ``run`` (already loaded data) skips reading the bag; ``params`` overrides the robot file.
     """
-    from scara_design.figures import plot_run
-    from scara_design.traces import load_traces
-    from scara_design.verdicts import verdicts
-
     run_dir = Path(run_dir)
     run = run if run is not None else load_run(run_dir, params)
     out = run_dir / "report"
@@ -404,8 +219,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     path = write_report(run_dir, params)
     print(path)
     if a.compare:
-        from scara_design.compare import write_compare
-
         print(write_compare(run_dir, a.compare))
     return 0
 

@@ -30,12 +30,17 @@ import json
 import math
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from scara_common.params import AXES, RobotParams, load_robot
+from scara_main.job import Job, load_job, load_job_params
+from scara_main.planner import Plan
+from scara_plant.robot import Robot
+
+from scara_design.figures import plt
 
 __all__ = [
     "AxisSizing",
@@ -147,8 +152,6 @@ def gear_scan(a: np.ndarray, c: np.ndarray, n0: float, points: int = GEAR_SCAN_P
 def size_trajectory(params: RobotParams, t_s: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
                     payload_kg: float | np.ndarray = 0.0) -> SizingResult:
     """Size every motor for joint samples (t (N,), q, qd, qdd (N, 4)) carrying ``payload_kg`` (scalar or (N,))."""
-    from scara_plant.robot import Robot
-
     robot = Robot(params)
     q, qd, qdd = (np.asarray(x, float).reshape(-1, 4) for x in (q, qd, qdd))
     t_s = np.asarray(t_s, float)
@@ -197,11 +200,9 @@ def sample_plan(sample: Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarr
     return t, q, qd, qdd
 
 
-def job_with(job, *, payload_kg: float | None = None, speed_pct: float | None = None,
-             accel_pct: float | None = None):
+def job_with(job: Job, *, payload_kg: float | None = None, speed_pct: float | None = None,
+             accel_pct: float | None = None) -> Job:
     """A copy of a :class:`scara_main.job.Job` with payload / speed % / accel % set for every motion."""
-    from dataclasses import replace
-
     changes = {k: v for k, v in (("payload_kg", payload_kg), ("speed_pct", speed_pct), ("accel_pct", accel_pct))
                if v is not None}
     if not changes:
@@ -217,11 +218,9 @@ def job_with(job, *, payload_kg: float | None = None, speed_pct: float | None = 
     return replace(job, motions=tuple(replace(m, **{k: float(v) for k, v in changes.items()}) for m in job.motions))
 
 
-def load_plan(job_path: str | Path, params: RobotParams | None = None, payload_kg: float | None = None):
+def load_plan(job_path: str | Path, params: RobotParams | None = None, payload_kg: float | None = None
+              ) -> tuple[Plan, Job]:
     """(Plan, Job) of a job file checked against ``params`` (default: the job's robot), payload overridden."""
-    from scara_main.job import load_job, load_job_params
-    from scara_main.planner import Plan
-
     params = params or load_job_params(job_path)
     job = job_with(load_job(job_path, params), payload_kg=payload_kg)
     return Plan(params, job), job
@@ -271,11 +270,7 @@ def table_text(res: SizingResult) -> str:
 
 def write_outputs(res: SizingResult, out: str | Path) -> dict[str, Path]:
     """Write ``sizing.csv``, ``sizing.json``, ``sizing.png`` (profiles), ``gear_scan.png`` into ``out``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    pyplot = plt()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = {k: out / f for k, f in (("csv", "sizing.csv"), ("json", "sizing.json"), ("png", "sizing.png"),
@@ -288,7 +283,7 @@ def write_outputs(res: SizingResult, out: str | Path) -> dict[str, Path]:
     paths["json"].write_text(json.dumps({"axes": [_finite_or_none(asdict(a)) for a in res.axes],
                                          "duration_s": float(res.t_s[-1]) if len(res.t_s) else 0.0,
                                          "sample_period_s": SAMPLE_MS * 1e-3}, indent=2))
-    fig, axs = plt.subplots(4, 3, figsize=(14, 10), sharex=True)
+    fig, axs = pyplot.subplots(4, 3, figsize=(14, 10), sharex=True)
     fig.suptitle("Required motor torque, speed and power along the planned trajectory (Eq. 12)")
     for i, a in enumerate(res.axes):
         ax = axs[i, 0]
@@ -317,8 +312,8 @@ def write_outputs(res: SizingResult, out: str | Path) -> dict[str, Path]:
         ax.set_xlabel("time (s)")
     fig.tight_layout()
     fig.savefig(paths["png"], dpi=80)
-    plt.close(fig)
-    fig, axs = plt.subplots(1, 4, figsize=(14, 3.5))
+    pyplot.close(fig)
+    fig, axs = pyplot.subplots(1, 4, figsize=(14, 3.5))
     fig.suptitle("Peak motor torque against gear ratio (same joint motion)")
     for ax, a, (grid, peaks) in zip(axs, res.axes, res.gear_scans, strict=True):
         if len(grid):
@@ -335,7 +330,7 @@ def write_outputs(res: SizingResult, out: str | Path) -> dict[str, Path]:
         ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     fig.savefig(paths["gear_png"], dpi=80)
-    plt.close(fig)
+    pyplot.close(fig)
     return paths
 
 

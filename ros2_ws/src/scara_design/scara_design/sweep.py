@@ -68,6 +68,16 @@ from typing import Any
 import numpy as np
 import yaml
 from scara_common.params import DEFAULT_PATH
+from scara_common.timebase import TICK_NS
+from scara_engine.compiled import run_compiled, warm_up
+from scara_main.job import load_job
+from scara_main.planner import Plan
+
+from scara_design.catalog import axis_index, get_dotted, load_catalog, load_raw, write_robot_file
+from scara_design.figures import plt
+from scara_design.rundata import load_run, settling_time, tcp_error_norm_mm
+from scara_design.sizing import job_with
+from scara_design.summary import summarize_run
 
 __all__ = [
     "METRICS",
@@ -78,7 +88,6 @@ __all__ = [
     "run_id",
     "execute_run",
     "run_metrics",
-    "settling_time",
     "run_sweep",
     "read_rows",
     "best_runs",
@@ -148,8 +157,6 @@ def _sample(rng: np.random.Generator, key: str, dist: Any) -> Any:
 
 
 def _check_key(key: str, raw_robot: dict[str, Any], catalog: dict[str, Any], values: Iterable[Any]) -> None:
-    from scara_design.catalog import axis_index, get_dotted
-
     if key in JOB_KEYS:
         return
     if key.startswith(MOTOR_PREFIX):
@@ -163,8 +170,6 @@ def _check_key(key: str, raw_robot: dict[str, Any], catalog: dict[str, Any], val
 
 def load_spec(path: str | Path) -> SweepSpec:
     """Parse and check a sweep spec (paths relative to the spec file); ``ValueError`` on a bad spec."""
-    from scara_design.catalog import load_catalog, load_raw
-
     path = Path(path)
     d = yaml.safe_load(path.read_text())
     known = {"job", "robot", "mode", "settle_band_mm", "keep_bags", "grid", "random"}
@@ -239,31 +244,11 @@ def _split(values: dict[str, Any]) -> tuple[dict[str, Any], dict[str, str], dict
     return job_changes, motors, overrides
 
 
-def fk_xyz(params, q: np.ndarray) -> np.ndarray:
-    """Tool (x, y, z) in m of joint samples q (N, 4), Eq. (1)."""
-    from scara_design.report import fk_xy
-
-    return np.column_stack([fk_xy(params, q), -params.d2_m - q[:, 2]])
-
-
-def settling_time(t: np.ndarray, err_mm: np.ndarray, t_end_motion: float, band_mm: float) -> float:
-    """Time (s) after ``t_end_motion`` at which ``err_mm`` (at stamps ``t``) enters ``band_mm`` for
-    good: 0 if it is inside from the motion end on, NaN if it is outside at the end (or empty)."""
-    if not len(err_mm) or err_mm[-1] > band_mm:
-        return math.nan
-    out = np.flatnonzero((t >= t_end_motion - 1e-12) & (err_mm > band_mm))
-    return float(t[out[-1] + 1] - t_end_motion) if len(out) else 0.0
-
-
 def run_metrics(run_dir: str | Path, params, plan, band_mm: float = DEFAULT_BAND_MM, run=None) -> dict[str, float]:
     """The :data:`METRICS` of a finished run (``run_dir/bag``, ``run_dir/summary.json``) and its plan.
 
-    ``run``: the run already loaded (:func:`scara_design.report.load_run`), else it is read.
+    ``run``: the run already loaded (:func:`scara_design.rundata.load_run`), else it is read.
     """
-    from scara_common.timebase import TICK_NS
-
-    from scara_design.report import load_run
-
     tick_s = TICK_NS * 1e-9
 
     run = run if run is not None else load_run(run_dir, params)
@@ -276,8 +261,7 @@ def run_metrics(run_dir: str | Path, params, plan, band_mm: float = DEFAULT_BAND
     fe = s.get("max_following_error_pulses", {})
     m["max_following_error_pulses"] = float(max(fe.values())) if fe else math.nan
     # settling: the TCP error against the plan sampled at the actual stamps
-    q_des = plan.sample(run.t_joint)[0]
-    err = np.linalg.norm(fk_xyz(params, q_des) - fk_xyz(params, run.q), axis=1) * 1e3
+    err = tcp_error_norm_mm(run, plan)
     bounds = plan.segment_bounds()
     t_end_motion = bounds[-1][1] * tick_s if bounds else 0.0
     m["settling_time_s"] = settling_time(run.t_joint, err, t_end_motion, band_mm)
@@ -312,23 +296,12 @@ def run_metrics(run_dir: str | Path, params, plan, band_mm: float = DEFAULT_BAND
 
 
 def _engine_run(plan, run_dir: Path, mode: str) -> None:
-    # the compiled twin of the in-process engine: byte-identical bags, reruns the reference
-    # engine on any protection trip (scara_engine.compiled)
-    from scara_engine.compiled import run_compiled
-
-    from scara_design.summary import summarize_run
-
+    # the compiled twin of the in-process engine: byte-identical bags (scara_engine.compiled)
     summarize_run(run_compiled(plan, out_dir=run_dir, mode=mode, progress=False))
 
 
 def execute_run(task: dict[str, Any], engine: Callable[..., None] | None = None) -> dict[str, Any]:
     """Run one task of :func:`expand` and return its CSV row (never raises: errors go in the row)."""
-    from scara_main.job import load_job
-    from scara_main.planner import Plan
-
-    from scara_design.catalog import write_robot_file
-    from scara_design.sizing import job_with
-
     t0 = time.perf_counter()
     out = Path(task["out"])
     run_dir = out / "runs" / task["run_id"]
@@ -410,13 +383,9 @@ def best_runs(rows: Sequence[dict[str, str]], keys: Sequence[str]) -> dict[str, 
 
 def _plot_metric(rows: Sequence[dict[str, str]], keys: Sequence[str], out: Path, metric: str) -> Path:
     """``plot_<metric>.png``: one metric against each swept parameter (one subplot per parameter)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    pyplot = plt()
     ok = [r for r in rows if r.get("status") == "ok"]
-    fig, axs = plt.subplots(1, max(1, len(keys)), figsize=(4.2 * max(1, len(keys)), 3.6), squeeze=False)
+    fig, axs = pyplot.subplots(1, max(1, len(keys)), figsize=(4.2 * max(1, len(keys)), 3.6), squeeze=False)
     fig.suptitle(f"{metric} against the swept parameters ({len(ok)} runs)")
     y = np.array([_num(r[metric]) for r in ok])
     for ax, k in zip(axs[0], keys, strict=False):
@@ -434,7 +403,7 @@ def _plot_metric(rows: Sequence[dict[str, str]], keys: Sequence[str], out: Path,
     fig.tight_layout()
     p = out / f"plot_{metric}.png"
     fig.savefig(p, dpi=80)
-    plt.close(fig)
+    pyplot.close(fig)
     return p
 
 
@@ -517,8 +486,6 @@ def run_sweep(spec: SweepSpec | str | Path, out: str | Path, *, workers: int | N
         elif tasks:
             n = workers or os.cpu_count() or 1
             if multiprocessing.get_start_method() == "fork":
-                from scara_engine.compiled import warm_up
-
                 try:
                     warm_up()   # the forked workers inherit the loaded kernels (each would load them itself)
                 except Exception:  # noqa: BLE001 - only an optimisation: the workers load them then

@@ -22,6 +22,7 @@ from scara_common.kinematics import joint_to_counts
 from scara_common.params import RobotParams
 from scara_common.records import TOPIC_DESIRED, TOPIC_SENSORS, TOPIC_SETPOINT
 from scara_common.timebase import POSITION_TICKS, TICK_NS
+from scara_record.bag import multi_joint_state_arrays
 
 from scara_design.summary import following_error_series
 
@@ -43,8 +44,6 @@ class Traces:
 
 def load_traces(bag: str | Path, params: RobotParams) -> Traces:
     """:class:`Traces` of ``bag`` (a run's ``bag/`` directory) for robot ``params``."""
-    from scara_record.bag import multi_joint_state_arrays
-
     js = multi_joint_state_arrays(bag, [TOPIC_SENSORS, TOPIC_SETPOINT, TOPIC_DESIRED])
     ts, counts, _, codes = js[TOPIC_SENSORS]
     tsp, sp, _, _ = js[TOPIC_SETPOINT]

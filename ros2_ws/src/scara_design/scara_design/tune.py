@@ -42,6 +42,7 @@ the same parameters and a finished run is not repeated: its row is read back fro
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import hashlib
 import json
@@ -51,14 +52,18 @@ import os
 import sys
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import yaml
-from scara_common.params import DEFAULT_PATH
+from scara_common.params import DEFAULT_PATH, load_robot
+from scara_engine.compiled import warm_up
 
 from scara_design import sweep
+from scara_design.catalog import apply_motor, load_catalog, load_raw, set_dotted
+from scara_design.figures import plt
 
 __all__ = ["TuneSpec", "load_tune_spec", "violations", "run_study", "write_overlay", "main", "UNDEFINED"]
 
@@ -124,8 +129,6 @@ def _dist(path: Path, key: str, d: Any) -> tuple[str, Any]:
 
 def load_tune_spec(path: str | Path) -> TuneSpec:
     """Parse and check a tuning spec; ``ValueError`` naming the file and field on a bad one."""
-    from scara_design.catalog import load_catalog, load_raw
-
     path = Path(path)
     d = yaml.safe_load(path.read_text())
     if not isinstance(d, dict):
@@ -248,13 +251,9 @@ class _Pool:
             self.client = distributed.Client(scheduler)
             self.slots = max(1, sum(self.client.nthreads().values()))
         else:
-            from concurrent.futures import ProcessPoolExecutor
-
             self.slots = workers or os.cpu_count() or 1
             if warm and multiprocessing.get_start_method() == "fork":
                 try:   # the forked workers inherit the loaded kernels (as scripts/sweep does)
-                    from scara_engine.compiled import warm_up
-
                     warm_up()
                 except Exception:  # noqa: BLE001 - only an optimisation
                     pass
@@ -270,8 +269,6 @@ class _Pool:
             import distributed
 
             return set(distributed.wait(list(futs), return_when="FIRST_COMPLETED").done)
-        from concurrent.futures import FIRST_COMPLETED, wait
-
         return set(wait(list(futs), return_when=FIRST_COMPLETED).done)
 
     def close(self) -> None:
@@ -476,12 +473,6 @@ def write_overlay(path: str | Path, base_robot: str | Path, values: dict[str, An
     The overlay holds every entry that differs from the base (a list of four whole), so a motor
     change brings its protection thresholds along; it is checked by loading it.
     """
-    import copy
-
-    from scara_common.params import load_robot
-
-    from scara_design.catalog import apply_motor, load_catalog, load_raw, set_dotted
-
     path = Path(path)
     _, motors, overrides = sweep._split(values)
     base = load_raw(base_robot)
@@ -517,8 +508,6 @@ def _write_job(path: Path, spec: TuneSpec, values: dict[str, Any], robot_name: s
 
 def _plot(spec: TuneSpec, study, path: Path) -> None:
     from optuna.trial import TrialState
-
-    from scara_design.figures import plt
 
     pyplot = plt()
     trials = [t for t in study.get_trials(deepcopy=False) if t.state in (TrialState.COMPLETE, TrialState.FAIL)]
