@@ -53,6 +53,18 @@ import time
 from pathlib import Path
 from typing import Any
 
+from scara_common import records as c
+from scara_common.params import load_robot
+from scara_engine.compiled import run_compiled
+from scara_engine.inprocess import build_cores, run_cores, run_inprocess
+from scara_main import jobs_dir
+from scara_main.controller import from_job_file
+from scara_plant.plant import Plant
+from scara_record.bag import BagWriter
+from scara_servo.pwm import PwmGenerator
+
+from scara_design.sweep import run_sweep
+
 __all__ = ["KEYS", "run_bench", "profile_table", "ros_profile", "print_ros_profile", "main"]
 
 KEYS = (
@@ -71,8 +83,7 @@ KEYS = (
     "machine",
 )
 
-JOBS_DIR = Path(__file__).resolve().parents[2] / "scara_main" / "scara_main" / "jobs"
-DEFAULT_JOB = JOBS_DIR / "fig8.yaml"
+DEFAULT_JOB = jobs_dir() / "fig8.yaml"
 TICK_S = 2e-4
 
 # Fig. 8 move there and back twice (4 motions): about 4x the simulated length of fig8.yaml
@@ -153,8 +164,6 @@ def _run_child(job: Path, out: Path, mode: str, end_tick: int | None) -> dict[st
 
 
 def _child_main(job: str, out: str, mode: str, end_tick: int) -> int:
-    from scara_engine.compiled import run_compiled
-
     # load the numba kernels first (~0.3 s each from the cache) so the timed run is steady state
     run_compiled(job, out_dir=Path(out) / "warm", mode=mode, progress=False, end_tick=10)
     r = run_compiled(job, out_dir=Path(out) / "run", mode=mode, progress=False,
@@ -165,9 +174,6 @@ def _child_main(job: str, out: str, mode: str, end_tick: int) -> int:
 
 def _inprocess_rtf(job: Path, out: Path, mode: str, end_tick: int | None, impl: str = "fast") -> dict[str, Any]:
     """RTF of the compiled engine (``impl="fast"``, scara_engine.compiled) or the core composition."""
-    from scara_engine.compiled import run_compiled
-    from scara_engine.inprocess import run_inprocess
-
     run = run_compiled if impl == "fast" else run_inprocess
     t0 = time.perf_counter()
     r = run(str(job), out_dir=out, mode=mode, progress=False, end_tick=end_tick)
@@ -179,9 +185,6 @@ def _inprocess_rtf(job: Path, out: Path, mode: str, end_tick: int | None, impl: 
 
 def _schedules(n: int, tick0: int = 0) -> list[Any]:
     """n consecutive 17-FTI schedules (four distinct duties) from the real PWM generator."""
-    from scara_common.params import load_robot
-    from scara_servo.pwm import PwmGenerator
-
     gen = PwmGenerator(load_robot())
     duty = (0.31, -0.22, 0.13, 0.47)
     out = [gen.schedule(tick0 + k, duty) for k in range(n)]
@@ -190,9 +193,6 @@ def _schedules(n: int, tick0: int = 0) -> list[Any]:
 
 
 def _plant_costs(n: int) -> dict[str, Any]:
-    from scara_common.params import load_robot
-    from scara_plant.plant import Plant
-
     prm = load_robot()
     res: dict[str, Any] = {}
     for impl, key in (("fast", "fast"), ("reference", "reference")):
@@ -310,8 +310,6 @@ def _ros(job: Path, out: Path, stop_tick: int | None, profile: bool = False) -> 
 
 
 def _sweep_speedup(tmp: Path, quick: bool) -> dict[str, Any]:
-    from scara_design.sweep import run_sweep
-
     job = tmp / "sweep_job.yaml"
     deg, settle = ("2.0", "0.0") if quick else ("100.0", "0.3")   # full run: the fig8 move
     job.write_text(_SHORT_SWEEP_JOB.replace("{deg}", deg).replace("{settle}", settle))
@@ -348,10 +346,6 @@ _GROUPS = (
 
 def profile_table(end_tick: int, mode: str = "switched") -> list[tuple[str, float, float]]:
     """cProfile of the in-process tick loop: [(group, tottime s, share)] sorted by time."""
-    from scara_engine.inprocess import build_cores, run_cores
-    from scara_main.controller import from_job_file
-    from scara_record.bag import BagWriter
-
     prm, plan, _ = from_job_file(DEFAULT_JOB, None)
     with tempfile.TemporaryDirectory() as tmp:
         warm = build_cores(prm, plan, mode=mode)
@@ -413,7 +407,6 @@ def ros_profile(stats_dir: Path, cpu_s: dict[str, float] | None = None) -> dict[
     publishes sensors k+1; on k % 8 == 0 the axis (sensors k -> speed command k -> servo) joins
     when the servo receives its speed command after the sensors.
     """
-    from scara_common import records as c
     from scara_ros.tickstats import load_dir
 
     d = load_dir(stats_dir)
