@@ -78,3 +78,13 @@ def test_bench_table_prints_null_for_missing(capsys: pytest.CaptureFixture[str])
     bench.print_table(res)
     out = capsys.readouterr().out
     assert "no launcher" in out and "12.5" in out and out.count("null") == len(bench.KEYS) - 1
+
+
+@pytest.mark.ros
+def test_ros_measurements_come_from_the_child_processes(quick: dict) -> None:
+    # with ROS available every ROS measurement is there (scara_bringup.bench_ros ran), no reason instead
+    assert not any(k.startswith("ros_") and k.endswith("_reason") for k in quick), quick
+    assert _positive(quick["ros_switched_rtf"]) and _positive(quick["ros_startup_s"])
+    assert quick["ros_hop_latency_us"]["samples"] > 0
+    assert set(quick["peak_rss_mb"]["ros"]) == {"plant", "servo", "axis", "main", "recorder"}
+    assert quick["ros"]["tick_wall_s"] > 0 and quick["ros"]["sim_s"] == pytest.approx(100 * 2e-4)

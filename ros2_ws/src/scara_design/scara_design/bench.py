@@ -26,12 +26,13 @@ numbers in docs/performance.md). RTF = simulated s / wall s.
 ``machine``                                 cores, CPU model, Python, numpy, numba, rclpy, rosbags versions
 =========================================== ===================================================================
 
-``--quick`` shortens every run (tests); ``--profile`` adds a cProfile table of the in-process
-tick loop grouped by core (plant, servo, axis, main, wire encoding, CDR, bag writing) and a ROS
-table (``ros.profile``: :func:`ros_profile` of a second, instrumented ROS run,
-``scara_ros.tickstats``): per node the median us per tick of wait / take / decode / glue / core /
-encode / convert / publish / write, its CPU, and the critical path (plant -> servo -> plant hops
-and turns, the axis tick every 8).
+The ROS measurements run in child processes (``python -m scara_bringup.bench_ros``; this module
+reads back their JSON results and imports no ROS). ``--quick`` shortens every run (tests);
+``--profile`` adds a cProfile table of the in-process tick loop grouped by core (plant, servo, axis,
+main, wire encoding, CDR, bag writing) and a ROS table (``ros.profile``: :func:`ros_profile` of a
+second, instrumented ROS run, ``scara_ros.tickstats``): per node the median us per tick of wait /
+take / decode / glue / core / encode / convert / publish / write, its CPU, and the critical path
+(plant -> servo -> plant hops and turns, the axis tick every 8).
 """
 
 from __future__ import annotations
@@ -44,11 +45,11 @@ import math
 import os
 import platform
 import pstats
+import signal
 import statistics
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -210,102 +211,76 @@ def _plant_costs(n: int) -> dict[str, Any]:
     return res
 
 
-def _hop_latency(n: int) -> dict[str, Any]:
-    """Ping-pong with scara_ros.bench_hop (WaitSetLoop, CONTROL QoS) in a child process."""
-    from scara_bringup.launcher import DomainLock
+#: the ROS measurements run in this process (scara_bringup.bench_ros): the benchmark itself stays ROS-free
+ROS_BENCH = "scara_bringup.bench_ros"
 
-    code = ("import json,os,subprocess,sys,statistics\n"
-            "from scara_ros import bench_hop as b\n"
-            f"n={n}\n"
-            "p=subprocess.Popen([sys.executable,'-m','scara_ros.bench_hop','--role','pong','--mode','waitset',"
-            "'--n',str(n)])\n"
-            "try:\n    rtt=b._ping('waitset',n,3)\nfinally:\n"
-            "    try:\n        p.wait(timeout=10)\n    except subprocess.TimeoutExpired:\n        p.kill(); p.wait()\n"
-            "print(json.dumps(rtt))\n")
-    lock = DomainLock()
+
+def _ros_child(args: list[str], result: Path, timeout_s: float) -> dict[str, Any]:
+    """Run ``python -m scara_bringup.bench_ros ARGS --result FILE``; its JSON result.
+
+    Past ``timeout_s`` it gets SIGINT (the launcher stops its nodes), SIGKILL 15 s later.
+    """
+    cmd = [sys.executable, "-m", ROS_BENCH, *args, "--result", str(result)]
+    result.parent.mkdir(parents=True, exist_ok=True)
+    result.unlink(missing_ok=True)
+    p = subprocess.Popen(cmd, env=_child_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
-        env = _child_env()
-        env.update(ROS_DOMAIN_ID=str(lock.id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-        env.pop("ROS_LOCALHOST_ONLY", None)
-        r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, timeout=120 + n * 0.01)
-    finally:
-        lock.release()
-    if r.returncode != 0:
-        raise RuntimeError(f"hop benchmark failed: {r.stderr.decode()[-500:]}")
-    rtt = json.loads(r.stdout.decode().strip().splitlines()[-1])
+        _, err = p.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        p.send_signal(signal.SIGINT)
+        try:
+            _, err = p.communicate(timeout=15)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            _, err = p.communicate()
+        raise RuntimeError(f"{ROS_BENCH} {args[0]}: no result within {timeout_s:.0f} s") from None
+    if p.returncode != 0 or not result.is_file():
+        raise RuntimeError(f"{ROS_BENCH} {args[0]} failed ({p.returncode}): {err.decode()[-500:]}")
+    return json.loads(result.read_text())
+
+
+def _hop_latency(n: int, tmp: Path) -> dict[str, Any]:
+    """Ping-pong with scara_ros.bench_hop (WaitSetLoop, CONTROL QoS) between two child processes."""
+    rtt = _ros_child(["hop", "--n", str(n)], tmp / "hop.json", 120 + n * 0.01)["rtt_us"]
     hop = sorted(x / 2.0 for x in rtt)
     p99 = hop[min(len(hop) - 1, int(round(0.99 * (len(hop) - 1))))]
     return {"median": statistics.median(hop), "p99": p99, "samples": len(hop),
             "method": "round trip / 2, WaitSetLoop, CONTROL QoS, 3 extra idle subscribers"}
 
 
-class _RssWatch:
-    """Poll VmHWM of this process's child processes (the launcher's nodes) by module name."""
-
-    def __init__(self, period_s: float = 0.2) -> None:
-        self.peak: dict[str, float] = {}
-        self._stop = threading.Event()
-        self._period = period_s
-        self._t = threading.Thread(target=self._loop, daemon=True)
-
-    def __enter__(self) -> _RssWatch:
-        self._t.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._stop.set()
-        self._t.join()
-
-    def _loop(self) -> None:
-        me = str(os.getpid())
-        while not self._stop.is_set():
-            for d in Path("/proc").iterdir():
-                if not d.name.isdigit():
-                    continue
-                try:
-                    status = (d / "status").read_text()
-                    fields = dict(line.split(":", 1) for line in status.splitlines() if ":" in line)
-                    if fields.get("PPid", "").strip() != me:
-                        continue
-                    argv = (d / "cmdline").read_bytes().split(b"\0")
-                    name = next((a.decode() for i, a in enumerate(argv) if i > 0 and argv[i - 1] == b"-m"), "")
-                    hwm = float(fields.get("VmHWM", "0 kB").split()[0]) / 1024.0
-                except (OSError, ValueError):
-                    continue
-                if name:
-                    self.peak[name] = max(self.peak.get(name, 0.0), hwm)
-            self._stop.wait(self._period)
+def _graph_run(job: Path, out: Path, stop_tick: int | None, tick_stats: bool = False) -> dict[str, Any]:
+    """One ROS graph run (``scara_bringup.launcher.run_ros``, switched PWM) in a child process: its
+    outcome, wall times, CPU per process and peak RSS per node (``scara_bringup.bench_ros graph``)."""
+    _, _, main = from_job_file(job, None)
+    stop = main.end_tick if stop_tick is None else stop_tick
+    args = ["graph", "--job", str(job), "--out", str(out), "--stop-tick", str(stop)]
+    # the launcher's own timeout (60 s + 20x the simulated time), the process start-up and the stop on top
+    return _ros_child(args + (["--tick-stats"] if tick_stats else []), out.with_name(out.name + ".json"),
+                      120.0 + 20.0 * stop * TICK_S)
 
 
 def _ros(job: Path, out: Path, stop_tick: int | None, profile: bool = False) -> dict[str, Any]:
     try:
-        from scara_bringup.launcher import run_ros
-    except ImportError as exc:
-        return {"rtf": None, "reason": f"scara_bringup.launcher.run_ros not importable: {exc}"}
-    short = run_ros(job, None, out / "startup", "switched", progress=False, stop_tick=0, summarize=False)
-    if short.returncode != 0:
-        return {"rtf": None, "reason": f"start-up run failed: {short.message}"}
-    with _RssWatch() as watch:
-        full = run_ros(job, None, out / "full", "switched", progress=False, stop_tick=stop_tick, summarize=False)
-    if full.returncode != 0:
-        return {"rtf": None, "reason": f"run failed: {full.message}", "startup_s": short.wall_time_s}
-    sim = full.end_tick * TICK_S
+        short = _graph_run(job, out / "startup", 0)
+    except RuntimeError as exc:
+        return {"rtf": None, "reason": f"start-up run failed: {exc}"}
+    if short["returncode"] != 0:
+        return {"rtf": None, "reason": f"start-up run failed: {short['message']}"}
+    full = _graph_run(job, out / "full", stop_tick)
+    if full["returncode"] != 0:
+        return {"rtf": None, "reason": f"run failed: {full['message']}", "startup_s": short["wall_time_s"]}
+    sim = full["end_tick"] * TICK_S
     # wall from the first /clock to the last expected message, measured by the launcher
-    run_wall = getattr(full, "ticking_wall_s", math.nan)
-    if not math.isfinite(run_wall):
-        run_wall = full.wall_time_s - short.wall_time_s
-    from scara_bringup.launcher import MODULES
-
-    names = {mod: name for name, mod in MODULES.items()}
-    rss = {names.get(k, k): round(v, 1) for k, v in watch.peak.items()}
-    res = {"rtf": sim / run_wall if run_wall > 0 else None, "startup_s": short.wall_time_s, "sim_s": sim,
-           "wall_s": full.wall_time_s, "tick_wall_s": run_wall, "cpu_s": full.cpu_s, "rss_mb": rss}
+    run_wall = full["ticking_wall_s"]
+    if run_wall is None:
+        run_wall = full["wall_time_s"] - short["wall_time_s"]
+    res = {"rtf": sim / run_wall if run_wall > 0 else None, "startup_s": short["wall_time_s"], "sim_s": sim,
+           "wall_s": full["wall_time_s"], "tick_wall_s": run_wall, "cpu_s": full["cpu_s"], "rss_mb": full["rss_mb"]}
     if profile:   # a second, instrumented run (scara_ros.tickstats): the timed run above stays plain
-        pr = run_ros(job, None, out / "profiled", "switched", progress=False, stop_tick=stop_tick, summarize=False,
-                     tick_stats=True)
-        if pr.returncode == 0:
-            res["profile"] = ros_profile(out / "profiled" / "tickstats", pr.cpu_s)
-            res["profile"]["us_per_tick"] = pr.ticking_wall_s / max(pr.end_tick, 1) * 1e6
+        pr = _graph_run(job, out / "profiled", stop_tick, tick_stats=True)
+        if pr["returncode"] == 0:
+            res["profile"] = ros_profile(pr["tickstats"], pr["cpu_s"])
+            res["profile"]["us_per_tick"] = (pr["ticking_wall_s"] or math.nan) / max(pr["end_tick"], 1) * 1e6
     return res
 
 
@@ -399,17 +374,15 @@ def _med(xs: list[float]) -> float:
     return statistics.median(xs) if xs else math.nan
 
 
-def ros_profile(stats_dir: Path, cpu_s: dict[str, float] | None = None) -> dict[str, Any]:
-    """Per-node us per tick by phase and the critical path from ``run_ros(..., tick_stats=True)`` files.
+def ros_profile(d: dict[str, dict[str, Any]], cpu_s: dict[str, float] | None = None) -> dict[str, Any]:
+    """Per-node us per tick by phase and the critical path from the tick stats of a ``run_ros(...,
+    tick_stats=True)`` run (``d``: node -> the summary each process wrote, scara_ros.tickstats).
 
     Critical path per tick k (monotonic timestamps, system-wide): plant publishes sensors k ->
     servo wakes with it (hop) -> servo publishes pwm k -> plant wakes with it (hop) -> plant
     publishes sensors k+1; on k % 8 == 0 the axis (sensors k -> speed command k -> servo) joins
     when the servo receives its speed command after the sensors.
     """
-    from scara_ros.tickstats import load_dir
-
-    d = load_dir(stats_dir)
     nodes: dict[str, Any] = {}
     for n in _ROS_NODES:
         if n in d:
@@ -544,7 +517,7 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True, profile: bool
         res["ros_hop_latency_us"] = None
         if ros:
             try:
-                res["ros_hop_latency_us"] = _hop_latency(200 if quick else 2000)
+                res["ros_hop_latency_us"] = _hop_latency(200 if quick else 2000, tmp)
             except Exception as exc:
                 res["ros_hop_latency_us_reason"] = f"{type(exc).__name__}: {exc}"
             try:

@@ -91,6 +91,29 @@ def _ping(mode: str, n: int, extra: int) -> list[float]:
     return rtt[n // 10:]
 
 
+def round_trips(mode: str, n: int, extra: int) -> list[float]:
+    """Round trips (us) of ``n`` pings to a pong process (the first tenth dropped as warm-up).
+
+    The domain is the environment's ROS_DOMAIN_ID (default: a random one in 100..200); discovery
+    is localhost only.
+    """
+    env = dict(os.environ)
+    env.setdefault("ROS_DOMAIN_ID", str(random.randint(100, 200)))
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.update(env)
+    pong = subprocess.Popen(
+        [sys.executable, "-m", "scara_ros.bench_hop", "--role", "pong", "--mode", mode, "--n", str(n)], env=env
+    )
+    try:
+        return _ping(mode, n, extra)
+    finally:
+        try:
+            pong.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            pong.kill()
+            pong.wait()
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--mode", choices=["waitset", "executor", "events"], default="waitset")
@@ -101,21 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.role == "pong":
         _pong(a.mode, a.n)
         return 0
-    env = dict(os.environ)
-    env.setdefault("ROS_DOMAIN_ID", str(random.randint(100, 200)))
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ.update(env)
-    pong = subprocess.Popen(
-        [sys.executable, "-m", "scara_ros.bench_hop", "--role", "pong", "--mode", a.mode, "--n", str(a.n)], env=env
-    )
-    try:
-        rtt = _ping(a.mode, a.n, a.extra_subs)
-    finally:
-        try:
-            pong.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            pong.kill()
-            pong.wait()
+    rtt = round_trips(a.mode, a.n, a.extra_subs)
     q = statistics.quantiles(rtt, n=10)
     print(f"mode={a.mode} extra_subs={a.extra_subs} n={len(rtt)} round trip median={statistics.median(rtt):.0f} us "
           f"p10={q[0]:.0f} p90={q[-1]:.0f} us (one hop ~ half)")
