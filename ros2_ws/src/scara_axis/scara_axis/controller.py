@@ -27,7 +27,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scara_common.converters import SpeedCommandDA, round_half_away_div
+from scara_common.converters import SpeedCommandDA
 from scara_common.faults import Fault, KernelFaults, fault_values
 from scara_common.graph import AXIS as SCHEDULE
 from scara_common.params import N_AXES, RobotParams
@@ -112,14 +112,6 @@ class AxisController(KernelFaults):
         return [(TOPIC_SPEED_COMMAND, self.step(tick, inputs["sensors"].counts, sp))]  # type: ignore[attr-defined]
 
     # ------------------------------------------------------------------ outputs
-
-    def reference(self, j: int) -> tuple[int, ...]:
-        """Interpolated target r of point j (0..9) of the current setpoint (counts)."""
-        s = self.state[0]
-        if not s["have_sp"] or not s["have_prev"]:
-            raise ValueError("no setpoint yet")
-        return tuple(a + round_half_away_div((j + 1) * (b - a), self.points)
-                     for a, b in zip(s["prev_sp"].tolist(), s["sp"].tolist(), strict=True))
 
     @property
     def reference_counts(self) -> tuple[int, ...]:

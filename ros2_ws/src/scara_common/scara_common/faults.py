@@ -15,7 +15,7 @@ unit         protections                    safe state
 ``plant``    watchdog (node)                PWM off (``Plant.trip``): bridges freewheel
 ============ ============================== ==================================================
 
-``status()`` of a core merges :meth:`FaultLatch.fault_status`: ``level`` (0 OK, 2 ERROR; the
+``status()`` of a core merges :meth:`KernelFaults.fault_status`: ``level`` (0 OK, 2 ERROR; the
 wire's ``status_from_mapping`` turns it into the DiagnosticStatus level), ``message``, ``state``
 and every fault as ``fault[i].<field>`` strings, which :func:`faults_from_status` parses back
 (summary.json is written from the bag alone).
@@ -40,7 +40,6 @@ __all__ = [
     "LEVEL_OK",
     "LEVEL_ERROR",
     "Fault",
-    "FaultLatch",
     "KernelFaults",
     "fault_values",
     "Watchdog",
@@ -108,34 +107,6 @@ class Fault:
         }
 
 
-class FaultLatch:
-    """Fault bookkeeping shared by the cores: ``faults``, ``tripped``, ``fault_status()``.
-
-    A core calls :meth:`_reset_faults` from ``reset()`` and :meth:`_trip` when a protection trips.
-    """
-
-    UNIT = ""
-
-    def _reset_faults(self) -> None:
-        self.faults: list[Fault] = []
-        self.tripped = False
-        self.disabled_by: Fault | None = None
-
-    def _trip(self, faults: Sequence[Fault]) -> None:
-        """Latch a trip: append its faults (one per axis that exceeded, same tick)."""
-        self.faults.extend(faults)
-        self.tripped = True
-
-    @property
-    def safe_state(self) -> bool:
-        """True once tripped or disabled from outside: the core is in its safe state."""
-        return self.tripped or self.disabled_by is not None
-
-    def fault_status(self) -> dict[str, str]:
-        """``level``, ``message``, ``state``, ``faults`` and ``fault[i].*`` for ``status()``."""
-        return fault_values(self.faults if self.tripped else [], self.disabled_by)
-
-
 def fault_values(faults: Sequence[Fault], disabled_by: Fault | None) -> dict[str, str]:
     """The fault part of a core's ``status()``: ``level``, ``message``, ``state``, ``faults`` and every
     fault as ``fault[i].<field>`` strings (tripped when ``faults`` is not empty)."""
@@ -163,7 +134,7 @@ class KernelFaults:
     The kernel latches a trip in its state record; :meth:`kernel_faults` turns that state into
     Fault records (a pure function of parameters and state). A trip or disable from outside (a
     node's watchdog, another unit) carries its own Fault, kept here. ``faults``, ``tripped``,
-    ``disabled_by``, ``safe_state`` and ``fault_status()`` as :class:`FaultLatch`.
+    ``disabled_by``, ``safe_state`` and ``fault_status()`` follow from them.
     """
 
     UNIT = ""

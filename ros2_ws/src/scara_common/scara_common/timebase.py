@@ -25,11 +25,6 @@ JOINT_STATE_TICKS = 5        # /scara/joint_states, /scara/motor_states, /clock:
 DIAGNOSTICS_TICKS = 500      # /diagnostics: 10 Hz of simulated time
 
 
-def tick_ns(tick: int) -> int:
-    """Simulated time of ``tick`` in integer nanoseconds."""
-    return tick * TICK_NS
-
-
 def tick_s(tick: int) -> float:
     """Simulated time of ``tick`` in seconds (for display and analysis only)."""
     return tick * TICK_NS * 1e-9
@@ -39,15 +34,3 @@ def stamp(tick: int) -> tuple[int, int]:
     """``(sec, nanosec)`` of ``tick`` for a builtin_interfaces/Time."""
     return divmod(tick * TICK_NS, 1_000_000_000)
 
-
-def ns_to_tick(ns: int) -> int:
-    """Tick of an integer-ns stamp; raises ValueError if it is not on the tick grid."""
-    tick, rem = divmod(int(ns), TICK_NS)
-    if rem:
-        raise ValueError(f"stamp {ns} ns is not on the {TICK_NS} ns tick grid")
-    return tick
-
-
-def due(tick: int, period_ticks: int) -> bool:
-    """True when a block with this period runs at ``tick``."""
-    return tick % period_ticks == 0

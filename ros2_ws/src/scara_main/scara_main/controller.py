@@ -31,9 +31,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from scara_common.faults import Fault, KernelFaults, check_soft_limits, fault_values
+from scara_common.faults import Fault, KernelFaults, fault_values
 from scara_common.graph import MAIN as SCHEDULE
-from scara_common.kinematics import counts_to_joint, joint_to_counts
+from scara_common.kinematics import joint_to_counts
 from scara_common.params import N_AXES, RobotParams
 from scara_common.records import (
     TOPIC_DESIRED,
@@ -104,13 +104,6 @@ class MainController(KernelFaults):
             self._external_disable(fault)
             self.state[0]["disabled"] = 1
 
-    def check_measured(self, tick: int, q) -> Fault | None:
-        """Soft-limit check of a MEASURED joint position q (rad; Z m) outside a step; trips on a violation."""
-        fault = check_soft_limits(self.params, q, tick, what="measured")
-        if fault is not None and not self.safe_state:
-            self.trip(fault)
-        return fault
-
     def step(self, tick: int, measured: Sensors | None = None) -> Setpoint:
         """Setpoint S_n for the 16 ms period starting at ``tick`` (``tick % 80 == 0``, ``tick >= 0``).
 
@@ -142,10 +135,6 @@ class MainController(KernelFaults):
         for /scara/position_setpoint, /scara/payload and /scara/desired_joint_states."""
         sp = self.step(tick, inputs.get("sensors"))  # type: ignore[arg-type]
         return [(TOPIC_SETPOINT, sp), (TOPIC_PAYLOAD, Payload(tick, sp.payload_kg)), (TOPIC_DESIRED, sp)]
-
-    def measured_joints(self, sensors: Sensors) -> np.ndarray:
-        """Joint vector of a measurement (what the soft-limit check sees)."""
-        return counts_to_joint(self.params, sensors.counts)
 
     def status(self) -> dict[str, str]:
         """Key/value strings for /diagnostics (deterministic: a function of the last tick stepped)."""
