@@ -452,11 +452,41 @@ def standalone_robot_text(path: str | Path) -> str:
 
 
 def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
-    t1, t2, t3, t4 = d["table1_specification"], d["table2_links"], d["table3_motors"], d["table4_control"]
-    asm, g = d["assumed"], d["gains_si"]
+    """The validated file ``d`` in SI: one converter per paper table (and one per extra section), in
+    the order their checks report errors."""
+    t1, asm = d["table1_specification"], d["assumed"]
+    joints = _table1_joints(t1, asm)
+    links = _table2_links(path, d["table2_links"])
+    motors = _table3_motors(d["table3_motors"], asm)
+    tick_ns = _table4_tick_ns(path, d["table4_control"])
+    drive = _drive(path, asm, tick_ns)
+    protection = _protection(path, d["protection"], drive, tick_ns)
+    return RobotParams(
+        source=str(path),
+        joints=joints,
+        links=links,
+        motors=motors,
+        drive=drive,
+        gains=_gains_si(d["gains_si"]),
+        a1_m=t1["arm_length_mm"]["first"] * MM,
+        a2_m=t1["arm_length_mm"]["second"] * MM,
+        d2_m=asm["d2_mm"] * MM,
+        base_height_m=asm["base_height_mm"] * MM,
+        gravity_m_s2=float(asm["gravity_m_s2"]),
+        max_payload_kg=float(t1["max_payload_kg"]),
+        max_compound_speed_m_s=float(t1["max_compound_speed_m_s"]),
+        repeatability_m=t1["repeatability_mm"] * MM,
+        joint_friction=tuple(float(x) for x in asm["joint_viscous_friction"]),
+        drive_unit_gains={k: tuple(int(x) for x in v) for k, v in d["table4_control"]["drive_units"].items()},
+        max_cartesian_accel_m_s2=float(asm["max_cartesian_accel_m_s2"]),
+        protection=protection,
+    )
 
+
+def _table1_joints(t1: dict[str, Any], asm: dict[str, Any]) -> tuple[JointParams, ...]:
+    """Table 1 (joint ranges, maximum speeds) and the assumed maximum accelerations."""
     lim, spd, acc = t1["joint_limits"], t1["max_speed"], asm["max_accel"]
-    joints = (
+    return (
         JointParams("joint_a", False, lim["A_deg"][0] * DEG, lim["A_deg"][1] * DEG, spd["A_deg_s"] * DEG,
                     acc["A_deg_s2"] * DEG),
         JointParams("joint_b", False, lim["B_deg"][0] * DEG, lim["B_deg"][1] * DEG, spd["B_deg_s"] * DEG,
@@ -467,6 +497,9 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
                     acc["W_deg_s2"] * DEG),
     )
 
+
+def _table2_links(path: Path, t2: dict[str, Any]) -> tuple[LinkParams, ...]:
+    """Table 2 (link masses, radii of gyration, mass centres) with each link's inertia about its CoM."""
     links = []
     for i in range(N_AXES):
         m, k, c = t2["mass_kg"][i], t2["radius_of_gyration_m"][i], t2["mass_center_m"][i]
@@ -480,8 +513,11 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
         else:  # Z, W: CoM on the vertical axis
             izz = m * k * k
         links.append(LinkParams(float(m), float(k), float(c), float(izz)))
+    return tuple(links)
 
-    drive_cur_limit = tuple(float(x) for x in asm["current_limit_A"])
+
+def _table3_motors(t3: dict[str, Any], asm: dict[str, Any]) -> tuple[MotorParams, ...]:
+    """Table 3 (the DC motors) and the assumed motor, transmission and encoder values."""
     motors = []
     for i in range(N_AXES):
         rated_speed = t3["rated_speed_rpm"][i] * RPM_TO_RAD_S
@@ -510,12 +546,18 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
                 max_speed_rad_s=asm["max_motor_speed_rpm"][i] * RPM_TO_RAD_S,
             )
         )
+    return tuple(motors)
 
+
+def _table4_tick_ns(path: Path, t4: dict[str, Any]) -> int:
+    """Table 4's sampling times, checked against the fixed schedule; the current period (ns).
+
+    The multirate schedule is the paper's, fixed in scara_common.timebase (the blocks' declared
+    schedules, scara_common.graph, and the topic contract are built on it): the robot file states
+    Table 4's sampling times for the record, and they must be those.
+    """
     sampling = t4["sampling_time_ms"]
     tick_ns = _ns(path, "table4_control.sampling_time_ms.current", sampling["current"] * 1e-3)
-    # The multirate schedule is the paper's, fixed in scara_common.timebase (the blocks' declared
-    # schedules, scara_common.graph, and the topic contract are built on it): the robot file states
-    # Table 4's sampling times for the record, and they must be those.
     got = (tick_ns,
            _ns(path, "table4_control.sampling_time_ms.speed", sampling["speed"] * 1e-3, tick_ns),
            _ns(path, "table4_control.sampling_time_ms.position", sampling["position"] * 1e-3, tick_ns),
@@ -527,7 +569,11 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
             f"sampling times must be the paper's 0.2/1.0/1.6/16 ms (got {[g * 1e-6 for g in got]} ms); "
             "the schedule is fixed in scara_common/timebase.py",
         )
+    return tick_ns
 
+
+def _drive(path: Path, asm: dict[str, Any], tick_ns: int) -> DriveParams:
+    """The assumed drive: bus, PWM carrier and timer, dead and storage time, converters, current limits."""
     res_ns = int(asm["pwm_timer_resolution_ns"])
     carrier_ns = _ns(path, "assumed.pwm_carrier_hz", 1.0 / asm["pwm_carrier_hz"])
     if tick_ns % carrier_ns:
@@ -557,41 +603,23 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
         speed_ad_bits=int(asm["speed_ad_bits"]),
         current_adc_bits=int(asm["current_adc_bits"]),
         current_adc_full_scale_A=tuple(float(x) for x in asm["current_adc_full_scale_A"]),
-        current_limit_A=drive_cur_limit,
+        current_limit_A=tuple(float(x) for x in asm["current_limit_A"]),
     )
     for i in range(N_AXES):
         if drive.current_limit_A[i] >= drive.current_adc_full_scale_A[i]:
             raise ParameterError(path, f"assumed.current_limit_A[{i}]", "must be below the current A/D full scale")
+    return drive
 
-    protection = _protection(path, d["protection"], drive, tick_ns)
 
-    gains = GainsSI(
+def _gains_si(g: dict[str, Any]) -> GainsSI:
+    """``gains_si``: the controller gains in SI (Table 4 gives drive units only)."""
+    return GainsSI(
         position_kp=tuple(float(x) for x in g["position_kp_per_s"]),
         position_ki=tuple(float(x) for x in g["position_ki_per_s2"]),
         speed_kp=tuple(float(x) for x in g["speed_kp_A_s_per_rad"]),
         speed_ki=tuple(float(x) for x in g["speed_ki_A_per_rad"]),
         current_kp=tuple(float(x) for x in g["current_kp_V_per_A"]),
         current_ki=tuple(float(x) for x in g["current_ki_V_per_A_s"]),
-    )
-    return RobotParams(
-        source=str(path),
-        joints=joints,
-        links=tuple(links),
-        motors=tuple(motors),
-        drive=drive,
-        gains=gains,
-        a1_m=t1["arm_length_mm"]["first"] * MM,
-        a2_m=t1["arm_length_mm"]["second"] * MM,
-        d2_m=asm["d2_mm"] * MM,
-        base_height_m=asm["base_height_mm"] * MM,
-        gravity_m_s2=float(asm["gravity_m_s2"]),
-        max_payload_kg=float(t1["max_payload_kg"]),
-        max_compound_speed_m_s=float(t1["max_compound_speed_m_s"]),
-        repeatability_m=t1["repeatability_mm"] * MM,
-        joint_friction=tuple(float(x) for x in asm["joint_viscous_friction"]),
-        drive_unit_gains={k: tuple(int(x) for x in v) for k, v in t4["drive_units"].items()},
-        max_cartesian_accel_m_s2=float(asm["max_cartesian_accel_m_s2"]),
-        protection=protection,
     )
 
 
