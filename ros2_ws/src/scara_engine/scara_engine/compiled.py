@@ -150,43 +150,11 @@ def run_compiled(job: Any, *, params: RobotParams | None = None, out_dir: str | 
     timings = dict.fromkeys(("kernel", "python", "encode", "write"), 0.0)
     timings["setup"] = t0 - t_setup
     bar = Progress(end * TICK_NS * 1e-9, label="compiled", enabled=progress)
-    o = cl.out
     last = -1
     try:
         writer = BagWriter(bag_path, custom_data={"engine": ENGINE, "pwm_mode": mode, "implementation": "compiled"})
         try:
-            writer.write(mf.encode(mf.TOPIC_ROBOT_DESCRIPTION, 0, cores.plant.robot_description()))
-            cids, cid_diag = _channels(writer)
-            for k0 in range(0, end + 1, BLOCK_TICKS):
-                k1 = min(k0 + BLOCK_TICKS, end + 1)
-                ta = time.perf_counter()
-                last, nd = cl.run(k0, k1, end)
-                tb = time.perf_counter()
-                timings["kernel"] += tb - ta
-                blobs = cl.diagnostics(nd, cid_diag)
-                tc = time.perf_counter()
-                timings["python"] += tc - tb
-                blob = np.frombuffer(b"".join(b for *_, b in blobs) or b"\0", np.uint8)
-                blen = np.array([len(b) for *_, b in blobs], np.int64)
-                boff = np.concatenate([[0], np.cumsum(blen)[:-1]]).astype(np.int64) if len(blobs) else blen
-                n = k1 - k0
-                cap = n * 1400 + (n // 5 + 1) * 900 + (n // 8 + 1) * 300 + (n // 80 + 1) * 800 + int(blen.sum()) \
-                    + 31 * len(blobs) + 4096
-                nmax = 2 * n + 4 * (n // 5 + 1) + (n // 8 + 1) + 3 * (n // 80 + 1) + len(blobs)
-                buf = _scratch("records", (cap,))
-                rec_off, rec_cid, rec_ts = (_scratch(x, (nmax,), np.int64) for x in ("off", "cid", "ts"))
-                nbytes, nm = serialize_block(
-                    k0, k1, periods, cids, tmt, o.sens, o.js, o.ms, o.setp, o.pay, o.des, o.spd, o.cc, o.nfti,
-                    o.starts, o.codes, o.duty, ROW_FLOATS, blob, boff, blen,
-                    np.array([b[0] for b in blobs], np.int64), np.array([b[1] for b in blobs], np.int64),
-                    np.array([b[2] for b in blobs], np.int64), buf, rec_off, rec_cid, rec_ts)
-                td = time.perf_counter()
-                timings["encode"] += td - tc
-                writer.write_records(buf, rec_off[:nm], rec_cid[:nm], rec_ts[:nm], nbytes)
-                timings["write"] += time.perf_counter() - td
-                bar.update(last * TICK_NS * 1e-9)
-                if last < k1 - 1:
-                    break
+            last = _run_blocks(cl, writer, end, (periods, tmt), timings, bar)
             te = time.perf_counter()
             writer.close_fast()
         finally:
@@ -197,6 +165,59 @@ def run_compiled(job: Any, *, params: RobotParams | None = None, out_dir: str | 
     bar.close(max(last, 0) * TICK_NS * 1e-9)
     return CompiledRunResult(out, bag_path, end, last, wall, last < end, prm, job_path, robot_file or prm.source, mode,
                              timings=timings)
+
+
+def _run_blocks(cl: CompiledLoop, writer: BagWriter, end: int, layout: tuple[np.ndarray, tuple[Any, ...]],
+                timings: dict[str, float], bar: Progress) -> int:
+    """Ticks 0..end in blocks of BLOCK_TICKS: run, diagnostics, serialise, write; the last tick run.
+
+    ``layout``: the message templates' periods and arrays (:func:`_template_periods`,
+    scara_record.blockwriter.templates). Adds each phase's wall time to ``timings``; stops after a
+    block that ended early (a trip that stopped the run).
+    """
+    periods, tmt = layout
+    writer.write(mf.encode(mf.TOPIC_ROBOT_DESCRIPTION, 0, cl.cores.plant.robot_description()))
+    cids, cid_diag = _channels(writer)
+    last = -1
+    for k0 in range(0, end + 1, BLOCK_TICKS):
+        k1 = min(k0 + BLOCK_TICKS, end + 1)
+        ta = time.perf_counter()
+        last, nd = cl.run(k0, k1, end)
+        tb = time.perf_counter()
+        timings["kernel"] += tb - ta
+        blobs = cl.diagnostics(nd, cid_diag)
+        tc = time.perf_counter()
+        timings["python"] += tc - tb
+        records = _serialize(cl.out, k0, k1, periods, cids, tmt, blobs)
+        td = time.perf_counter()
+        timings["encode"] += td - tc
+        writer.write_records(*records)
+        timings["write"] += time.perf_counter() - td
+        bar.update(last * TICK_NS * 1e-9)
+        if last < k1 - 1:
+            break
+    return last
+
+
+def _serialize(o: loop.Outputs, k0: int, k1: int, periods: np.ndarray, cids: np.ndarray, tmt: tuple[Any, ...],
+               blobs: list[tuple[int, int, int, bytes]]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """Every message of ticks k0..k1-1 in publication order (the block's output arrays and its
+    /diagnostics ``blobs``): the arguments of :meth:`BagWriter.write_records`."""
+    blob = np.frombuffer(b"".join(b for *_, b in blobs) or b"\0", np.uint8)
+    blen = np.array([len(b) for *_, b in blobs], np.int64)
+    boff = np.concatenate([[0], np.cumsum(blen)[:-1]]).astype(np.int64) if len(blobs) else blen
+    n = k1 - k0
+    cap = n * 1400 + (n // 5 + 1) * 900 + (n // 8 + 1) * 300 + (n // 80 + 1) * 800 + int(blen.sum()) \
+        + 31 * len(blobs) + 4096
+    nmax = 2 * n + 4 * (n // 5 + 1) + (n // 8 + 1) + 3 * (n // 80 + 1) + len(blobs)
+    buf = _scratch("records", (cap,))
+    rec_off, rec_cid, rec_ts = (_scratch(x, (nmax,), np.int64) for x in ("off", "cid", "ts"))
+    nbytes, nm = serialize_block(
+        k0, k1, periods, cids, tmt, o.sens, o.js, o.ms, o.setp, o.pay, o.des, o.spd, o.cc, o.nfti,
+        o.starts, o.codes, o.duty, ROW_FLOATS, blob, boff, blen,
+        np.array([b[0] for b in blobs], np.int64), np.array([b[1] for b in blobs], np.int64),
+        np.array([b[2] for b in blobs], np.int64), buf, rec_off, rec_cid, rec_ts)
+    return buf, rec_off[:nm], rec_cid[:nm], rec_ts[:nm], nbytes
 
 
 def warm_up() -> None:
