@@ -125,12 +125,20 @@ def compare_table(sets: Sequence[RunSet]) -> list[dict[str, Any]]:
 def _plots(sets: Sequence[RunSet], out: Path) -> dict[str, Path]:
     pyplot = plt()
     paths = {name: out / f"compare_{name}.png" for name in PLOTS}
-    first = sets[0]
-    p = first.run.params
-    kt = p.motor_array("kt_Nm_per_A")
     moving = sorted(set().union(*(moving_axes(s.run) for s in sets)))
     colours = [f"C{i}" for i in range(len(sets))]
+    _torque(pyplot, sets, colours, paths["torque"])
+    _current(pyplot, sets, moving, colours, paths["current"])
+    _following_error(pyplot, sets, moving, colours, paths["following_error"])
+    _tcp_error(pyplot, sets, colours, paths["tcp_error"])
+    pyplot.close("all")
+    return paths
 
+
+def _torque(pyplot, sets: Sequence[RunSet], colours: list[str], path: Path) -> None:
+    """K_t I_a per axis of every run on one scale, the first run's rated torque and peak capacity noted."""
+    p = sets[0].run.params
+    kt = p.motor_array("kt_Nm_per_A")
     fig, axs = axes_grid(pyplot, 4, "Motor torque $K_t I_a$ per axis")
     for i, ax in enumerate(axs):
         ys = []
@@ -141,9 +149,12 @@ def _plots(sets: Sequence[RunSet], out: Path) -> dict[str, Path]:
         own_scale(ax, ys, [(p.motors[i].rated_torque_Nm, "rated", "tab:orange"),
                            (p.drive.current_limit_A[i] * kt[i], "peak capacity", "tab:red")], "N m")
         ax.set_ylabel(f"{AXES[i]} (N m)")
-    finish(fig, axs, paths["torque"])
+    finish(fig, axs, path)
 
-    # sensed current: whole run and a zoom on the first run's peak torque
+
+def _current(pyplot, sets: Sequence[RunSet], moving: list[int], colours: list[str], path: Path) -> None:
+    """Sensed current of every run: the whole run and a zoom on the first run's peak torque."""
+    first = sets[0]
     fig, axs = axes_grid(pyplot, len(moving), f"Sensed armature current (0.2 ms A/D); right: {ZOOM_S * 1e3:.0f} ms "
                          "around the first run's peak", cols=2)
     for row, i in enumerate(moving):
@@ -159,9 +170,12 @@ def _plots(sets: Sequence[RunSet], out: Path) -> dict[str, Path]:
         left.set_ylabel(f"{AXES[i]} current (A)")
         right.set_ylabel("A")
         left.axvspan(t_peak - ZOOM_S / 2, t_peak + ZOOM_S / 2, color="0.5", alpha=0.15)
-    finish(fig, axs, paths["current"])
+    finish(fig, axs, path)
 
-    # following error r_k - counts(k), and each other run minus the first at the same ticks
+
+def _following_error(pyplot, sets: Sequence[RunSet], moving: list[int], colours: list[str], path: Path) -> None:
+    """r_k - counts(k) of every run, and each other run minus the first at the same ticks."""
+    first = sets[0]
     fig, axs = axes_grid(pyplot, len(moving), "Following error $r_k$ - counts(k) (counts); right: run - first run",
                          cols=2)
     for row, i in enumerate(moving):
@@ -176,8 +190,12 @@ def _plots(sets: Sequence[RunSet], out: Path) -> dict[str, Path]:
                            label=f"{s.label} - first: max |.| {np.max(np.abs(d)):.0f} counts")
         left.set_ylabel(f"{AXES[i]} (counts)")
         right.set_ylabel("difference (counts)")
-    finish(fig, axs, paths["following_error"])
+    finish(fig, axs, path)
 
+
+def _tcp_error(pyplot, sets: Sequence[RunSet], colours: list[str], path: Path) -> None:
+    """|TCP error| of every run over the run, and the settle window with each run's settling time."""
+    first = sets[0]
     fig, axs = pyplot.subplots(2, 1, figsize=(9, 6.4), squeeze=False)
     axs = axs[:, 0]
     fig.suptitle("TCP error |P(desired) - P(actual)| (x, y, z); bottom: the settle window")
@@ -195,9 +213,7 @@ def _plots(sets: Sequence[RunSet], out: Path) -> dict[str, Path]:
     axs[1].axhspan(0, TCP_SPEC_MM, color="tab:green", alpha=0.15, label=f"{TCP_SPEC_MM} mm band")
     axs[1].set_ylim(0, 4 * TCP_SPEC_MM)
     axs[1].set_ylabel("mm")
-    finish(fig, axs, paths["tcp_error"])
-    pyplot.close("all")
-    return paths
+    finish(fig, axs, path)
 
 
 # --------------------------------------------------------------------------- output

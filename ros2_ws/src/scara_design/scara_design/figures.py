@@ -144,15 +144,29 @@ def plot_run(run: RunData, traces: Traces, out: Path, case: str | None = None, p
     """Write every plot of the run to ``out/<name>.png``; return {name: path}. ``plan``: the run's
     :class:`scara_main.planner.Plan` if known (exact motion end for the settle window)."""
     pyplot = plt()
-    p = run.params
-    faults = run.faults
     paths = {name: out / f"{name}.png" for name in PLOTS}
     moving = moving_axes(run)
+    q_des, qd_des = desired_at(run, run.t_joint)
+    _motor_torque(pyplot, run, case, paths["motor_torque"])
+    _joint_tracking(pyplot, run, moving, run.q, q_des, "pos", case, paths["joint_position"])
+    _joint_tracking(pyplot, run, moving, run.qd, qd_des, "vel", case, paths["joint_velocity"])
+    _following_error(pyplot, run, traces, moving, case, paths["position_difference"])
+    _velocity_difference(pyplot, run, moving, qd_des, case, paths["velocity_difference"])
+    _tcp_error(pyplot, run, tcp_error_mm(run), plan, case, paths["tcp_error"])
+    _motor_current(pyplot, run, paths["motor_current"])
+    _supply_voltage(pyplot, run, paths["supply_voltage"])
+    _speed_command(pyplot, run, paths["speed_command"])
+    pyplot.close("all")
+    return paths
+
+
+def _motor_torque(pyplot, run: RunData, case: str | None, path: Path) -> None:
+    """K_t I_a per axis on its own scale, rated torque and peak capacity (current limit x K_t) noted."""
+    p = run.params
     kt = p.motor_array("kt_Nm_per_A")
     rated = p.motor_array("rated_torque_Nm")
     cap = np.asarray(p.drive.current_limit_A) * kt
     fig7 = {"fig7": "paper Fig. 7: every joint full range, 4 kg, full speed"}
-
     fig, axs = axes_grid(pyplot, 4, _title("Motor torque $K_t I_a$ per axis", case, fig7))
     tm, tau = decimate(run.t_motor, run.motor_torque)
     for i, ax in enumerate(axs):
@@ -160,62 +174,68 @@ def plot_run(run: RunData, traces: Traces, out: Path, case: str | None = None, p
         own_scale(ax, [tau[:, i]], [(rated[i], "rated", "tab:orange"),
                                     (cap[i], "peak capacity (current limit x $K_t$)", "tab:red")], "N m")
         ax.set_ylabel(f"{AXES[i]} torque (N m)")
-        mark_faults(ax, faults)
-    finish(fig, axs, paths["motor_torque"])
+        mark_faults(ax, run.faults)
+    finish(fig, axs, path)
 
-    q_des, qd_des = desired_at(run, run.t_joint)
-    tj = run.t_joint
-    for name, kind, act, des, title, figname in (
-        ("joint_position", "pos", run.q, q_des, "Desired and actual joint position", "Fig. 8"),
-        ("joint_velocity", "vel", run.qd, qd_des, "Desired and actual joint velocity", "Fig. 8"),
-    ):
-        fig, axs = axes_grid(pyplot, len(moving), _title(title, case, {"fig8": figname}))
-        for ax, i in zip(axs, moving, strict=True):
-            s, u = unit(p, i, kind)
-            ax.plot(run.t_des, (run.q_des if kind == "pos" else run.qd_des)[:, i] * s, "o", ms=2.5,
-                    color="tab:gray", label="desired (16 ms samples)")
-            ax.plot(tj, des[:, i] * s, lw=1, ls="--", label="desired (interpolated)")
-            ax.plot(tj, act[:, i] * s, lw=1, label="actual")
-            ax.set_ylabel(f"{AXES[i]} ({u})")
-            mark_faults(ax, faults)
-        finish(fig, axs, paths[name])
 
-    _following_error(pyplot, run, traces, moving, case, paths["position_difference"])
+def _joint_tracking(pyplot, run: RunData, moving: list[int], act: np.ndarray, des: np.ndarray, kind: str,
+                    case: str | None, path: Path) -> None:
+    """Desired (16 ms samples and interpolated ``des``) and actual ``act`` joint position (``kind``
+    "pos") or velocity ("vel") of each moving axis (Fig. 8)."""
+    title = "Desired and actual joint position" if kind == "pos" else "Desired and actual joint velocity"
+    fig, axs = axes_grid(pyplot, len(moving), _title(title, case, {"fig8": "Fig. 8"}))
+    for ax, i in zip(axs, moving, strict=True):
+        s, u = unit(run.params, i, kind)
+        ax.plot(run.t_des, (run.q_des if kind == "pos" else run.qd_des)[:, i] * s, "o", ms=2.5,
+                color="tab:gray", label="desired (16 ms samples)")
+        ax.plot(run.t_joint, des[:, i] * s, lw=1, ls="--", label="desired (interpolated)")
+        ax.plot(run.t_joint, act[:, i] * s, lw=1, label="actual")
+        ax.set_ylabel(f"{AXES[i]} ({u})")
+        mark_faults(ax, run.faults)
+    finish(fig, axs, path)
 
+
+def _velocity_difference(pyplot, run: RunData, moving: list[int], qd_des: np.ndarray, case: str | None,
+                         path: Path) -> None:
+    """Desired - actual joint velocity at the 1 ms joint-state stamps (Fig. 10)."""
     fig, axs = axes_grid(pyplot, len(moving), _title("Velocity difference desired - actual", case,
                                                     {"fig8": "Fig. 10"}))
     for ax, i in zip(axs, moving, strict=True):
-        s, u = unit(p, i, "vel")
-        ax.plot(tj, (qd_des - run.qd)[:, i] * s, lw=1, label=f"{AXES[i]} desired - actual (1 ms joint states)")
+        s, u = unit(run.params, i, "vel")
+        ax.plot(run.t_joint, (qd_des - run.qd)[:, i] * s, lw=1,
+                label=f"{AXES[i]} desired - actual (1 ms joint states)")
         ax.set_ylabel(f"{AXES[i]} ({u})")
-        mark_faults(ax, faults)
-    finish(fig, axs, paths["velocity_difference"])
+        mark_faults(ax, run.faults)
+    finish(fig, axs, path)
 
-    _tcp_error(pyplot, run, tcp_error_mm(run), plan, case, paths["tcp_error"])
 
+def _motor_current(pyplot, run: RunData, path: Path) -> None:
+    """Armature current K_t I_a / K_t per axis on its own scale, the drive's current limit noted."""
+    p = run.params
+    kt = p.motor_array("kt_Nm_per_A")
     fig, axs = axes_grid(pyplot, 4, "Armature current $I_a$ per axis (1 ms motor states)")
+    tm, tau = decimate(run.t_motor, run.motor_torque)
     for i, ax in enumerate(axs):
         ax.plot(tm, tau[:, i] / kt[i], lw=1, label=f"{AXES[i]} current")
         own_scale(ax, [tau[:, i] / kt[i]], [(p.drive.current_limit_A[i], "current limit", "tab:red")], "A")
         ax.set_ylabel(f"{AXES[i]} current (A)")
-        mark_faults(ax, faults)
-    finish(fig, axs, paths["motor_current"])
+        mark_faults(ax, run.faults)
+    finish(fig, axs, path)
 
+
+def _supply_voltage(pyplot, run: RunData, path: Path) -> None:
+    """Mean applied voltage of each 0.2 ms PWM schedule and the commanded duty x DCV."""
     fig, axs = axes_grid(pyplot, 4, "Mean supplied voltage per 0.2 ms period (PWM schedule) and duty")
     tp, vm, du = decimate(run.t_pwm, run.v_mean, run.duty)
-    bus = p.drive.bus_voltage_V
+    bus = run.params.drive.bus_voltage_V
     for i, ax in enumerate(axs):
         if len(tp):
             ax.plot(tp, vm[:, i], lw=0.8, label=f"{AXES[i]} mean voltage (V)")
             ax.plot(tp, du[:, i] * bus, lw=0.8, ls="--", label="commanded duty x DCV (V)")
         own_scale(ax, [vm[:, i], du[:, i] * bus] if len(tp) else [], [(bus, "DCV", "tab:red")], "V")
         ax.set_ylabel(f"{AXES[i]} voltage (V)")
-        mark_faults(ax, faults)
-    finish(fig, axs, paths["supply_voltage"])
-
-    _speed_command(pyplot, run, paths["speed_command"])
-    pyplot.close("all")
-    return paths
+        mark_faults(ax, run.faults)
+    finish(fig, axs, path)
 
 
 def _following_error(pyplot, run: RunData, traces: Traces, moving: list[int], case: str | None, path: Path) -> None:

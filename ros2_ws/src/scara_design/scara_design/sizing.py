@@ -270,19 +270,31 @@ def table_text(res: SizingResult) -> str:
 
 def write_outputs(res: SizingResult, out: str | Path) -> dict[str, Path]:
     """Write ``sizing.csv``, ``sizing.json``, ``sizing.png`` (profiles), ``gear_scan.png`` into ``out``."""
-    pyplot = plt()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = {k: out / f for k, f in (("csv", "sizing.csv"), ("json", "sizing.json"), ("png", "sizing.png"),
                                      ("gear_png", "gear_scan.png"))}
-    with paths["csv"].open("w", newline="") as fh:
+    _write_tables(res, paths["csv"], paths["json"])
+    pyplot = plt()
+    _plot_profiles(pyplot, res, paths["png"])
+    _plot_gear_scan(pyplot, res, paths["gear_png"])
+    return paths
+
+
+def _write_tables(res: SizingResult, csv_path: Path, json_path: Path) -> None:
+    """The per-axis table as CSV and JSON (NaN as empty cell / null)."""
+    with csv_path.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=COLUMNS)
         w.writeheader()
         for a in res.axes:
             w.writerow(_finite_or_none(asdict(a)))
-    paths["json"].write_text(json.dumps({"axes": [_finite_or_none(asdict(a)) for a in res.axes],
-                                         "duration_s": float(res.t_s[-1]) if len(res.t_s) else 0.0,
-                                         "sample_period_s": SAMPLE_MS * 1e-3}, indent=2))
+    json_path.write_text(json.dumps({"axes": [_finite_or_none(asdict(a)) for a in res.axes],
+                                     "duration_s": float(res.t_s[-1]) if len(res.t_s) else 0.0,
+                                     "sample_period_s": SAMPLE_MS * 1e-3}, indent=2))
+
+
+def _plot_profiles(pyplot, res: SizingResult, path: Path) -> None:
+    """Required torque, motor speed and mechanical power per axis against their rated values."""
     fig, axs = pyplot.subplots(4, 3, figsize=(14, 10), sharex=True)
     fig.suptitle("Required motor torque, speed and power along the planned trajectory (Eq. 12)")
     for i, a in enumerate(res.axes):
@@ -311,8 +323,12 @@ def write_outputs(res: SizingResult, out: str | Path) -> dict[str, Path]:
     for ax in axs[-1]:
         ax.set_xlabel("time (s)")
     fig.tight_layout()
-    fig.savefig(paths["png"], dpi=80)
+    fig.savefig(path, dpi=80)
     pyplot.close(fig)
+
+
+def _plot_gear_scan(pyplot, res: SizingResult, path: Path) -> None:
+    """Peak motor torque against the gear ratio per moving axis, n and n_opt marked."""
     fig, axs = pyplot.subplots(1, 4, figsize=(14, 3.5))
     fig.suptitle("Peak motor torque against gear ratio (same joint motion)")
     for ax, a, (grid, peaks) in zip(axs, res.axes, res.gear_scans, strict=True):
@@ -329,9 +345,8 @@ def write_outputs(res: SizingResult, out: str | Path) -> dict[str, Path]:
         ax.set_ylabel("peak torque (N m)")
         ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(paths["gear_png"], dpi=80)
+    fig.savefig(path, dpi=80)
     pyplot.close(fig)
-    return paths
 
 
 def main(argv: Sequence[str] | None = None) -> int:

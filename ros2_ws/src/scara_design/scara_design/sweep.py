@@ -438,6 +438,17 @@ class _Bar:
                 sys.stderr.write("\n")
 
 
+def warm_up_for_fork() -> None:
+    """Load the compiled kernels before forking workers (process pools on Linux) so they inherit
+    them instead of each loading them again at the same time; nothing on other start methods."""
+    if multiprocessing.get_start_method() != "fork":
+        return
+    try:
+        warm_up()
+    except Exception:  # noqa: BLE001 - only an optimisation: the workers load them then
+        pass
+
+
 def run_sweep(spec: SweepSpec | str | Path, out: str | Path, *, workers: int | None = None,
               scheduler: str | None = None, progress: bool = True) -> dict[str, Any]:
     """Run every run of ``spec`` not yet in ``out/results.csv``; write plots and best.json.
@@ -449,19 +460,10 @@ def run_sweep(spec: SweepSpec | str | Path, out: str | Path, *, workers: int | N
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / CSV_NAME
     cols = columns(spec)
-    existing = read_rows(csv_path)
-    if existing and list(existing[0].keys()) != cols:
-        raise ValueError(f"{csv_path}: columns {list(existing[0].keys())} differ from this spec's {cols}; "
-                         "use another --out")
-    done = {r["run_id"] for r in existing}
-    tasks, seen = [], set(done)
-    for t in expand(spec, out):
-        if t["run_id"] not in seen:   # duplicate settings (random sampling) run once
-            seen.add(t["run_id"])
-            tasks.append(t)
-    new_file = not csv_path.is_file()
+    tasks = _pending(spec, out, csv_path, cols)
     bar = _Bar(len(tasks), progress)
     plotted = False
+    new_file = not csv_path.is_file()
     with csv_path.open("a", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols)
         if new_file:
@@ -474,36 +476,56 @@ def run_sweep(spec: SweepSpec | str | Path, out: str | Path, *, workers: int | N
             bar.step()
 
         if tasks and scheduler:
-            import distributed
-
-            client = distributed.Client(scheduler)
-            try:
-                futs = [client.submit(execute_run, t, pure=False) for t in tasks]
-                for f in distributed.as_completed(futs):
-                    record(f.result())
-            finally:
-                client.close()
-        elif tasks:
-            n = workers or os.cpu_count() or 1
-            if multiprocessing.get_start_method() == "fork":
-                try:
-                    warm_up()   # the forked workers inherit the loaded kernels (each would load them itself)
-                except Exception:  # noqa: BLE001 - only an optimisation: the workers load them then
-                    pass
-            with ProcessPoolExecutor(max_workers=min(n, len(tasks))) as ex:
-                futs = [ex.submit(execute_run, t) for t in tasks]
-                for f in cf_as_completed(futs):
-                    record(f.result())
-                fh.flush()
-                rows = read_rows(csv_path)
-                write_plots(rows, spec.keys, out, executor=ex if n > 1 else None)   # the plots in parallel too
-                plotted = True
+            _run_on_dask(tasks, scheduler, record)
+        elif tasks:   # the plots in the pool's workers too
+            _run_on_pool(tasks, workers, record,
+                         lambda ex: write_plots(read_rows(csv_path), spec.keys, out, executor=ex))
+            plotted = True
+    rows = read_rows(csv_path)
     if not plotted:
-        rows = read_rows(csv_path)
         write_plots(rows, spec.keys, out)
     best = best_runs(rows, spec.keys)
     (out / "best.json").write_text(json.dumps(best, indent=2) + "\n")
     return {"executed": len(tasks), "skipped": len(spec.runs) - len(tasks), "rows": rows, "best": best}
+
+
+def _pending(spec: SweepSpec, out: Path, csv_path: Path, cols: list[str]) -> list[dict[str, Any]]:
+    """The tasks of ``spec`` whose run is not in ``csv_path`` yet (each distinct setting once)."""
+    existing = read_rows(csv_path)
+    if existing and list(existing[0].keys()) != cols:
+        raise ValueError(f"{csv_path}: columns {list(existing[0].keys())} differ from this spec's {cols}; "
+                         "use another --out")
+    tasks, seen = [], {r["run_id"] for r in existing}
+    for t in expand(spec, out):
+        if t["run_id"] not in seen:   # duplicate settings (random sampling) run once
+            seen.add(t["run_id"])
+            tasks.append(t)
+    return tasks
+
+
+def _run_on_dask(tasks: list[dict[str, Any]], scheduler: str, record: Callable[[dict[str, Any]], None]) -> None:
+    """Every task on the dask.distributed cluster at ``scheduler``; ``record`` each row as it arrives."""
+    import distributed
+
+    client = distributed.Client(scheduler)
+    try:
+        futs = [client.submit(execute_run, t, pure=False) for t in tasks]
+        for f in distributed.as_completed(futs):
+            record(f.result())
+    finally:
+        client.close()
+
+
+def _run_on_pool(tasks: list[dict[str, Any]], workers: int | None, record: Callable[[dict[str, Any]], None],
+                 then: Callable[[ProcessPoolExecutor | None], Any]) -> None:
+    """Every task on a process pool (``workers``, default the cores); ``record`` each row as it arrives,
+    then call ``then`` with the pool (None for one worker) before it shuts down."""
+    n = workers or os.cpu_count() or 1
+    warm_up_for_fork()
+    with ProcessPoolExecutor(max_workers=min(n, len(tasks))) as ex:
+        for f in cf_as_completed([ex.submit(execute_run, t) for t in tasks]):
+            record(f.result())
+        then(ex if n > 1 else None)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -47,7 +47,6 @@ import csv
 import hashlib
 import json
 import math
-import multiprocessing
 import os
 import sys
 import time
@@ -59,7 +58,6 @@ from typing import Any
 
 import yaml
 from scara_common.params import DEFAULT_PATH, load_robot
-from scara_engine.compiled import warm_up
 
 from scara_design import sweep
 from scara_design.catalog import apply_motor, load_catalog, load_raw, set_dotted
@@ -252,11 +250,8 @@ class _Pool:
             self.slots = max(1, sum(self.client.nthreads().values()))
         else:
             self.slots = workers or os.cpu_count() or 1
-            if warm and multiprocessing.get_start_method() == "fork":
-                try:   # the forked workers inherit the loaded kernels (as scripts/sweep does)
-                    warm_up()
-                except Exception:  # noqa: BLE001 - only an optimisation
-                    pass
+            if warm:
+                sweep.warm_up_for_fork()
             self.ex = ProcessPoolExecutor(max_workers=self.slots)
 
     def submit(self, fn: Callable[..., Any], task: dict[str, Any]) -> Any:
@@ -387,11 +382,10 @@ def run_study(spec: TuneSpec | str | Path, out: str | Path, *, workers: int | No
     cache = {r["run_id"]: r for r in rows if r.get("status") == "ok"}
     todo = max(0, total - len(_finished(study)))
     bar = _Bar(todo, progress)
-    executed = reused = 0
     best_value: float | None = None
     new_file = not csv_path.is_file()
     pool = _Pool(workers, scheduler, warm=evaluate is None) if todo else None
-    fn = evaluate or sweep.execute_run
+    executed = reused = 0
     try:
         with csv_path.open("a", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=cols)
@@ -401,53 +395,72 @@ def run_study(spec: TuneSpec | str | Path, out: str | Path, *, workers: int | No
 
             def finish(trial, task: dict[str, Any], row: dict[str, Any]) -> None:
                 nonlocal best_value
-                from optuna.trial import TrialState
-
-                row = {**row, "trial": trial.number, "run_id": task["run_id"]}
-                ok = row.get("status") == "ok"
-                if ok:
-                    viol = violations(spec, row)
-                    value = _objective(spec, row)
-                    for m, v in viol.items():
-                        trial.set_constraint(m, v)
-                    worst = max(viol.values(), default=0.0)
-                    row.update(objective=value, feasible=worst <= 0, violation=max(0.0, worst))
-                    study.tell(trial, value)
-                    if worst <= 0 and (best_value is None or (value < best_value if spec.direction == "minimize"
-                                                              else value > best_value)):
-                        best_value = value
-                else:
-                    trial.set_user_attr("error", str(row.get("error", ""))[:500])
-                    row.update(objective=math.nan, feasible=False, violation=math.nan)
-                    study.tell(trial, state=TrialState.FAIL)
+                row = _tell(spec, study, trial, task, row)
+                if row["feasible"] and (best_value is None or _better(spec.direction, row["objective"], best_value)):
+                    best_value = row["objective"]
                 w.writerow({k: sweep._cell(row.get(k, "")) for k in cols})
                 fh.flush()
                 bar.step(best_value)
 
-            running: dict[Any, tuple[Any, dict[str, Any]]] = {}
-            asked = 0
-            while asked < todo or running:
-                while asked < todo and len(running) < pool.slots:
-                    trial = study.ask()
-                    asked += 1
-                    task = _task(spec, _suggest(trial, spec.params), out)
-                    if task["run_id"] in cache:      # a finished run of an interrupted study: not run again
-                        finish(trial, task, dict(cache[task["run_id"]]))
-                        reused += 1
-                        continue
-                    running[pool.submit(fn, task)] = (trial, task)
-                if not running:
-                    continue
-                for f in pool.wait_first(list(running)):
-                    trial, task = running.pop(f)
-                    finish(trial, task, f.result())
-                    executed += 1
+            if pool is not None:
+                executed, reused = _drive(spec, study, out, pool, evaluate or sweep.execute_run, todo, cache, finish)
     finally:
         if pool is not None:
             pool.close()
     rows = sweep.read_rows(csv_path)
     best = _write_outputs(spec, study, rows, out)
     return {"executed": executed, "reused": reused, "recovered": recovered, "best": best, "rows": rows}
+
+
+def _drive(spec: TuneSpec, study, out: Path, pool: _Pool, fn: Callable[[dict[str, Any]], dict[str, Any]], todo: int,
+           cache: dict[str, dict[str, str]], finish: Callable[[Any, dict[str, Any], dict[str, Any]], None]
+           ) -> tuple[int, int]:
+    """Ask ``todo`` trials, keeping every slot of ``pool`` busy, ``finish`` each as its run ends (a run
+    already in ``cache``, of an interrupted study, is read back instead); (executed, reused)."""
+    running: dict[Any, tuple[Any, dict[str, Any]]] = {}
+    asked = executed = reused = 0
+    while asked < todo or running:
+        while asked < todo and len(running) < pool.slots:
+            trial = study.ask()
+            asked += 1
+            task = _task(spec, _suggest(trial, spec.params), out)
+            if task["run_id"] in cache:      # a finished run of an interrupted study: not run again
+                finish(trial, task, dict(cache[task["run_id"]]))
+                reused += 1
+                continue
+            running[pool.submit(fn, task)] = (trial, task)
+        if not running:
+            continue
+        for f in pool.wait_first(list(running)):
+            trial, task = running.pop(f)
+            finish(trial, task, f.result())
+            executed += 1
+    return executed, reused
+
+
+def _tell(spec: TuneSpec, study, trial, task: dict[str, Any], row: dict[str, Any]) -> dict[str, Any]:
+    """Tell ``study`` the result ``row`` of ``trial`` (its constraints, or a failure); the row for
+    trials.csv with ``trial``, ``run_id``, ``objective``, ``feasible`` and ``violation``."""
+    from optuna.trial import TrialState
+
+    row = {**row, "trial": trial.number, "run_id": task["run_id"]}
+    if row.get("status") == "ok":
+        viol = violations(spec, row)
+        value = _objective(spec, row)
+        for m, v in viol.items():
+            trial.set_constraint(m, v)
+        worst = max(viol.values(), default=0.0)
+        row.update(objective=value, feasible=worst <= 0, violation=max(0.0, worst))
+        study.tell(trial, value)
+    else:
+        trial.set_user_attr("error", str(row.get("error", ""))[:500])
+        row.update(objective=math.nan, feasible=False, violation=math.nan)
+        study.tell(trial, state=TrialState.FAIL)
+    return row
+
+
+def _better(direction: str, value: float, than: float) -> bool:
+    return value < than if direction == "minimize" else value > than
 
 
 # --------------------------------------------------------------------------- outputs
