@@ -288,6 +288,13 @@ def _check_names(fields: Mapping[str, Any], topic: str, expected: Sequence[str] 
         raise ValueError(f"{topic}: name must be {list(expected)}, got {names}")
 
 
+def _stamped_floats(fields: Mapping[str, Any], topic: str, *arrays: str) -> tuple[Any, ...]:
+    """(tick, one 4-tuple of floats per named array) of a four-joint JointState of ``topic``."""
+    _check_names(fields, topic)
+    tick = _tick_of_header(fields, topic)
+    return (tick, *(tuple(_floats(_get(fields, a), f"{topic}.{a}", 4)) for a in arrays))
+
+
 def _joint_state(topic: str, tick: int, names: Sequence[str], position: Iterable[Any] = (),
                  velocity: Iterable[Any] = (), effort: Iterable[Any] = ()) -> WireMsg:
     tick = _tick(tick)
@@ -380,11 +387,7 @@ def encode_desired(sp: Setpoint) -> WireMsg:
 
 def decode_desired(fields: Mapping[str, Any]) -> tuple[int, tuple[float, ...], tuple[float, ...]]:
     """(tick, q_des, qd_des) from /scara/desired_joint_states fields."""
-    _check_names(fields, TOPIC_DESIRED)
-    tick = _tick_of_header(fields, TOPIC_DESIRED)
-    q = tuple(_floats(_get(fields, "position"), f"{TOPIC_DESIRED}.position", 4))
-    qd = tuple(_floats(_get(fields, "velocity"), f"{TOPIC_DESIRED}.velocity", 4))
-    return tick, q, qd
+    return _stamped_floats(fields, TOPIC_DESIRED, "position", "velocity")  # type: ignore[return-value]
 
 
 # --------------------------------------------------------------------------- axis controller
@@ -509,11 +512,7 @@ def encode_current_command(tick: int, speed_rad_s: Iterable[float], i_cmd_A: Ite
 
 def decode_current_command(fields: Mapping[str, Any]) -> tuple[int, tuple[float, ...], tuple[float, ...]]:
     """(tick, measured motor speed rad/s, current command A)."""
-    _check_names(fields, TOPIC_CURRENT_COMMAND)
-    tick = _tick_of_header(fields, TOPIC_CURRENT_COMMAND)
-    w = tuple(_floats(_get(fields, "velocity"), f"{TOPIC_CURRENT_COMMAND}.velocity", 4))
-    i = tuple(_floats(_get(fields, "effort"), f"{TOPIC_CURRENT_COMMAND}.effort", 4))
-    return tick, w, i
+    return _stamped_floats(fields, TOPIC_CURRENT_COMMAND, "velocity", "effort")  # type: ignore[return-value]
 
 
 # --------------------------------------------------------------------------- plant
@@ -566,12 +565,7 @@ def encode_motor_states(tick: int, angle_rad: Iterable[float], speed_rad_s: Iter
 def decode_joint_state_si(fields: Mapping[str, Any], topic: str = TOPIC_JOINT_STATES
                           ) -> tuple[int, tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
     """(tick, position, velocity, effort) of /scara/joint_states or /scara/motor_states."""
-    _check_names(fields, topic)
-    tick = _tick_of_header(fields, topic)
-    return (tick,
-            tuple(_floats(_get(fields, "position"), f"{topic}.position", 4)),
-            tuple(_floats(_get(fields, "velocity"), f"{topic}.velocity", 4)),
-            tuple(_floats(_get(fields, "effort"), f"{topic}.effort", 4)))
+    return _stamped_floats(fields, topic, "position", "velocity", "effort")  # type: ignore[return-value]
 
 
 def encode_robot_description(urdf: str) -> WireMsg:

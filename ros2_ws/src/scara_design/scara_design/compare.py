@@ -44,6 +44,7 @@ from scara_design.rundata import (
     settling_time,
     tcp_error_norm_mm,
 )
+from scara_design.summary import strict_json
 from scara_design.traces import Traces, current_ripple, load_traces
 from scara_design.verdicts import TCP_SPEC_MM
 
@@ -265,17 +266,6 @@ def _html(sets: Sequence[RunSet], rows: list[dict[str, Any]], pngs: dict[str, Pa
     return "\n".join(parts)
 
 
-def _strict(x: Any) -> Any:
-    """NaN/inf -> None (strict JSON)."""
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _strict(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_strict(v) for v in x]
-    return x
-
-
 def write_compare(run_dir: str | Path, others: Sequence[str | Path]) -> Path:
     """Compare ``run_dir`` with ``others``; write ``run_dir/report/compare/``; return its index.html."""
     sets = [load_compared(d) for d in (run_dir, *others)]
@@ -289,7 +279,7 @@ def write_compare(run_dir: str | Path, others: Sequence[str | Path]) -> Path:
     pngs = _plots(sets, out)
     payload = {"runs": [{"label": s.label, "dir": s.run_dir.name} for s in sets],
                "rows": [{**r, "diff": [list(d) for d in r["diff"]]} for r in rows]}
-    (out / "compare.json").write_text(json.dumps(_strict(payload), indent=2) + "\n")
+    (out / "compare.json").write_text(json.dumps(strict_json(payload), indent=2) + "\n")
     with (out / "compare.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["metric", "axis", *(s.label for s in sets), *(f"{s.label} - {sets[0].label}" for s in sets[1:])])

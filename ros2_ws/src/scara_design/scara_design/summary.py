@@ -56,7 +56,7 @@ from scara_common.records import (
 from scara_common.timebase import INTERP_POINTS, POSITION_TICKS, TICK_NS
 from scara_record import cdr as messages
 
-__all__ = ["summarize", "summarize_run", "per_axis", "following_error_series", "following_error_pulses",
+__all__ = ["summarize", "summarize_run", "strict_json", "per_axis", "following_error_series", "following_error_pulses",
            "faults_from_diagnostics",
            "SUMMARY_FILE", "NODE_ORDER"]
 
@@ -255,7 +255,7 @@ def summarize(
     if extra:
         summary.update(extra)
     if write:
-        (run_dir / SUMMARY_FILE).write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
+        (run_dir / SUMMARY_FILE).write_text(json.dumps(strict_json(summary), indent=2) + "\n")
     return summary
 
 
@@ -267,12 +267,12 @@ def summarize_run(result: Any, **kw: Any) -> dict[str, Any]:
     return result.summary
 
 
-def _jsonable(x: Any) -> Any:
+def strict_json(x: Any) -> Any:
     """NaN/inf -> None (strict JSON)."""
     if isinstance(x, float) and not math.isfinite(x):
         return None
     if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
+        return {k: strict_json(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [strict_json(v) for v in x]
     return x

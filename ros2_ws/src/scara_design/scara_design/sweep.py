@@ -82,8 +82,10 @@ from scara_design.summary import summarize_run
 __all__ = [
     "METRICS",
     "JOB_KEYS",
+    "RunSpec",
     "SweepSpec",
     "load_spec",
+    "make_task",
     "expand",
     "run_id",
     "execute_run",
@@ -117,8 +119,9 @@ DEFAULT_BAND_MM = 0.05
 
 
 @dataclass(frozen=True)
-class SweepSpec:
-    """A parsed sweep spec. ``keys``: swept parameters in spec order; ``runs``: their value sets."""
+class RunSpec:
+    """What every run of a sweep or a tuning study shares: the spec file, the base job and robot
+    files, the PWM mode, the settle band (mm) and whether run bags are kept."""
 
     path: str
     job: str
@@ -126,6 +129,12 @@ class SweepSpec:
     mode: str
     settle_band_mm: float
     keep_bags: bool
+
+
+@dataclass(frozen=True)
+class SweepSpec(RunSpec):
+    """A parsed sweep spec. ``keys``: swept parameters in spec order; ``runs``: their value sets."""
+
     keys: tuple[str, ...]
     runs: tuple[dict[str, Any], ...]
 
@@ -215,18 +224,23 @@ def _digest(path: str) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def run_id(spec: SweepSpec, values: dict[str, Any]) -> str:
+def run_id(spec: RunSpec, values: dict[str, Any]) -> str:
     """Stable id of one run: hash of its parameters, the job and robot file contents and the options."""
     key = {"params": values, "job": _digest(spec.job), "robot": _digest(spec.robot), "mode": spec.mode,
            "band_mm": spec.settle_band_mm}
     return hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+def make_task(spec: RunSpec, values: dict[str, Any], out: str | Path) -> dict[str, Any]:
+    """The task (a plain dict, picklable) of the run of ``spec`` with ``values``, under ``out``."""
+    return {"run_id": run_id(spec, values), "values": values, "job": spec.job, "robot": spec.robot,
+            "mode": spec.mode, "band_mm": spec.settle_band_mm, "keep_bag": spec.keep_bags,
+            "out": str(Path(out).resolve())}
+
+
 def expand(spec: SweepSpec, out: str | Path) -> list[dict[str, Any]]:
-    """One task (a plain dict, picklable) per run of the spec."""
-    out = str(Path(out).resolve())
-    return [{"run_id": run_id(spec, v), "values": v, "job": spec.job, "robot": spec.robot, "mode": spec.mode,
-             "band_mm": spec.settle_band_mm, "keep_bag": spec.keep_bags, "out": out} for v in spec.runs]
+    """One task (:func:`make_task`) per run of the spec."""
+    return [make_task(spec, v, out) for v in spec.runs]
 
 
 # --------------------------------------------------------------------------- one run

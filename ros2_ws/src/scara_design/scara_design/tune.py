@@ -62,6 +62,7 @@ from scara_common.params import DEFAULT_PATH, load_robot
 from scara_design import sweep
 from scara_design.catalog import apply_motor, load_catalog, load_raw, set_dotted
 from scara_design.figures import plt
+from scara_design.summary import strict_json
 
 __all__ = ["TuneSpec", "load_tune_spec", "violations", "run_study", "write_overlay", "main", "UNDEFINED"]
 
@@ -76,15 +77,9 @@ _DISTS = ("uniform", "log_uniform", "int_uniform", "choice")
 
 
 @dataclass(frozen=True)
-class TuneSpec:
+class TuneSpec(sweep.RunSpec):
     """A parsed tuning spec (see the module docstring)."""
 
-    path: str
-    job: str
-    robot: str
-    mode: str
-    settle_band_mm: float
-    keep_bags: bool
     trials: int
     seed: int
     sampler: str
@@ -224,10 +219,7 @@ def _objective(spec: TuneSpec, row: dict[str, Any]) -> float:
 
 
 def _task(spec: TuneSpec, values: dict[str, Any], out: Path) -> dict[str, Any]:
-    rid = sweep.run_id(spec, values)   # spec has the fields run_id reads: job, robot, mode, settle_band_mm
-    return {"run_id": rid, "values": values, "job": spec.job, "robot": spec.robot, "mode": spec.mode,
-            "band_mm": spec.settle_band_mm, "keep_bag": spec.keep_bags, "out": str(out.resolve()),
-            "metrics": list(spec.metrics_needed())}
+    return {**sweep.make_task(spec, values, out), "metrics": list(spec.metrics_needed())}
 
 
 def columns(spec: TuneSpec) -> list[str]:
@@ -595,7 +587,7 @@ def _write_outputs(spec: TuneSpec, study, rows: list[dict[str, str]], out: Path)
         best.update(trial=t.number, value=t.value, feasible=_is_feasible(t), params=values,
                     constraints=dict(t.constraints), run_id=row.get("run_id"), files=files,
                     metrics={m: sweep._num(row.get(m)) for m in sweep.METRICS} if row else {})
-    (out / "best.json").write_text(json.dumps(_strict(best), indent=2) + "\n")
+    (out / "best.json").write_text(json.dumps(strict_json(best), indent=2) + "\n")
     _plot(spec, study, out / "convergence.png")
     return best
 
@@ -610,16 +602,6 @@ def _params_of(spec: TuneSpec, t) -> dict[str, Any]:
             v = arg[enc.index(v)]
         out[k] = v
     return out
-
-
-def _strict(x: Any) -> Any:
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _strict(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_strict(v) for v in x]
-    return x
 
 
 def format_best(spec: TuneSpec, rows: list[dict[str, str]], n: int = BEST_ROWS) -> str:
