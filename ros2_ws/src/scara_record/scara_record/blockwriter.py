@@ -125,6 +125,20 @@ def _f64(buf, q, v, fbuf, fbytes):  # pragma: no cover - compiled
     return q + 8
 
 
+@numba.njit(cache=True, inline="always")
+def _f64x4(buf, q, d, v, fbuf, fbytes):  # pragma: no cover - compiled
+    """float64[] of the 4 values ``v`` at ``q``: the 4-aligned count, then the doubles 8-aligned
+    (relative to the byte after the encapsulation header at ``d``); returns the end."""
+    _u(buf, q, 4, 4)
+    q += 4
+    if (q - d - 4) & 7:
+        _u(buf, q, 0, 4)
+        q += 4
+    for i in range(4):
+        q = _f64(buf, q, v[i], fbuf, fbytes)
+    return q
+
+
 @numba.njit(cache=True)
 def _fixed(buf, pos, t, cid, ts, tm, vals, row, fbuf, fbytes):  # pragma: no cover - compiled
     """One fixed-layout message (template ``t`` with its float64 slots from ``vals[row]``); returns the end."""
@@ -156,25 +170,12 @@ def _pwm_msg(buf, pos, cid, ts, tm, nf, starts, codes, duty, rowf, fbuf, fbytes)
     _u(buf, q, nf, 4)
     q += 4
     for j in range(nf):
-        # positions: 4-aligned count, then the doubles 8-aligned (relative to the byte after the header)
-        _u(buf, q, 4, 4)
-        q += 4
-        if (q - d - 4) & 7:
-            _u(buf, q, 0, 4)
-            q += 4
-        for i in range(4):
-            q = _f64(buf, q, rowf[codes[j], i], fbuf, fbytes)
+        q = _f64x4(buf, q, d, rowf[codes[j]], fbuf, fbytes)   # positions = the bridge states
         _u(buf, q, 0, 4)       # velocities []
         _u(buf, q + 4, 0, 4)   # accelerations []
         q += 8
         if j == 0:             # effort = duty
-            _u(buf, q, 4, 4)
-            q += 4
-            if (q - d - 4) & 7:
-                _u(buf, q, 0, 4)
-                q += 4
-            for i in range(4):
-                q = _f64(buf, q, duty[i], fbuf, fbytes)
+            q = _f64x4(buf, q, d, duty, fbuf, fbytes)
         else:
             _u(buf, q, 0, 4)
             q += 4
