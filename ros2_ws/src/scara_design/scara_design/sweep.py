@@ -435,21 +435,28 @@ def write_plots(rows: Sequence[dict[str, str]], keys: Sequence[str], out: str | 
 
 
 class _Bar:
-    def __init__(self, total: int, enabled: bool = True) -> None:
+    """Progress of ``total`` runs on stderr (a terminal only): ``label [####--] done/total unit``, an
+    optional note, wall time and ETA."""
+
+    def __init__(self, total: int, enabled: bool = True, label: str = "sweep", unit: str = "runs") -> None:
         self.total, self.done, self.t0 = total, 0, time.perf_counter()
+        self.label, self.unit = label, unit
         self.enabled = enabled and sys.stderr.isatty()
 
-    def step(self) -> None:
+    def step(self, note: str = "") -> None:
         self.done += 1
-        if self.enabled:
-            frac = self.done / max(self.total, 1)
-            wall = time.perf_counter() - self.t0
-            eta = wall / self.done * (self.total - self.done)
-            bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
-            sys.stderr.write(f"\rsweep [{bar}] {self.done}/{self.total} runs  {wall:6.1f} s  ETA {eta:6.1f} s")
-            sys.stderr.flush()
-            if self.done == self.total:
-                sys.stderr.write("\n")
+        if not self.enabled:
+            return
+        frac = self.done / max(self.total, 1)
+        wall = time.perf_counter() - self.t0
+        eta = wall / self.done * (self.total - self.done)
+        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
+        note = f"  {note}" if note else ""
+        sys.stderr.write(f"\r{self.label} [{bar}] {self.done}/{self.total} {self.unit}{note}  {wall:6.1f} s  "
+                         f"ETA {eta:6.1f} s")
+        sys.stderr.flush()
+        if self.done == self.total:
+            sys.stderr.write("\n")
 
 
 def warm_up_for_fork() -> None:

@@ -49,7 +49,6 @@ import json
 import math
 import os
 import sys
-import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
@@ -265,26 +264,6 @@ class _Pool:
             self.ex.shutdown(wait=True, cancel_futures=True)
 
 
-class _Bar:
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.done, self.t0 = total, 0, time.perf_counter()
-        self.enabled = enabled and sys.stderr.isatty()
-
-    def step(self, best: float | None) -> None:
-        self.done += 1
-        if not self.enabled:
-            return
-        frac = self.done / max(self.total, 1)
-        wall = time.perf_counter() - self.t0
-        eta = wall / self.done * (self.total - self.done)
-        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
-        b = f"{best:.6g}" if best is not None and math.isfinite(best) else "-"
-        sys.stderr.write(f"\rtune [{bar}] {self.done}/{self.total} trials  best {b}  {wall:6.1f} s  ETA {eta:6.1f} s")
-        sys.stderr.flush()
-        if self.done == self.total:
-            sys.stderr.write("\n")
-
-
 # --------------------------------------------------------------------------- the study
 
 
@@ -373,7 +352,7 @@ def run_study(spec: TuneSpec | str | Path, out: str | Path, *, workers: int | No
         raise ValueError(f"{csv_path}: columns differ from this spec's; use another --out")
     cache = {r["run_id"]: r for r in rows if r.get("status") == "ok"}
     todo = max(0, total - len(_finished(study)))
-    bar = _Bar(todo, progress)
+    bar = sweep._Bar(todo, progress, "tune", "trials")
     best_value: float | None = None
     new_file = not csv_path.is_file()
     pool = _Pool(workers, scheduler, warm=evaluate is None) if todo else None
@@ -392,7 +371,8 @@ def run_study(spec: TuneSpec | str | Path, out: str | Path, *, workers: int | No
                     best_value = row["objective"]
                 w.writerow({k: sweep._cell(row.get(k, "")) for k in cols})
                 fh.flush()
-                bar.step(best_value)
+                shown = f"{best_value:.6g}" if best_value is not None and math.isfinite(best_value) else "-"
+                bar.step(f"best {shown}")
 
             if pool is not None:
                 executed, reused = _drive(spec, study, out, pool, evaluate or sweep.execute_run, todo, cache, finish)
