@@ -15,7 +15,7 @@ from scara_common.params import load_robot
 from scara_common.records import PwmSchedule, Setpoint, SpeedCommand
 from scara_common.timebase import TICK_NS
 from scara_design import report, rundata
-from scara_record import cdr
+from scara_record import fastcdr
 from scara_record.bag import BagWriter
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -181,15 +181,15 @@ def test_report_of_an_engine_run(tmp_path):
     assert abs(run.v_mean).max() <= run.params.drive.bus_voltage_V
     # the raw-CDR fast path of /scara/pwm gives what the generic decoder gives, value for value
     calls = []
-    real = cdr.pwm_from_cdr_fast
+    real = fastcdr.pwm_from_bytes
     counting = lambda data: calls.append(1) or real(data)  # noqa: E731
     try:
-        cdr.pwm_from_cdr_fast = counting
+        fastcdr.pwm_from_bytes = counting
         fast = rundata.load_run(run_dir)
-        cdr.pwm_from_cdr_fast = lambda data: None     # every message through wire.decode_pwm
+        fastcdr.pwm_from_bytes = lambda data: None     # every message through wire.decode_pwm
         generic = rundata.load_run(run_dir)
     finally:
-        cdr.pwm_from_cdr_fast = real
+        fastcdr.pwm_from_bytes = real
     assert len(calls) == len(fast.t_pwm) > 0
     for name in ("t_pwm", "duty", "v_mean", "t_cmd", "cmd_volts", "q"):
         np.testing.assert_array_equal(getattr(fast, name), getattr(generic, name))

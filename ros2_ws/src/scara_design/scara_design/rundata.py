@@ -24,7 +24,7 @@ from scara_common.timebase import TICK_NS
 from scara_main.job import load_job
 from scara_main.planner import Plan
 from scara_plant.model import averaged_voltage
-from scara_record import cdr
+from scara_record import cdr, fastcdr
 from scara_record.bag import multi_joint_state_arrays
 
 __all__ = ["RunData", "load_run", "run_plan", "hermite", "desired_at", "fk_xy", "fk_xyz", "tcp_error_mm",
@@ -71,7 +71,7 @@ def _params_for(run_dir: Path, summary: dict[str, Any]) -> RobotParams:
 def load_run(run_dir: str | Path, params: RobotParams | None = None) -> RunData:
     """Read ``run_dir/bag`` and ``run_dir/summary.json`` (optional) into a :class:`RunData`.
 
-    /scara/pwm is read as raw CDR (:func:`scara_record.cdr.pwm_from_cdr`); its mean voltage per
+    /scara/pwm is read as raw CDR (:func:`scara_record.fastcdr.pwm_from_bytes`); its mean voltage per
     period is the plant's averaged-mode voltage (:func:`scara_plant.model.averaged_voltage`).
     """
     run_dir = Path(run_dir)
@@ -86,8 +86,10 @@ def load_run(run_dir: str | Path, params: RobotParams | None = None) -> RunData:
             sc = wire.decode_speed_command(msg)
             t_cmd.append(sc.tick * TICK_NS * 1e-9)
             volts.append(sc.volts)
-        else:
-            s = cdr.pwm_from_cdr(msg)
+        else:   # raw CDR: the template codec, the generic decoder for any other layout
+            s = fastcdr.pwm_from_bytes(msg)
+            if s is None:
+                s = wire.decode_pwm(cdr.deserialize(msg, wire.TOPIC_TYPES[TOPIC_PWM]))
             t_pwm.append(s.tick * TICK_NS * 1e-9)
             duty.append(s.duty)
             vm.append(averaged_voltage(s, dcv, TICK_NS))

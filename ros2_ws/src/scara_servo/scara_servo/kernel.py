@@ -288,7 +288,7 @@ def trip_faults(params: RobotParams, pa: np.ndarray, sa: np.ndarray) -> list[Fau
 
 
 def status(pa: np.ndarray, sa: np.ndarray) -> dict[str, str]:
-    """The driver's /diagnostics values of a state (without the fault keys, see FaultLatch)."""
+    """The driver's /diagnostics values of a state (without the fault keys, see KernelFaults)."""
     p, s = pa[0], sa[0]
     last = int(s["last_tick"])
     return {
