@@ -119,3 +119,33 @@ def test_pwm_decode_refuses_invalid_schedules():
         assert fastcdr.decode(mf.TOPIC_PWM, cdr.fields_to_cdr(mf.JOINT_TRAJECTORY, fields)) is None
     assert fastcdr.decode(mf.TOPIC_PWM, cdr.wire_to_cdr(mf.encode_pwm(good))) == good
     assert not math.isnan(good.duty[0])
+
+
+def test_pwm_codec_is_thread_safe():
+    # a sweep's dask workers can be threads of one process: each thread decodes its own messages
+    import sys
+    import threading
+
+    gen = PwmGenerator(load_robot())
+    work = [[gen.schedule(k, (0.1 * t + 0.01 * (k % 7), -0.2, 0.3, -0.4)) for k in range(200)] for t in range(4)]
+    data = [[fastcdr.pwm_bytes(s) for s in w] for w in work]
+    bad: list[int] = []
+
+    def run(t: int) -> None:
+        for _ in range(10):
+            for s, b in zip(work[t], data[t], strict=True):
+                got = fastcdr.pwm_from_bytes(b)
+                if got is None or got.starts_ns != s.starts_ns or got.duty != s.duty or fastcdr.pwm_bytes(s) != b:
+                    bad.append(t)
+
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        threads = [threading.Thread(target=run, args=(t,)) for t in range(4)]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+    finally:
+        sys.setswitchinterval(old)
+    assert not bad

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import struct
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
@@ -402,14 +403,22 @@ class _PwmScratch:
         self.duty = np.zeros(4)
 
 
-_PW = _PwmScratch()
+_LOCAL = threading.local()
+
+
+def _scratch() -> _PwmScratch:
+    """This thread's scratch arrays: codecs may run in threads of one process (a sweep's dask workers)."""
+    w = getattr(_LOCAL, "pwm", None)
+    if w is None:
+        w = _LOCAL.pwm = _PwmScratch()
+    return w
 
 
 def pwm_bytes(s: PwmSchedule) -> bytes:
     """CDR of a /scara/pwm schedule (its row codes, computed if the producer did not carry them)."""
     codes = s.codes if s.codes is not None else tuple(ROW_INDEX[tuple(r)] for r in s.states)
     n = len(s.starts_ns)
-    w = _PW
+    w = _scratch()
     w.starts[:n] = s.starts_ns
     w.codes[:n] = codes
     w.duty[:] = s.duty
@@ -419,7 +428,7 @@ def pwm_bytes(s: PwmSchedule) -> bytes:
 
 def pwm_from_bytes(data: bytes) -> PwmSchedule | None:
     """The PwmSchedule (with its row codes) of a /scara/pwm CDR of the canonical layout, else None."""
-    w = _PW
+    w = _scratch()
     stamp, nf = parse_pwm(np.frombuffer(data, np.uint8), w.prefix, TICK_NS, w.starts, w.codes, w.duty)
     if nf < 0 or stamp % TICK_NS:
         return None
