@@ -212,21 +212,8 @@ def summarize(
     d = _read(bag)
     sim_s = d["last_sensor_ns"] / 1e9
     rated = [m.rated_torque_Nm for m in params.motors]
-    tau = d["tau_m"]
-    if len(tau):
-        peak = np.abs(tau).max(axis=0)
-        rms = np.sqrt(np.mean(tau * tau, axis=0))
-    else:
-        peak = rms = np.full(4, math.nan)
-    if len(d["q"]) and len(d["q_des"]):
-        q_final, q_target = d["q"][-1], d["q_des"][-1]
-        p_final = np.array(forward_kinematics(params, q_final)[:3])
-        p_target = np.array(forward_kinematics(params, q_target)[:3])
-        dp = p_final - p_target
-        tcp_mm = math.sqrt(float(dp[0] * dp[0] + dp[1] * dp[1] + dp[2] * dp[2])) * 1e3   # no BLAS: same bits anywhere
-        joint_err = _display_units(q_target - q_final)
-    else:
-        tcp_mm, joint_err = math.nan, np.full(4, math.nan)
+    peak, rms = _torque_stats(d["tau_m"])
+    tcp_mm, joint_err = _final_errors(params, d["q"], d["q_des"])
     s_minus_1 = joint_to_counts(params, d["q_des"][0], rounding="nearest") if len(d["q_des"]) else None
     fe = following_error_pulses(d["axis_ticks"], d["axis_counts"], d["setpoints"], s_minus_1)
     peak_speed = _display_units(np.abs(d["qd"]).max(axis=0)) if len(d["qd"]) else np.full(4, math.nan)
@@ -257,6 +244,26 @@ def summarize(
     if write:
         (run_dir / SUMMARY_FILE).write_text(json.dumps(strict_json(summary), indent=2) + "\n")
     return summary
+
+
+def _torque_stats(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per axis peak |K_t I_a| and its RMS over the run (N m; NaN without motor states)."""
+    if not len(tau):
+        return np.full(4, math.nan), np.full(4, math.nan)
+    return np.abs(tau).max(axis=0), np.sqrt(np.mean(tau * tau, axis=0))
+
+
+def _final_errors(params: RobotParams, q: np.ndarray, q_des: np.ndarray) -> tuple[float, np.ndarray]:
+    """|P(q_final) - P(q_target)| (x y z, mm) and q_target - q_final per axis (deg; Z mm) of the last
+    joint state and the last desired state (NaN without them)."""
+    if not (len(q) and len(q_des)):
+        return math.nan, np.full(4, math.nan)
+    q_final, q_target = q[-1], q_des[-1]
+    p_final = np.array(forward_kinematics(params, q_final)[:3])
+    p_target = np.array(forward_kinematics(params, q_target)[:3])
+    dp = p_final - p_target
+    tcp_mm = math.sqrt(float(dp[0] * dp[0] + dp[1] * dp[1] + dp[2] * dp[2])) * 1e3   # no BLAS: same bits anywhere
+    return tcp_mm, _display_units(q_target - q_final)
 
 
 def summarize_run(result: Any, **kw: Any) -> dict[str, Any]:
