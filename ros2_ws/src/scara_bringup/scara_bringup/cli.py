@@ -21,16 +21,26 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import importlib
 import importlib.util
 import json
 import math
 import os
+import signal
 import sys
 from pathlib import Path
 from typing import Any
 
 from scara_common.params import AXES, ParameterError, RobotParams, load_robot
+from scara_design.report import write_report
+from scara_design.summary import summarize_run
+from scara_engine.compiled import run_compiled
+from scara_engine.inprocess import run_inprocess
+from scara_main import jobs_dir
+from scara_main.controller import from_job_file
+from scara_main.job import JobError, load_job_params
+
+from scara_bringup.compose import parse_group
+from scara_bringup.launcher import RosRunError, process_groups, run_ros
 
 __all__ = ["main", "default_engine", "default_job", "format_summary"]
 
@@ -39,22 +49,17 @@ ROOT = Path(__file__).resolve().parents[4]
 
 def default_job() -> Path:
     """The shipped Fig. 8 job file."""
-    spec = importlib.util.find_spec("scara_main")
-    assert spec is not None and spec.origin is not None
-    return Path(spec.origin).parent / "jobs" / "fig8.yaml"
+    return jobs_dir() / "fig8.yaml"
 
 
-def _optional(module: str, attr: str) -> Any:
-    try:
-        mod = importlib.import_module(module)
-    except ImportError:
-        return None
-    return getattr(mod, attr, None)
+def ros_available() -> bool:
+    """rclpy is importable (the ROS engine's nodes need it; the launcher itself does not)."""
+    return importlib.util.find_spec("rclpy") is not None
 
 
 def default_engine() -> str:
-    """``ros`` when the ROS launcher is available, else ``inprocess``."""
-    return "ros" if callable(_optional("scara_bringup.launcher", "run_ros")) else "inprocess"
+    """``ros`` when ROS (rclpy) is available, else ``inprocess``."""
+    return "ros" if ros_available() else "inprocess"
 
 
 def _fail(msg: str) -> int:
@@ -111,9 +116,6 @@ def _parser() -> argparse.ArgumentParser:
 
 def _validate(job: Path, robot: str | None) -> tuple[RobotParams, Any]:
     """Load the robot, load and plan the job; raises ParameterError / JobError."""
-    from scara_main.controller import from_job_file
-    from scara_main.job import load_job_params
-
     params = load_robot(robot) if robot is not None else load_job_params(job)
     _, plan, main = from_job_file(job, params)
     return params, main
@@ -123,8 +125,6 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     engine = args.engine or default_engine()
     job = Path(args.job) if args.job else default_job()
-
-    from scara_main.job import JobError
 
     try:
         if job.is_dir():
@@ -154,19 +154,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.compose:
         if engine != "ros":
             return _fail("--compose: only with --engine ros")
-        from scara_bringup.compose import parse_group
-        from scara_bringup.launcher import process_groups
-
         try:
             compose = [parse_group(g) for g in args.compose]
             process_groups(compose, external_plant=args.external_plant)
         except ValueError as exc:
             return _fail(f"--compose: {exc}")
-    run_ros = None
-    if engine == "ros":
-        run_ros = _optional("scara_bringup.launcher", "run_ros")
-        if not callable(run_ros):
-            return _fail("--engine ros: scara_bringup.launcher.run_ros is not available (use --engine inprocess)")
+    if engine == "ros" and not ros_available():
+        return _fail("--engine ros: rclpy is not importable (run scripts/setup, or use --engine inprocess)")
 
     if args.out:
         out = Path(args.out)
@@ -179,8 +173,6 @@ def main(argv: list[str] | None = None) -> int:
     progress = not args.no_progress
     if engine == "ros":
         extra = {} if args.stall_timeout is None else {"stall_timeout_s": args.stall_timeout}
-        from scara_bringup.launcher import RosRunError
-
         try:
             res = run_ros(job, args.robot, out, pwm_mode=args.pwm, external_plant=args.external_plant,
                           compose=compose, progress=progress, domain_id=domain_id, **extra)
@@ -192,28 +184,20 @@ def main(argv: list[str] | None = None) -> int:
         if res.failed_node is not None or (res.returncode != 0 and stop_signal is None):
             print(f"error: ROS run failed: node {res.failed_node or '-'}: {res.message}", file=sys.stderr)
     else:
-        from scara_design.summary import summarize_run
-        from scara_engine.compiled import run_compiled
-        from scara_engine.inprocess import run_inprocess
-
         run = run_compiled if args.fast else run_inprocess
         res = run(job, params=params, out_dir=out, mode=args.pwm, progress=progress, robot_file=args.robot)
         summary, ok, interrupted = summarize_run(res), True, res.interrupted
         stop_signal = getattr(res, "stop_signal", None)
     if stop_signal is not None:
-        import signal as _signal
-
-        print(f"interrupted by {_signal.Signals(stop_signal).name}: bag closed, summary.json marked interrupted",
+        print(f"interrupted by {signal.Signals(stop_signal).name}: bag closed, summary.json marked interrupted",
               file=sys.stderr)
 
     if stop_signal is None and not args.no_report and (out / "bag" / "metadata.yaml").exists():
-        write_report = _optional("scara_design.report", "write_report")
-        if callable(write_report):
-            try:
-                html = write_report(out)
-                print(f"report: {html}", file=sys.stderr)
-            except Exception as exc:  # noqa: BLE001 - a broken report must not lose the run
-                print(f"warning: report failed: {exc}", file=sys.stderr)
+        try:
+            html = write_report(out)
+            print(f"report: {html}", file=sys.stderr)
+        except Exception as exc:  # noqa: BLE001 - a broken report must not lose the run
+            print(f"warning: report failed: {exc}", file=sys.stderr)
     if not summary and (out / "summary.json").exists():
         summary = json.loads((out / "summary.json").read_text())
     if summary:

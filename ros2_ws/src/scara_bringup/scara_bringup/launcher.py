@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+import yaml
 from scara_common import records as c
 from scara_common import schedule
 from scara_common.graph import BLOCKS, GRAPH
@@ -44,6 +45,7 @@ from scara_design.summary import summarize
 from scara_engine.progress import Progress
 from scara_main.controller import from_job_file
 from scara_main.job import load_job_params
+from scara_record.bag import recover_bag
 
 __all__ = ["RosRunResult", "RosRunError", "run_ros", "expected_counts", "stalled_node", "DomainLock", "stop_processes",
            "NODES", "STALL_TIMEOUT_S", "process_groups", "start_process"]
@@ -247,8 +249,6 @@ def process_groups(compose: Sequence[Sequence[str]] = (), *, external_plant: boo
 
 def _params_file(path: Path, group: tuple[str, ...], params: Mapping[str, Mapping[str, Any]]) -> Path:
     """A ROS 2 params file with one section per node of ``group``."""
-    import yaml
-
     doc = {f"/{BLOCKS[b].node}": {"ros__parameters": dict(params[b])} for b in group}
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path
@@ -317,8 +317,6 @@ def _exit_text(code: int | None) -> str:
 
 def _recover(bag: Path) -> bool:
     """Rebuild ``bag`` from its complete chunks (its writer died); the unclosed one is removed."""
-    from scara_record.bag import recover_bag
-
     if not bag.exists() or (bag / "metadata.yaml").exists():
         return False
     broken = bag.with_name(bag.name + ".unclosed")

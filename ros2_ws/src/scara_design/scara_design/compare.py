@@ -14,7 +14,7 @@ following_error_counts    summary.json ``max_following_error_pulses``
 rms_following_error       RMS of r_k - counts(k) over the run (counts)
 final_tcp_error_mm        summary.json ``final_tcp_error_mm``
 settling_time_s           entry into the 0.05 mm band for good after the last motion
-                          (:func:`scara_design.sweep.settling_time`; plan from the run's job)
+                          (:func:`scara_design.rundata.settling_time`; plan from the run's job)
 ========================= ===================================================================
 """
 
@@ -32,6 +32,21 @@ from typing import Any
 
 import numpy as np
 from scara_common.params import AXES
+from scara_main.planner import Plan
+
+from scara_design.figures import axes_grid, decimate, finish, own_scale, plt
+from scara_design.rundata import (
+    RunData,
+    load_run,
+    motion_end_s,
+    moving_axes,
+    run_plan,
+    settling_time,
+    tcp_error_norm_mm,
+)
+from scara_design.summary import strict_json
+from scara_design.traces import Traces, current_ripple, load_traces
+from scara_design.verdicts import TCP_SPEC_MM
 
 __all__ = ["AXIS_METRICS", "RUN_METRICS", "PLOTS", "RunSet", "load_compared", "compare_table", "write_compare"]
 
@@ -48,9 +63,9 @@ class RunSet:
 
     label: str
     run_dir: Path
-    run: Any
-    traces: Any
-    plan: Any
+    run: RunData
+    traces: Traces
+    plan: Plan | None
     metrics: dict[str, Any]
 
 
@@ -61,12 +76,6 @@ def _label(run_dir: Path, summary: dict[str, Any]) -> str:
 
 def load_compared(run_dir: str | Path) -> RunSet:
     """Load one run and compute its comparison metrics."""
-    from scara_design.figures import motion_end_s, tcp_error_norm_mm
-    from scara_design.report import load_run, run_plan
-    from scara_design.sweep import settling_time
-    from scara_design.traces import current_ripple, load_traces
-    from scara_design.verdicts import TCP_SPEC_MM
-
     run_dir = Path(run_dir)
     run = load_run(run_dir)
     s = run.summary
@@ -115,26 +124,22 @@ def compare_table(sets: Sequence[RunSet]) -> list[dict[str, Any]]:
 
 
 def _plots(sets: Sequence[RunSet], out: Path) -> dict[str, Path]:
-    from scara_design.figures import (
-        axes_grid,
-        decimate,
-        finish,
-        motion_end_s,
-        own_scale,
-        plt,
-        tcp_error_norm_mm,
-    )
-    from scara_design.report import moving_axes
-    from scara_design.verdicts import TCP_SPEC_MM
-
     pyplot = plt()
     paths = {name: out / f"compare_{name}.png" for name in PLOTS}
-    first = sets[0]
-    p = first.run.params
-    kt = p.motor_array("kt_Nm_per_A")
     moving = sorted(set().union(*(moving_axes(s.run) for s in sets)))
     colours = [f"C{i}" for i in range(len(sets))]
+    _torque(pyplot, sets, colours, paths["torque"])
+    _current(pyplot, sets, moving, colours, paths["current"])
+    _following_error(pyplot, sets, moving, colours, paths["following_error"])
+    _tcp_error(pyplot, sets, colours, paths["tcp_error"])
+    pyplot.close("all")
+    return paths
 
+
+def _torque(pyplot, sets: Sequence[RunSet], colours: list[str], path: Path) -> None:
+    """K_t I_a per axis of every run on one scale, the first run's rated torque and peak capacity noted."""
+    p = sets[0].run.params
+    kt = p.motor_array("kt_Nm_per_A")
     fig, axs = axes_grid(pyplot, 4, "Motor torque $K_t I_a$ per axis")
     for i, ax in enumerate(axs):
         ys = []
@@ -145,9 +150,12 @@ def _plots(sets: Sequence[RunSet], out: Path) -> dict[str, Path]:
         own_scale(ax, ys, [(p.motors[i].rated_torque_Nm, "rated", "tab:orange"),
                            (p.drive.current_limit_A[i] * kt[i], "peak capacity", "tab:red")], "N m")
         ax.set_ylabel(f"{AXES[i]} (N m)")
-    finish(fig, axs, paths["torque"])
+    finish(fig, axs, path)
 
-    # sensed current: whole run and a zoom on the first run's peak torque
+
+def _current(pyplot, sets: Sequence[RunSet], moving: list[int], colours: list[str], path: Path) -> None:
+    """Sensed current of every run: the whole run and a zoom on the first run's peak torque."""
+    first = sets[0]
     fig, axs = axes_grid(pyplot, len(moving), f"Sensed armature current (0.2 ms A/D); right: {ZOOM_S * 1e3:.0f} ms "
                          "around the first run's peak", cols=2)
     for row, i in enumerate(moving):
@@ -163,9 +171,12 @@ def _plots(sets: Sequence[RunSet], out: Path) -> dict[str, Path]:
         left.set_ylabel(f"{AXES[i]} current (A)")
         right.set_ylabel("A")
         left.axvspan(t_peak - ZOOM_S / 2, t_peak + ZOOM_S / 2, color="0.5", alpha=0.15)
-    finish(fig, axs, paths["current"])
+    finish(fig, axs, path)
 
-    # following error r_k - counts(k), and each other run minus the first at the same ticks
+
+def _following_error(pyplot, sets: Sequence[RunSet], moving: list[int], colours: list[str], path: Path) -> None:
+    """r_k - counts(k) of every run, and each other run minus the first at the same ticks."""
+    first = sets[0]
     fig, axs = axes_grid(pyplot, len(moving), "Following error $r_k$ - counts(k) (counts); right: run - first run",
                          cols=2)
     for row, i in enumerate(moving):
@@ -180,8 +191,12 @@ def _plots(sets: Sequence[RunSet], out: Path) -> dict[str, Path]:
                            label=f"{s.label} - first: max |.| {np.max(np.abs(d)):.0f} counts")
         left.set_ylabel(f"{AXES[i]} (counts)")
         right.set_ylabel("difference (counts)")
-    finish(fig, axs, paths["following_error"])
+    finish(fig, axs, path)
 
+
+def _tcp_error(pyplot, sets: Sequence[RunSet], colours: list[str], path: Path) -> None:
+    """|TCP error| of every run over the run, and the settle window with each run's settling time."""
+    first = sets[0]
     fig, axs = pyplot.subplots(2, 1, figsize=(9, 6.4), squeeze=False)
     axs = axs[:, 0]
     fig.suptitle("TCP error |P(desired) - P(actual)| (x, y, z); bottom: the settle window")
@@ -199,9 +214,7 @@ def _plots(sets: Sequence[RunSet], out: Path) -> dict[str, Path]:
     axs[1].axhspan(0, TCP_SPEC_MM, color="tab:green", alpha=0.15, label=f"{TCP_SPEC_MM} mm band")
     axs[1].set_ylim(0, 4 * TCP_SPEC_MM)
     axs[1].set_ylabel("mm")
-    finish(fig, axs, paths["tcp_error"])
-    pyplot.close("all")
-    return paths
+    finish(fig, axs, path)
 
 
 # --------------------------------------------------------------------------- output
@@ -253,17 +266,6 @@ def _html(sets: Sequence[RunSet], rows: list[dict[str, Any]], pngs: dict[str, Pa
     return "\n".join(parts)
 
 
-def _strict(x: Any) -> Any:
-    """NaN/inf -> None (strict JSON)."""
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _strict(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_strict(v) for v in x]
-    return x
-
-
 def write_compare(run_dir: str | Path, others: Sequence[str | Path]) -> Path:
     """Compare ``run_dir`` with ``others``; write ``run_dir/report/compare/``; return its index.html."""
     sets = [load_compared(d) for d in (run_dir, *others)]
@@ -277,7 +279,7 @@ def write_compare(run_dir: str | Path, others: Sequence[str | Path]) -> Path:
     pngs = _plots(sets, out)
     payload = {"runs": [{"label": s.label, "dir": s.run_dir.name} for s in sets],
                "rows": [{**r, "diff": [list(d) for d in r["diff"]]} for r in rows]}
-    (out / "compare.json").write_text(json.dumps(_strict(payload), indent=2) + "\n")
+    (out / "compare.json").write_text(json.dumps(strict_json(payload), indent=2) + "\n")
     with (out / "compare.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["metric", "axis", *(s.label for s in sets), *(f"{s.label} - {sets[0].label}" for s in sets[1:])])

@@ -1,4 +1,4 @@
-"""The report's figures (matplotlib, Agg): one PNG per plot of :data:`scara_design.report.PLOTS`.
+"""The report's figures (matplotlib, Agg): one PNG per plot of :data:`PLOTS` (listed in scara_design.report).
 
 Conventions that keep the plots honest at a glance:
 
@@ -16,19 +16,38 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from scara_common.params import AXES, RobotParams
 
+from scara_design.rundata import (
+    RunData,
+    desired_at,
+    motion_end_s,
+    moving_axes,
+    settling_time,
+    tcp_error_mm,
+    tcp_error_norm_mm,
+)
+from scara_design.traces import Traces
 from scara_design.verdicts import TCP_SPEC_MM
 
-if TYPE_CHECKING:
-    from scara_design.report import RunData
-    from scara_design.traces import Traces
+__all__ = ["PLOTS", "MAX_PLOT_POINTS", "plt", "unit", "decimate", "own_scale", "mark_faults", "axes_grid", "finish",
+           "plot_run"]
 
-__all__ = ["MAX_PLOT_POINTS", "plt", "unit", "decimate", "own_scale", "mark_faults", "motion_end_s",
-           "tcp_error_norm_mm", "plot_run"]
+#: the report's plots, one PNG each (described in scara_design.report)
+PLOTS = (
+    "motor_torque",
+    "joint_position",
+    "joint_velocity",
+    "position_difference",
+    "velocity_difference",
+    "tcp_error",
+    "motor_current",
+    "supply_voltage",
+    "speed_command",
+)
 
 MAX_PLOT_POINTS = 4000  # per line; the 5 kHz topics are decimated to this
 NEAR = 1.5              # a limit line within NEAR x the signal's extent is drawn, else noted
@@ -116,32 +135,6 @@ def finish(fig, axs, path: Path, xlabel: str = "time (s)", rect: tuple[float, ..
     fig.clf()
 
 
-def motion_end_s(run: RunData, plan: Any = None) -> float:
-    """End (s) of the last motion: from the plan when given (``Plan.segment_bounds``), else the first
-    desired sample from which the desired state stays at its final value (16 ms resolution)."""
-    if plan is not None and plan.segment_bounds():
-        from scara_common.timebase import TICK_NS
-
-        return plan.segment_bounds()[-1][1] * TICK_NS * 1e-9
-    if len(run.q_des) < 2:
-        return float(run.t_des[0]) if len(run.t_des) else 0.0
-    moving = np.any(np.abs(run.q_des - run.q_des[-1]) > 1e-12, axis=1)
-    idx = np.flatnonzero(moving)
-    return float(run.t_des[idx[-1] + 1]) if len(idx) else float(run.t_des[0])
-
-
-def tcp_error_norm_mm(run: RunData, plan: Any = None) -> np.ndarray:
-    """|P(q_des(t)) - P(q(t))| (x, y, z) in mm at the joint-state stamps; q_des from the plan when
-    given (the sweep's ``settling_time_s`` definition), else the interpolated desired states."""
-    from scara_design.report import desired_at
-    from scara_design.sweep import fk_xyz
-
-    if not len(run.t_joint):
-        return np.zeros(0)
-    q_des = plan.sample(run.t_joint)[0] if plan is not None else desired_at(run, run.t_joint)[0]
-    return np.linalg.norm(fk_xyz(run.params, q_des) - fk_xyz(run.params, run.q), axis=1) * 1e3
-
-
 def _title(base: str, case: str | None, fig: dict[str, str]) -> str:
     return f"{base} ({fig[case]})" if case in fig else base
 
@@ -150,18 +143,30 @@ def plot_run(run: RunData, traces: Traces, out: Path, case: str | None = None, p
              ) -> dict[str, Path]:
     """Write every plot of the run to ``out/<name>.png``; return {name: path}. ``plan``: the run's
     :class:`scara_main.planner.Plan` if known (exact motion end for the settle window)."""
-    from scara_design.report import PLOTS, desired_at, moving_axes, tcp_error_mm
-
     pyplot = plt()
-    p = run.params
-    faults = run.faults
     paths = {name: out / f"{name}.png" for name in PLOTS}
     moving = moving_axes(run)
+    q_des, qd_des = desired_at(run, run.t_joint)
+    _motor_torque(pyplot, run, case, paths["motor_torque"])
+    _joint_tracking(pyplot, run, moving, run.q, q_des, "pos", case, paths["joint_position"])
+    _joint_tracking(pyplot, run, moving, run.qd, qd_des, "vel", case, paths["joint_velocity"])
+    _following_error(pyplot, run, traces, moving, case, paths["position_difference"])
+    _velocity_difference(pyplot, run, moving, qd_des, case, paths["velocity_difference"])
+    _tcp_error(pyplot, run, tcp_error_mm(run), plan, case, paths["tcp_error"])
+    _motor_current(pyplot, run, paths["motor_current"])
+    _supply_voltage(pyplot, run, paths["supply_voltage"])
+    _speed_command(pyplot, run, paths["speed_command"])
+    pyplot.close("all")
+    return paths
+
+
+def _motor_torque(pyplot, run: RunData, case: str | None, path: Path) -> None:
+    """K_t I_a per axis on its own scale, rated torque and peak capacity (current limit x K_t) noted."""
+    p = run.params
     kt = p.motor_array("kt_Nm_per_A")
     rated = p.motor_array("rated_torque_Nm")
     cap = np.asarray(p.drive.current_limit_A) * kt
     fig7 = {"fig7": "paper Fig. 7: every joint full range, 4 kg, full speed"}
-
     fig, axs = axes_grid(pyplot, 4, _title("Motor torque $K_t I_a$ per axis", case, fig7))
     tm, tau = decimate(run.t_motor, run.motor_torque)
     for i, ax in enumerate(axs):
@@ -169,62 +174,68 @@ def plot_run(run: RunData, traces: Traces, out: Path, case: str | None = None, p
         own_scale(ax, [tau[:, i]], [(rated[i], "rated", "tab:orange"),
                                     (cap[i], "peak capacity (current limit x $K_t$)", "tab:red")], "N m")
         ax.set_ylabel(f"{AXES[i]} torque (N m)")
-        mark_faults(ax, faults)
-    finish(fig, axs, paths["motor_torque"])
+        mark_faults(ax, run.faults)
+    finish(fig, axs, path)
 
-    q_des, qd_des = desired_at(run, run.t_joint)
-    tj = run.t_joint
-    for name, kind, act, des, title, figname in (
-        ("joint_position", "pos", run.q, q_des, "Desired and actual joint position", "Fig. 8"),
-        ("joint_velocity", "vel", run.qd, qd_des, "Desired and actual joint velocity", "Fig. 8"),
-    ):
-        fig, axs = axes_grid(pyplot, len(moving), _title(title, case, {"fig8": figname}))
-        for ax, i in zip(axs, moving, strict=True):
-            s, u = unit(p, i, kind)
-            ax.plot(run.t_des, (run.q_des if kind == "pos" else run.qd_des)[:, i] * s, "o", ms=2.5,
-                    color="tab:gray", label="desired (16 ms samples)")
-            ax.plot(tj, des[:, i] * s, lw=1, ls="--", label="desired (interpolated)")
-            ax.plot(tj, act[:, i] * s, lw=1, label="actual")
-            ax.set_ylabel(f"{AXES[i]} ({u})")
-            mark_faults(ax, faults)
-        finish(fig, axs, paths[name])
 
-    _following_error(pyplot, run, traces, moving, case, paths["position_difference"])
+def _joint_tracking(pyplot, run: RunData, moving: list[int], act: np.ndarray, des: np.ndarray, kind: str,
+                    case: str | None, path: Path) -> None:
+    """Desired (16 ms samples and interpolated ``des``) and actual ``act`` joint position (``kind``
+    "pos") or velocity ("vel") of each moving axis (Fig. 8)."""
+    title = "Desired and actual joint position" if kind == "pos" else "Desired and actual joint velocity"
+    fig, axs = axes_grid(pyplot, len(moving), _title(title, case, {"fig8": "Fig. 8"}))
+    for ax, i in zip(axs, moving, strict=True):
+        s, u = unit(run.params, i, kind)
+        ax.plot(run.t_des, (run.q_des if kind == "pos" else run.qd_des)[:, i] * s, "o", ms=2.5,
+                color="tab:gray", label="desired (16 ms samples)")
+        ax.plot(run.t_joint, des[:, i] * s, lw=1, ls="--", label="desired (interpolated)")
+        ax.plot(run.t_joint, act[:, i] * s, lw=1, label="actual")
+        ax.set_ylabel(f"{AXES[i]} ({u})")
+        mark_faults(ax, run.faults)
+    finish(fig, axs, path)
 
+
+def _velocity_difference(pyplot, run: RunData, moving: list[int], qd_des: np.ndarray, case: str | None,
+                         path: Path) -> None:
+    """Desired - actual joint velocity at the 1 ms joint-state stamps (Fig. 10)."""
     fig, axs = axes_grid(pyplot, len(moving), _title("Velocity difference desired - actual", case,
                                                     {"fig8": "Fig. 10"}))
     for ax, i in zip(axs, moving, strict=True):
-        s, u = unit(p, i, "vel")
-        ax.plot(tj, (qd_des - run.qd)[:, i] * s, lw=1, label=f"{AXES[i]} desired - actual (1 ms joint states)")
+        s, u = unit(run.params, i, "vel")
+        ax.plot(run.t_joint, (qd_des - run.qd)[:, i] * s, lw=1,
+                label=f"{AXES[i]} desired - actual (1 ms joint states)")
         ax.set_ylabel(f"{AXES[i]} ({u})")
-        mark_faults(ax, faults)
-    finish(fig, axs, paths["velocity_difference"])
+        mark_faults(ax, run.faults)
+    finish(fig, axs, path)
 
-    _tcp_error(pyplot, run, tcp_error_mm(run), plan, case, paths["tcp_error"])
 
+def _motor_current(pyplot, run: RunData, path: Path) -> None:
+    """Armature current K_t I_a / K_t per axis on its own scale, the drive's current limit noted."""
+    p = run.params
+    kt = p.motor_array("kt_Nm_per_A")
     fig, axs = axes_grid(pyplot, 4, "Armature current $I_a$ per axis (1 ms motor states)")
+    tm, tau = decimate(run.t_motor, run.motor_torque)
     for i, ax in enumerate(axs):
         ax.plot(tm, tau[:, i] / kt[i], lw=1, label=f"{AXES[i]} current")
         own_scale(ax, [tau[:, i] / kt[i]], [(p.drive.current_limit_A[i], "current limit", "tab:red")], "A")
         ax.set_ylabel(f"{AXES[i]} current (A)")
-        mark_faults(ax, faults)
-    finish(fig, axs, paths["motor_current"])
+        mark_faults(ax, run.faults)
+    finish(fig, axs, path)
 
+
+def _supply_voltage(pyplot, run: RunData, path: Path) -> None:
+    """Mean applied voltage of each 0.2 ms PWM schedule and the commanded duty x DCV."""
     fig, axs = axes_grid(pyplot, 4, "Mean supplied voltage per 0.2 ms period (PWM schedule) and duty")
     tp, vm, du = decimate(run.t_pwm, run.v_mean, run.duty)
-    bus = p.drive.bus_voltage_V
+    bus = run.params.drive.bus_voltage_V
     for i, ax in enumerate(axs):
         if len(tp):
             ax.plot(tp, vm[:, i], lw=0.8, label=f"{AXES[i]} mean voltage (V)")
             ax.plot(tp, du[:, i] * bus, lw=0.8, ls="--", label="commanded duty x DCV (V)")
         own_scale(ax, [vm[:, i], du[:, i] * bus] if len(tp) else [], [(bus, "DCV", "tab:red")], "V")
         ax.set_ylabel(f"{AXES[i]} voltage (V)")
-        mark_faults(ax, faults)
-    finish(fig, axs, paths["supply_voltage"])
-
-    _speed_command(pyplot, run, paths["speed_command"])
-    pyplot.close("all")
-    return paths
+        mark_faults(ax, run.faults)
+    finish(fig, axs, path)
 
 
 def _following_error(pyplot, run: RunData, traces: Traces, moving: list[int], case: str | None, path: Path) -> None:
@@ -257,8 +268,6 @@ def _following_error(pyplot, run: RunData, traces: Traces, moving: list[int], ca
 
 def _tcp_error(pyplot, run: RunData, err: np.ndarray, plan: Any, case: str | None, path: Path) -> None:
     """X and Y error over the run, then a panel zoomed on the settle window with the +-0.05 mm band."""
-    from scara_design.sweep import settling_time
-
     tj = run.t_joint
     band = TCP_SPEC_MM
     norm = tcp_error_norm_mm(run, plan)

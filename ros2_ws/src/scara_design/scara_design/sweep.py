@@ -68,17 +68,28 @@ from typing import Any
 import numpy as np
 import yaml
 from scara_common.params import DEFAULT_PATH
+from scara_common.timebase import TICK_NS
+from scara_engine.compiled import run_compiled, warm_up
+from scara_main.job import load_job
+from scara_main.planner import Plan
+
+from scara_design.catalog import axis_index, get_dotted, load_catalog, load_raw, write_robot_file
+from scara_design.figures import plt
+from scara_design.rundata import load_run, settling_time, tcp_error_norm_mm
+from scara_design.sizing import job_with
+from scara_design.summary import summarize_run
 
 __all__ = [
     "METRICS",
     "JOB_KEYS",
+    "RunSpec",
     "SweepSpec",
     "load_spec",
+    "make_task",
     "expand",
     "run_id",
     "execute_run",
     "run_metrics",
-    "settling_time",
     "run_sweep",
     "read_rows",
     "best_runs",
@@ -108,8 +119,9 @@ DEFAULT_BAND_MM = 0.05
 
 
 @dataclass(frozen=True)
-class SweepSpec:
-    """A parsed sweep spec. ``keys``: swept parameters in spec order; ``runs``: their value sets."""
+class RunSpec:
+    """What every run of a sweep or a tuning study shares: the spec file, the base job and robot
+    files, the PWM mode, the settle band (mm) and whether run bags are kept."""
 
     path: str
     job: str
@@ -117,6 +129,12 @@ class SweepSpec:
     mode: str
     settle_band_mm: float
     keep_bags: bool
+
+
+@dataclass(frozen=True)
+class SweepSpec(RunSpec):
+    """A parsed sweep spec. ``keys``: swept parameters in spec order; ``runs``: their value sets."""
+
     keys: tuple[str, ...]
     runs: tuple[dict[str, Any], ...]
 
@@ -148,8 +166,6 @@ def _sample(rng: np.random.Generator, key: str, dist: Any) -> Any:
 
 
 def _check_key(key: str, raw_robot: dict[str, Any], catalog: dict[str, Any], values: Iterable[Any]) -> None:
-    from scara_design.catalog import axis_index, get_dotted
-
     if key in JOB_KEYS:
         return
     if key.startswith(MOTOR_PREFIX):
@@ -163,8 +179,6 @@ def _check_key(key: str, raw_robot: dict[str, Any], catalog: dict[str, Any], val
 
 def load_spec(path: str | Path) -> SweepSpec:
     """Parse and check a sweep spec (paths relative to the spec file); ``ValueError`` on a bad spec."""
-    from scara_design.catalog import load_catalog, load_raw
-
     path = Path(path)
     d = yaml.safe_load(path.read_text())
     known = {"job", "robot", "mode", "settle_band_mm", "keep_bags", "grid", "random"}
@@ -210,18 +224,23 @@ def _digest(path: str) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def run_id(spec: SweepSpec, values: dict[str, Any]) -> str:
+def run_id(spec: RunSpec, values: dict[str, Any]) -> str:
     """Stable id of one run: hash of its parameters, the job and robot file contents and the options."""
     key = {"params": values, "job": _digest(spec.job), "robot": _digest(spec.robot), "mode": spec.mode,
            "band_mm": spec.settle_band_mm}
     return hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+def make_task(spec: RunSpec, values: dict[str, Any], out: str | Path) -> dict[str, Any]:
+    """The task (a plain dict, picklable) of the run of ``spec`` with ``values``, under ``out``."""
+    return {"run_id": run_id(spec, values), "values": values, "job": spec.job, "robot": spec.robot,
+            "mode": spec.mode, "band_mm": spec.settle_band_mm, "keep_bag": spec.keep_bags,
+            "out": str(Path(out).resolve())}
+
+
 def expand(spec: SweepSpec, out: str | Path) -> list[dict[str, Any]]:
-    """One task (a plain dict, picklable) per run of the spec."""
-    out = str(Path(out).resolve())
-    return [{"run_id": run_id(spec, v), "values": v, "job": spec.job, "robot": spec.robot, "mode": spec.mode,
-             "band_mm": spec.settle_band_mm, "keep_bag": spec.keep_bags, "out": out} for v in spec.runs]
+    """One task (:func:`make_task`) per run of the spec."""
+    return [make_task(spec, v, out) for v in spec.runs]
 
 
 # --------------------------------------------------------------------------- one run
@@ -239,31 +258,11 @@ def _split(values: dict[str, Any]) -> tuple[dict[str, Any], dict[str, str], dict
     return job_changes, motors, overrides
 
 
-def fk_xyz(params, q: np.ndarray) -> np.ndarray:
-    """Tool (x, y, z) in m of joint samples q (N, 4), Eq. (1)."""
-    from scara_design.report import fk_xy
-
-    return np.column_stack([fk_xy(params, q), -params.d2_m - q[:, 2]])
-
-
-def settling_time(t: np.ndarray, err_mm: np.ndarray, t_end_motion: float, band_mm: float) -> float:
-    """Time (s) after ``t_end_motion`` at which ``err_mm`` (at stamps ``t``) enters ``band_mm`` for
-    good: 0 if it is inside from the motion end on, NaN if it is outside at the end (or empty)."""
-    if not len(err_mm) or err_mm[-1] > band_mm:
-        return math.nan
-    out = np.flatnonzero((t >= t_end_motion - 1e-12) & (err_mm > band_mm))
-    return float(t[out[-1] + 1] - t_end_motion) if len(out) else 0.0
-
-
 def run_metrics(run_dir: str | Path, params, plan, band_mm: float = DEFAULT_BAND_MM, run=None) -> dict[str, float]:
     """The :data:`METRICS` of a finished run (``run_dir/bag``, ``run_dir/summary.json``) and its plan.
 
-    ``run``: the run already loaded (:func:`scara_design.report.load_run`), else it is read.
+    ``run``: the run already loaded (:func:`scara_design.rundata.load_run`), else it is read.
     """
-    from scara_common.timebase import TICK_NS
-
-    from scara_design.report import load_run
-
     tick_s = TICK_NS * 1e-9
 
     run = run if run is not None else load_run(run_dir, params)
@@ -276,8 +275,7 @@ def run_metrics(run_dir: str | Path, params, plan, band_mm: float = DEFAULT_BAND
     fe = s.get("max_following_error_pulses", {})
     m["max_following_error_pulses"] = float(max(fe.values())) if fe else math.nan
     # settling: the TCP error against the plan sampled at the actual stamps
-    q_des = plan.sample(run.t_joint)[0]
-    err = np.linalg.norm(fk_xyz(params, q_des) - fk_xyz(params, run.q), axis=1) * 1e3
+    err = tcp_error_norm_mm(run, plan)
     bounds = plan.segment_bounds()
     t_end_motion = bounds[-1][1] * tick_s if bounds else 0.0
     m["settling_time_s"] = settling_time(run.t_joint, err, t_end_motion, band_mm)
@@ -312,23 +310,12 @@ def run_metrics(run_dir: str | Path, params, plan, band_mm: float = DEFAULT_BAND
 
 
 def _engine_run(plan, run_dir: Path, mode: str) -> None:
-    # the compiled twin of the in-process engine: byte-identical bags, reruns the reference
-    # engine on any protection trip (scara_engine.compiled)
-    from scara_engine.compiled import run_compiled
-
-    from scara_design.summary import summarize_run
-
+    # the compiled twin of the in-process engine: byte-identical bags (scara_engine.compiled)
     summarize_run(run_compiled(plan, out_dir=run_dir, mode=mode, progress=False))
 
 
 def execute_run(task: dict[str, Any], engine: Callable[..., None] | None = None) -> dict[str, Any]:
     """Run one task of :func:`expand` and return its CSV row (never raises: errors go in the row)."""
-    from scara_main.job import load_job
-    from scara_main.planner import Plan
-
-    from scara_design.catalog import write_robot_file
-    from scara_design.sizing import job_with
-
     t0 = time.perf_counter()
     out = Path(task["out"])
     run_dir = out / "runs" / task["run_id"]
@@ -410,13 +397,9 @@ def best_runs(rows: Sequence[dict[str, str]], keys: Sequence[str]) -> dict[str, 
 
 def _plot_metric(rows: Sequence[dict[str, str]], keys: Sequence[str], out: Path, metric: str) -> Path:
     """``plot_<metric>.png``: one metric against each swept parameter (one subplot per parameter)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    pyplot = plt()
     ok = [r for r in rows if r.get("status") == "ok"]
-    fig, axs = plt.subplots(1, max(1, len(keys)), figsize=(4.2 * max(1, len(keys)), 3.6), squeeze=False)
+    fig, axs = pyplot.subplots(1, max(1, len(keys)), figsize=(4.2 * max(1, len(keys)), 3.6), squeeze=False)
     fig.suptitle(f"{metric} against the swept parameters ({len(ok)} runs)")
     y = np.array([_num(r[metric]) for r in ok])
     for ax, k in zip(axs[0], keys, strict=False):
@@ -434,7 +417,7 @@ def _plot_metric(rows: Sequence[dict[str, str]], keys: Sequence[str], out: Path,
     fig.tight_layout()
     p = out / f"plot_{metric}.png"
     fig.savefig(p, dpi=80)
-    plt.close(fig)
+    pyplot.close(fig)
     return p
 
 
@@ -452,21 +435,39 @@ def write_plots(rows: Sequence[dict[str, str]], keys: Sequence[str], out: str | 
 
 
 class _Bar:
-    def __init__(self, total: int, enabled: bool = True) -> None:
+    """Progress of ``total`` runs on stderr (a terminal only): ``label [####--] done/total unit``, an
+    optional note, wall time and ETA."""
+
+    def __init__(self, total: int, enabled: bool = True, label: str = "sweep", unit: str = "runs") -> None:
         self.total, self.done, self.t0 = total, 0, time.perf_counter()
+        self.label, self.unit = label, unit
         self.enabled = enabled and sys.stderr.isatty()
 
-    def step(self) -> None:
+    def step(self, note: str = "") -> None:
         self.done += 1
-        if self.enabled:
-            frac = self.done / max(self.total, 1)
-            wall = time.perf_counter() - self.t0
-            eta = wall / self.done * (self.total - self.done)
-            bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
-            sys.stderr.write(f"\rsweep [{bar}] {self.done}/{self.total} runs  {wall:6.1f} s  ETA {eta:6.1f} s")
-            sys.stderr.flush()
-            if self.done == self.total:
-                sys.stderr.write("\n")
+        if not self.enabled:
+            return
+        frac = self.done / max(self.total, 1)
+        wall = time.perf_counter() - self.t0
+        eta = wall / self.done * (self.total - self.done)
+        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
+        note = f"  {note}" if note else ""
+        sys.stderr.write(f"\r{self.label} [{bar}] {self.done}/{self.total} {self.unit}{note}  {wall:6.1f} s  "
+                         f"ETA {eta:6.1f} s")
+        sys.stderr.flush()
+        if self.done == self.total:
+            sys.stderr.write("\n")
+
+
+def warm_up_for_fork() -> None:
+    """Load the compiled kernels before forking workers (process pools on Linux) so they inherit
+    them instead of each loading them again at the same time; nothing on other start methods."""
+    if multiprocessing.get_start_method() != "fork":
+        return
+    try:
+        warm_up()
+    except Exception:  # noqa: BLE001 - only an optimisation: the workers load them then
+        pass
 
 
 def run_sweep(spec: SweepSpec | str | Path, out: str | Path, *, workers: int | None = None,
@@ -480,19 +481,10 @@ def run_sweep(spec: SweepSpec | str | Path, out: str | Path, *, workers: int | N
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / CSV_NAME
     cols = columns(spec)
-    existing = read_rows(csv_path)
-    if existing and list(existing[0].keys()) != cols:
-        raise ValueError(f"{csv_path}: columns {list(existing[0].keys())} differ from this spec's {cols}; "
-                         "use another --out")
-    done = {r["run_id"] for r in existing}
-    tasks, seen = [], set(done)
-    for t in expand(spec, out):
-        if t["run_id"] not in seen:   # duplicate settings (random sampling) run once
-            seen.add(t["run_id"])
-            tasks.append(t)
-    new_file = not csv_path.is_file()
+    tasks = _pending(spec, out, csv_path, cols)
     bar = _Bar(len(tasks), progress)
     plotted = False
+    new_file = not csv_path.is_file()
     with csv_path.open("a", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols)
         if new_file:
@@ -505,38 +497,56 @@ def run_sweep(spec: SweepSpec | str | Path, out: str | Path, *, workers: int | N
             bar.step()
 
         if tasks and scheduler:
-            import distributed
-
-            client = distributed.Client(scheduler)
-            try:
-                futs = [client.submit(execute_run, t, pure=False) for t in tasks]
-                for f in distributed.as_completed(futs):
-                    record(f.result())
-            finally:
-                client.close()
-        elif tasks:
-            n = workers or os.cpu_count() or 1
-            if multiprocessing.get_start_method() == "fork":
-                from scara_engine.compiled import warm_up
-
-                try:
-                    warm_up()   # the forked workers inherit the loaded kernels (each would load them itself)
-                except Exception:  # noqa: BLE001 - only an optimisation: the workers load them then
-                    pass
-            with ProcessPoolExecutor(max_workers=min(n, len(tasks))) as ex:
-                futs = [ex.submit(execute_run, t) for t in tasks]
-                for f in cf_as_completed(futs):
-                    record(f.result())
-                fh.flush()
-                rows = read_rows(csv_path)
-                write_plots(rows, spec.keys, out, executor=ex if n > 1 else None)   # the plots in parallel too
-                plotted = True
+            _run_on_dask(tasks, scheduler, record)
+        elif tasks:   # the plots in the pool's workers too
+            _run_on_pool(tasks, workers, record,
+                         lambda ex: write_plots(read_rows(csv_path), spec.keys, out, executor=ex))
+            plotted = True
+    rows = read_rows(csv_path)
     if not plotted:
-        rows = read_rows(csv_path)
         write_plots(rows, spec.keys, out)
     best = best_runs(rows, spec.keys)
     (out / "best.json").write_text(json.dumps(best, indent=2) + "\n")
     return {"executed": len(tasks), "skipped": len(spec.runs) - len(tasks), "rows": rows, "best": best}
+
+
+def _pending(spec: SweepSpec, out: Path, csv_path: Path, cols: list[str]) -> list[dict[str, Any]]:
+    """The tasks of ``spec`` whose run is not in ``csv_path`` yet (each distinct setting once)."""
+    existing = read_rows(csv_path)
+    if existing and list(existing[0].keys()) != cols:
+        raise ValueError(f"{csv_path}: columns {list(existing[0].keys())} differ from this spec's {cols}; "
+                         "use another --out")
+    tasks, seen = [], {r["run_id"] for r in existing}
+    for t in expand(spec, out):
+        if t["run_id"] not in seen:   # duplicate settings (random sampling) run once
+            seen.add(t["run_id"])
+            tasks.append(t)
+    return tasks
+
+
+def _run_on_dask(tasks: list[dict[str, Any]], scheduler: str, record: Callable[[dict[str, Any]], None]) -> None:
+    """Every task on the dask.distributed cluster at ``scheduler``; ``record`` each row as it arrives."""
+    import distributed
+
+    client = distributed.Client(scheduler)
+    try:
+        futs = [client.submit(execute_run, t, pure=False) for t in tasks]
+        for f in distributed.as_completed(futs):
+            record(f.result())
+    finally:
+        client.close()
+
+
+def _run_on_pool(tasks: list[dict[str, Any]], workers: int | None, record: Callable[[dict[str, Any]], None],
+                 then: Callable[[ProcessPoolExecutor | None], Any]) -> None:
+    """Every task on a process pool (``workers``, default the cores); ``record`` each row as it arrives,
+    then call ``then`` with the pool (None for one worker) before it shuts down."""
+    n = workers or os.cpu_count() or 1
+    warm_up_for_fork()
+    with ProcessPoolExecutor(max_workers=min(n, len(tasks))) as ex:
+        for f in cf_as_completed([ex.submit(execute_run, t) for t in tasks]):
+            record(f.result())
+        then(ex if n > 1 else None)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

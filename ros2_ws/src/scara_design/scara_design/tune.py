@@ -42,23 +42,26 @@ the same parameters and a finished run is not repeated: its row is read back fro
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import hashlib
 import json
 import math
-import multiprocessing
 import os
 import sys
-import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import yaml
-from scara_common.params import DEFAULT_PATH
+from scara_common.params import DEFAULT_PATH, load_robot
 
 from scara_design import sweep
+from scara_design.catalog import apply_motor, load_catalog, load_raw, set_dotted
+from scara_design.figures import plt
+from scara_design.summary import strict_json
 
 __all__ = ["TuneSpec", "load_tune_spec", "violations", "run_study", "write_overlay", "main", "UNDEFINED"]
 
@@ -73,15 +76,9 @@ _DISTS = ("uniform", "log_uniform", "int_uniform", "choice")
 
 
 @dataclass(frozen=True)
-class TuneSpec:
+class TuneSpec(sweep.RunSpec):
     """A parsed tuning spec (see the module docstring)."""
 
-    path: str
-    job: str
-    robot: str
-    mode: str
-    settle_band_mm: float
-    keep_bags: bool
     trials: int
     seed: int
     sampler: str
@@ -124,8 +121,6 @@ def _dist(path: Path, key: str, d: Any) -> tuple[str, Any]:
 
 def load_tune_spec(path: str | Path) -> TuneSpec:
     """Parse and check a tuning spec; ``ValueError`` naming the file and field on a bad one."""
-    from scara_design.catalog import load_catalog, load_raw
-
     path = Path(path)
     d = yaml.safe_load(path.read_text())
     if not isinstance(d, dict):
@@ -223,10 +218,7 @@ def _objective(spec: TuneSpec, row: dict[str, Any]) -> float:
 
 
 def _task(spec: TuneSpec, values: dict[str, Any], out: Path) -> dict[str, Any]:
-    rid = sweep.run_id(spec, values)   # spec has the fields run_id reads: job, robot, mode, settle_band_mm
-    return {"run_id": rid, "values": values, "job": spec.job, "robot": spec.robot, "mode": spec.mode,
-            "band_mm": spec.settle_band_mm, "keep_bag": spec.keep_bags, "out": str(out.resolve()),
-            "metrics": list(spec.metrics_needed())}
+    return {**sweep.make_task(spec, values, out), "metrics": list(spec.metrics_needed())}
 
 
 def columns(spec: TuneSpec) -> list[str]:
@@ -248,16 +240,9 @@ class _Pool:
             self.client = distributed.Client(scheduler)
             self.slots = max(1, sum(self.client.nthreads().values()))
         else:
-            from concurrent.futures import ProcessPoolExecutor
-
             self.slots = workers or os.cpu_count() or 1
-            if warm and multiprocessing.get_start_method() == "fork":
-                try:   # the forked workers inherit the loaded kernels (as scripts/sweep does)
-                    from scara_engine.compiled import warm_up
-
-                    warm_up()
-                except Exception:  # noqa: BLE001 - only an optimisation
-                    pass
+            if warm:
+                sweep.warm_up_for_fork()
             self.ex = ProcessPoolExecutor(max_workers=self.slots)
 
     def submit(self, fn: Callable[..., Any], task: dict[str, Any]) -> Any:
@@ -270,8 +255,6 @@ class _Pool:
             import distributed
 
             return set(distributed.wait(list(futs), return_when="FIRST_COMPLETED").done)
-        from concurrent.futures import FIRST_COMPLETED, wait
-
         return set(wait(list(futs), return_when=FIRST_COMPLETED).done)
 
     def close(self) -> None:
@@ -279,26 +262,6 @@ class _Pool:
             self.client.close()
         if self.ex is not None:
             self.ex.shutdown(wait=True, cancel_futures=True)
-
-
-class _Bar:
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.done, self.t0 = total, 0, time.perf_counter()
-        self.enabled = enabled and sys.stderr.isatty()
-
-    def step(self, best: float | None) -> None:
-        self.done += 1
-        if not self.enabled:
-            return
-        frac = self.done / max(self.total, 1)
-        wall = time.perf_counter() - self.t0
-        eta = wall / self.done * (self.total - self.done)
-        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
-        b = f"{best:.6g}" if best is not None and math.isfinite(best) else "-"
-        sys.stderr.write(f"\rtune [{bar}] {self.done}/{self.total} trials  best {b}  {wall:6.1f} s  ETA {eta:6.1f} s")
-        sys.stderr.flush()
-        if self.done == self.total:
-            sys.stderr.write("\n")
 
 
 # --------------------------------------------------------------------------- the study
@@ -389,12 +352,11 @@ def run_study(spec: TuneSpec | str | Path, out: str | Path, *, workers: int | No
         raise ValueError(f"{csv_path}: columns differ from this spec's; use another --out")
     cache = {r["run_id"]: r for r in rows if r.get("status") == "ok"}
     todo = max(0, total - len(_finished(study)))
-    bar = _Bar(todo, progress)
-    executed = reused = 0
+    bar = sweep._Bar(todo, progress, "tune", "trials")
     best_value: float | None = None
     new_file = not csv_path.is_file()
     pool = _Pool(workers, scheduler, warm=evaluate is None) if todo else None
-    fn = evaluate or sweep.execute_run
+    executed = reused = 0
     try:
         with csv_path.open("a", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=cols)
@@ -404,53 +366,73 @@ def run_study(spec: TuneSpec | str | Path, out: str | Path, *, workers: int | No
 
             def finish(trial, task: dict[str, Any], row: dict[str, Any]) -> None:
                 nonlocal best_value
-                from optuna.trial import TrialState
-
-                row = {**row, "trial": trial.number, "run_id": task["run_id"]}
-                ok = row.get("status") == "ok"
-                if ok:
-                    viol = violations(spec, row)
-                    value = _objective(spec, row)
-                    for m, v in viol.items():
-                        trial.set_constraint(m, v)
-                    worst = max(viol.values(), default=0.0)
-                    row.update(objective=value, feasible=worst <= 0, violation=max(0.0, worst))
-                    study.tell(trial, value)
-                    if worst <= 0 and (best_value is None or (value < best_value if spec.direction == "minimize"
-                                                              else value > best_value)):
-                        best_value = value
-                else:
-                    trial.set_user_attr("error", str(row.get("error", ""))[:500])
-                    row.update(objective=math.nan, feasible=False, violation=math.nan)
-                    study.tell(trial, state=TrialState.FAIL)
+                row = _tell(spec, study, trial, task, row)
+                if row["feasible"] and (best_value is None or _better(spec.direction, row["objective"], best_value)):
+                    best_value = row["objective"]
                 w.writerow({k: sweep._cell(row.get(k, "")) for k in cols})
                 fh.flush()
-                bar.step(best_value)
+                shown = f"{best_value:.6g}" if best_value is not None and math.isfinite(best_value) else "-"
+                bar.step(f"best {shown}")
 
-            running: dict[Any, tuple[Any, dict[str, Any]]] = {}
-            asked = 0
-            while asked < todo or running:
-                while asked < todo and len(running) < pool.slots:
-                    trial = study.ask()
-                    asked += 1
-                    task = _task(spec, _suggest(trial, spec.params), out)
-                    if task["run_id"] in cache:      # a finished run of an interrupted study: not run again
-                        finish(trial, task, dict(cache[task["run_id"]]))
-                        reused += 1
-                        continue
-                    running[pool.submit(fn, task)] = (trial, task)
-                if not running:
-                    continue
-                for f in pool.wait_first(list(running)):
-                    trial, task = running.pop(f)
-                    finish(trial, task, f.result())
-                    executed += 1
+            if pool is not None:
+                executed, reused = _drive(spec, study, out, pool, evaluate or sweep.execute_run, todo, cache, finish)
     finally:
         if pool is not None:
             pool.close()
     rows = sweep.read_rows(csv_path)
     best = _write_outputs(spec, study, rows, out)
     return {"executed": executed, "reused": reused, "recovered": recovered, "best": best, "rows": rows}
+
+
+def _drive(spec: TuneSpec, study, out: Path, pool: _Pool, fn: Callable[[dict[str, Any]], dict[str, Any]], todo: int,
+           cache: dict[str, dict[str, str]], finish: Callable[[Any, dict[str, Any], dict[str, Any]], None]
+           ) -> tuple[int, int]:
+    """Ask ``todo`` trials, keeping every slot of ``pool`` busy, ``finish`` each as its run ends (a run
+    already in ``cache``, of an interrupted study, is read back instead); (executed, reused)."""
+    running: dict[Any, tuple[Any, dict[str, Any]]] = {}
+    asked = executed = reused = 0
+    while asked < todo or running:
+        while asked < todo and len(running) < pool.slots:
+            trial = study.ask()
+            asked += 1
+            task = _task(spec, _suggest(trial, spec.params), out)
+            if task["run_id"] in cache:      # a finished run of an interrupted study: not run again
+                finish(trial, task, dict(cache[task["run_id"]]))
+                reused += 1
+                continue
+            running[pool.submit(fn, task)] = (trial, task)
+        if not running:
+            continue
+        for f in pool.wait_first(list(running)):
+            trial, task = running.pop(f)
+            finish(trial, task, f.result())
+            executed += 1
+    return executed, reused
+
+
+def _tell(spec: TuneSpec, study, trial, task: dict[str, Any], row: dict[str, Any]) -> dict[str, Any]:
+    """Tell ``study`` the result ``row`` of ``trial`` (its constraints, or a failure); the row for
+    trials.csv with ``trial``, ``run_id``, ``objective``, ``feasible`` and ``violation``."""
+    from optuna.trial import TrialState
+
+    row = {**row, "trial": trial.number, "run_id": task["run_id"]}
+    if row.get("status") == "ok":
+        viol = violations(spec, row)
+        value = _objective(spec, row)
+        for m, v in viol.items():
+            trial.set_constraint(m, v)
+        worst = max(viol.values(), default=0.0)
+        row.update(objective=value, feasible=worst <= 0, violation=max(0.0, worst))
+        study.tell(trial, value)
+    else:
+        trial.set_user_attr("error", str(row.get("error", ""))[:500])
+        row.update(objective=math.nan, feasible=False, violation=math.nan)
+        study.tell(trial, state=TrialState.FAIL)
+    return row
+
+
+def _better(direction: str, value: float, than: float) -> bool:
+    return value < than if direction == "minimize" else value > than
 
 
 # --------------------------------------------------------------------------- outputs
@@ -476,12 +458,6 @@ def write_overlay(path: str | Path, base_robot: str | Path, values: dict[str, An
     The overlay holds every entry that differs from the base (a list of four whole), so a motor
     change brings its protection thresholds along; it is checked by loading it.
     """
-    import copy
-
-    from scara_common.params import load_robot
-
-    from scara_design.catalog import apply_motor, load_catalog, load_raw, set_dotted
-
     path = Path(path)
     _, motors, overrides = sweep._split(values)
     base = load_raw(base_robot)
@@ -517,8 +493,6 @@ def _write_job(path: Path, spec: TuneSpec, values: dict[str, Any], robot_name: s
 
 def _plot(spec: TuneSpec, study, path: Path) -> None:
     from optuna.trial import TrialState
-
-    from scara_design.figures import plt
 
     pyplot = plt()
     trials = [t for t in study.get_trials(deepcopy=False) if t.state in (TrialState.COMPLETE, TrialState.FAIL)]
@@ -593,7 +567,7 @@ def _write_outputs(spec: TuneSpec, study, rows: list[dict[str, str]], out: Path)
         best.update(trial=t.number, value=t.value, feasible=_is_feasible(t), params=values,
                     constraints=dict(t.constraints), run_id=row.get("run_id"), files=files,
                     metrics={m: sweep._num(row.get(m)) for m in sweep.METRICS} if row else {})
-    (out / "best.json").write_text(json.dumps(_strict(best), indent=2) + "\n")
+    (out / "best.json").write_text(json.dumps(strict_json(best), indent=2) + "\n")
     _plot(spec, study, out / "convergence.png")
     return best
 
@@ -608,16 +582,6 @@ def _params_of(spec: TuneSpec, t) -> dict[str, Any]:
             v = arg[enc.index(v)]
         out[k] = v
     return out
-
-
-def _strict(x: Any) -> Any:
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _strict(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_strict(v) for v in x]
-    return x
 
 
 def format_best(spec: TuneSpec, rows: list[dict[str, str]], n: int = BEST_ROWS) -> str:

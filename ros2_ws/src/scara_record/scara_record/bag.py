@@ -22,14 +22,30 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Iterable, Iterator, Mapping, Sequence
-from io import BytesIO
+from importlib.metadata import version
+from io import BytesIO, StringIO
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+import yaml
+from rosbags.interfaces import (
+    Connection,
+    ConnectionExtRosbag2,
+    MessageDefinition,
+    MessageDefinitionFormat,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.rosbag2 import Reader, Writer
 from rosbags.rosbag2.enums import CompressionMode, StoragePlugin
+from rosbags.rosbag2.errors import WriterError
+from rosbags.rosbag2.metadata import dump_qos_v8, dump_qos_v9
+from ruamel.yaml import YAML
 from scara_common.msgfields import STRING, TOPIC_TYPES, WireMsg
 from scara_common.records import TOPIC_ROBOT_DESCRIPTION
 
@@ -89,8 +105,6 @@ _ROSBAGS_REPLICATED = "0.11.9"
 
 
 def _rosbags_version() -> str:
-    from importlib.metadata import version
-
     return version("rosbags")
 
 
@@ -104,12 +118,6 @@ def _add_connection(writer: Writer, topic: str, msgtype: str, ts: Any, qos: list
     and channel records as rosbags 0.11.9 writes; any other rosbags version takes its own path."""
     if not _REPLICATE:
         return writer.add_connection(topic, msgtype, typestore=ts, offered_qos_profiles=qos)
-    from io import StringIO
-
-    from rosbags.interfaces import Connection, ConnectionExtRosbag2, MessageDefinition, MessageDefinitionFormat
-    from rosbags.rosbag2.errors import WriterError
-    from rosbags.rosbag2.metadata import dump_qos_v8, dump_qos_v9
-
     if not writer.storage:
         raise WriterError("Bag was not opened.")
     key = (id(ts), msgtype)
@@ -129,8 +137,6 @@ def _add_connection(writer: Writer, topic: str, msgtype: str, ts: Any, qos: list
     if qkey not in _QOS_YAML_CACHE:
         dumped = (dump_qos_v9 if writer.version >= 9 else dump_qos_v8)(list(qos))
         if not isinstance(dumped, str):
-            from ruamel.yaml import YAML
-
             stream = StringIO()
             yaml = YAML(typ="safe")
             yaml.default_flow_style = False
@@ -151,8 +157,6 @@ _META_CACHE: dict[Any, tuple[list[str], list[str]] | None] = {}
 
 
 def _yaml_dump(obj: Any) -> str:
-    import yaml
-
     dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
     return yaml.dump(obj, Dumper=dumper, default_flow_style=False, sort_keys=False)
 
@@ -372,14 +376,6 @@ class BagWriter:
         if w.compression_mode != CompressionMode.NONE or w.storage is None:
             self.close()
             return
-        try:
-            import yaml  # noqa: F401
-        except ImportError:   # PyYAML not installed: rosbags' own (ruamel) close
-            self.close()
-            return
-        from rosbags.interfaces import ConnectionExtRosbag2
-        from rosbags.rosbag2.metadata import dump_qos_v8, dump_qos_v9
-
         self.closed = True
         name = w.storage.path.name
         duration = max(0, w.max_timestamp - w.min_timestamp)
