@@ -143,8 +143,10 @@ def test_writer_rejects_unknown_topic_and_type(tmp_path):
         bag.BagWriter(tmp_path / "c", {TOPIC_CLOCK: "nope/msg/Nope"})
 
 
-def test_killed_writer_leaves_recoverable_bag(tmp_path):
-    """A writer that dies without close(): complete chunks are recovered, bag reads again."""
+@pytest.mark.parametrize("flushed", [False, True], ids=["unflushed", "flushed"])
+def test_killed_writer_leaves_recoverable_bag(tmp_path, flushed):
+    """A writer that dies without close(): its complete chunks are recovered and the bag reads again;
+    after flush() nothing written is lost."""
     script = textwrap.dedent(f"""
         import os
         from scara_common import msgfields as wire
@@ -153,7 +155,8 @@ def test_killed_writer_leaves_recoverable_bag(tmp_path):
         w = BagWriter({str(tmp_path / 'dead')!r})
         for k in range(12000):
             w.write(wire.encode_sensors(Sensors(k, (k, 0, 0, 0), (0, 0, 0, 0))))
-        w._writer.storage.bio.flush()
+        if {flushed}:
+            w.flush()
         os._exit(3)
     """)
     rc = subprocess.run([sys.executable, "-c", script], check=False).returncode
@@ -162,7 +165,10 @@ def test_killed_writer_leaves_recoverable_bag(tmp_path):
         Reader(tmp_path / "dead").open()
     counts = bag.recover_bag(tmp_path / "dead", tmp_path / "fixed")
     n = counts[TOPIC_SENSORS]
-    assert 5000 < n < 12000  # everything but the unfinished last 1 MiB chunk
+    if flushed:
+        assert n == 12000
+    else:
+        assert 5000 < n < 12000  # everything but the chunk still in memory (and the file buffer)
     _, pos, _, _ = bag.joint_state_arrays(tmp_path / "fixed", TOPIC_SENSORS)
     np.testing.assert_array_equal(pos[:, 0], np.arange(n))
     assert counts[TOPIC_DIAGNOSTICS] == 0
@@ -175,9 +181,9 @@ def test_memory_flat_chunks_written_while_running(tmp_path):
     sizes, pending = [], 0
     for k in range(20000):
         w.write(wire.encode_sensors(Sensors(k, (k, 0, 0, 0), (0, 0, 0, 0))))
-        pending = max(pending, w._writer.storage.chunk.bio.tell())
+        pending = max(pending, w.pending_bytes)
         if k % 5000 == 4999:
-            w._writer.storage.bio.flush()
+            w.flush()
             sizes.append(mcap.stat().st_size)
     w.close()
     assert sizes[0] > 0 and all(b > a for a, b in zip(sizes, sizes[1:], strict=False))

@@ -117,10 +117,11 @@ def test_bench_table_prints_null_and_the_reason_for_missing(capsys: pytest.Captu
 
 
 @pytest.mark.ros
-def test_ros_measurements_come_from_the_child_processes(quick: dict) -> None:
+def test_ros_measurements_come_from_the_child_processes(quick: tuple[dict, str]) -> None:
+    res, _ = quick
     # with ROS available every ROS measurement is there (scara_bringup.bench_ros ran), no reason instead
-    assert not any(k.startswith("ros_") and k.endswith("_reason") for k in quick), quick
-    assert _positive(quick["ros_switched_rtf"]) and _positive(quick["ros_startup_s"])
-    assert quick["ros_hop_latency_us"]["samples"] > 0
-    assert set(quick["peak_rss_mb"]["ros"]) == {"plant", "servo", "axis", "main", "recorder"}
-    assert quick["ros"]["tick_wall_s"] > 0 and quick["ros"]["sim_s"] == pytest.approx(100 * 2e-4)
+    assert not any(k.startswith("ros_") and k.endswith("_reason") for k in res), res
+    assert _positive(res["ros_switched_rtf"]) and _positive(res["ros_startup_s"])
+    assert res["ros_hop_latency_us"]["samples"] > 0
+    assert set(res["peak_rss_mb"]["ros"]) == {"plant", "servo", "axis", "main", "recorder"}
+    assert res["ros"]["tick_wall_s"] > 0 and res["ros"]["sim_s"] == pytest.approx(100 * 2e-4)

@@ -21,7 +21,7 @@ from scara_common.params import DEFAULT_PATH, load_robot
 from scara_common.records import PwmSchedule, Setpoint
 from scara_common.timebase import TICK_NS
 from scara_design import report, sizing, sweep
-from scara_design.report import fk_xy
+from scara_design.rundata import fk_xy
 from scara_engine.inprocess import run_inprocess
 from scara_main.job import load_job
 from scara_main.planner import Plan

@@ -20,7 +20,7 @@ from scara_common.composition import Runner
 from scara_common.faults import Fault, Watchdog, check_soft_limits, faults_from_status, pwm_off_schedule, soft_limits
 from scara_common.kinematics import joint_to_counts
 from scara_common.params import load_robot
-from scara_common.records import TOPIC_PWM, TOPIC_SETPOINT, TOPIC_SPEED_COMMAND, Setpoint
+from scara_common.records import TOPIC_PWM, TOPIC_SETPOINT, TOPIC_SPEED_COMMAND, Encoder, Setpoint
 from scara_common.timebase import tick_s
 from scara_main.controller import MainController
 from scara_main.job import load_job
@@ -400,8 +400,8 @@ def test_reset_clears_a_main_trip(params, tmp_path):
     plan = _plan(params, tmp_path, {"p0": [0, 0, 0, 0], "p1": [10, 0, 0, 0]}, "  - {type: ptp, to: p1, speed: 10}")
     main = MainController(params, plan)
     main.step(0)
-    assert main.check_measured(80, [125 * DEG, 0, 0, 0]) is not None
-    held = main.step(80)
+    beyond = tuple(int(c) for c in joint_to_counts(params, np.array([125 * DEG, 0, 0, 0]), rounding="nearest"))
+    held = main.step(80, Encoder(0, beyond))          # the measurement of tick 0 is past A's soft limit
     assert main.tripped and held.qd_des == (0.0,) * 4 and main.status()["phase"] == "stopped"
     main.reset()
     assert not main.tripped and main.faults == [] and main.disabled_by is None

@@ -216,7 +216,7 @@ def test_every_plot_shows_the_quantity_it_names(plotted):
     assert abs(y[0]) == fe_max
     (axes,) = shown["velocity_difference"]
     np.testing.assert_allclose(_line(axes, "A desired - actual", prefix=True)[1], 0.0, atol=1e-9)
-    err = report.tcp_error_mm(run)
+    err = rundata.tcp_error_mm(run)
     for k, axes in enumerate(shown["tcp_error"][:2]):
         np.testing.assert_allclose(_line(axes, f"{'XY'[k]} error")[1], err[:, k])
     bus = p.drive.bus_voltage_V

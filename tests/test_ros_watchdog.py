@@ -264,8 +264,10 @@ def test_stopped_servo_trips_the_plant_watchdog_then_the_launcher_names_the_serv
     # the plant had published sensors k and waited for /scara/pwm k: the servo had sent pwm k - 1
     assert stamp == f.tick and v["waiting_for_tick"] == str(f.tick)
     # (a publish goes to its readers one after the other, and the servo can be frozen in between:
-    # the recorder may miss pwm k - 1, or hold pwm k that never reached the plant)
-    assert ticks[c.TOPIC_PWM][-1] in (f.tick, f.tick - 1, f.tick - 2) and f.tick in ticks[c.TOPIC_SENSORS]
+    # the recorder may miss pwm k - 1; and the launcher's stop resumes the servo (SIGCONT before
+    # SIGINT), which may publish a few more PWMs the tripped plant then applies with the bridges off)
+    assert ticks[c.TOPIC_PWM] == list(range(len(ticks[c.TOPIC_PWM]))) and ticks[c.TOPIC_PWM][-1] >= f.tick - 2
+    assert f.tick in ticks[c.TOPIC_SENSORS]
     # the default timeout; never early, and before the launcher's stall timeout (else nothing is recorded)
     assert v["timeout_s"] == f"{PLANT_S:g}" and PLANT_S <= float(v["pwm_wait_s"]) < STALL_S
     assert dict((x.key, x.value) for x in st.values)["state"] == "tripped"

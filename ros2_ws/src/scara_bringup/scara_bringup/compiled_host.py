@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from scara_common.composition import TOPIC_DIAGNOSTICS, Diagnostics
+from scara_common.composition import TOPIC_DIAGNOSTICS, Diagnostics, LockstepError
 from scara_common.graph import BLOCKS, readers
 from scara_common.records import (
     TOPIC_ENCODER,
@@ -27,6 +27,7 @@ from scara_common.records import (
     TOPIC_SETPOINT,
     TOPIC_SPEED_COMMAND,
 )
+from scara_common.schedule import sample_use
 from scara_common.timebase import TICK_NS
 from scara_engine import compiled_loop as loop
 from scara_engine.compiled import CompiledRunner
@@ -38,6 +39,9 @@ from scara_ros.rclpy_msgs import cdr_stamp_tick, from_cdr
 __all__ = ["CompiledHost"]
 
 _TOPIC_OF_CID = {cid: topic for topic, cid in T.items()}
+#: the ring (scara_engine.compiled_loop.Rings) of each input topic
+_RING_KIND = {TOPIC_SENSORS: "sensors", TOPIC_ENCODER: "encoder", TOPIC_SETPOINT: "setpoint", TOPIC_PAYLOAD: "payload",
+              TOPIC_SPEED_COMMAND: "command", TOPIC_PWM: "pwm"}
 
 
 class CompiledHost(Host):
@@ -48,6 +52,7 @@ class CompiledHost(Host):
         params = self.nodes[0].robot
         cr = CompiledRunner(params, blocks, end_tick=self.last, block_ticks=256)
         self._local = set(blocks)
+        self.late: dict[str, int] = {}   # per topic: samples that came after the ticks reading them had run
         return cr
 
     def external_topics(self) -> list[str]:
@@ -75,10 +80,13 @@ class CompiledHost(Host):
             TOPIC_SPEED_COMMAND: rings.put_command, TOPIC_PWM: rings.put_pwm,
             TOPIC_PAYLOAD: lambda p: rings.put_payload(p.tick, p.kg, cr.constants(float(p.kg))),
         }[topic]
-        grid = min(i.hold for n in self.nodes for i in n.core.SCHEDULE.inputs if i.topic == topic)
+        kind = _RING_KIND[topic]
+        inputs = [i for n in self.nodes for i in n.core.SCHEDULE.inputs if i.topic == topic]
+        grid = min(i.hold for i in inputs)
         watch = [wd for n in self.nodes for name, wd in n.watchdogs.items()
                  if n.core.SCHEDULE.input(name).topic == topic]
         st = self.stats
+        late = self.late
 
         def on_raw(data: bytes) -> None:
             stamp = cdr_stamp_tick(data)
@@ -86,6 +94,17 @@ class CompiledHost(Host):
                 return
             old = st.switch(tickstats.PHASE["decode"]) if st is not None else 0
             value = from_cdr(topic, data)
+            # the lockstep rules of scara_common.composition.Runner.offer: a duplicate is an error, a
+            # sample for ticks already run is counted and dropped
+            if rings.holds(kind, value.tick):
+                raise LockstepError(f"{topic}: duplicate message for tick {value.tick}")
+            use = sample_use(inputs, value.tick, cr.tick if not cr.done else cr.end + 1, cr.end)
+            if use != "use":
+                if use == "late":
+                    late[topic] = late.get(topic, 0) + 1
+                if st is not None:
+                    st.switch(old)
+                return
             put(value)
             if st is not None:
                 st.switch(old)

@@ -107,11 +107,8 @@ class RecorderNode(Node):
 
     def _checkpoint(self) -> None:
         """Close the pending MCAP chunk and flush it to disk (recoverable after a SIGKILL)."""
-        storage = getattr(self.bag._writer, "storage", None)   # rosbags' McapWriter
-        chunk = getattr(storage, "chunk", None)
-        if chunk is not None and chunk.bio.tell() and hasattr(storage, "close_chunk"):
-            storage.close_chunk()
-            storage.bio.flush()
+        if self.bag.pending_bytes:
+            self.bag.flush()
 
     def _progress(self, *, closed: bool) -> None:
         if not closed:

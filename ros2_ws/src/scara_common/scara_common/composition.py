@@ -24,7 +24,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from scara_common.schedule import FaultMark, Phase, Schedule, update_order
+from scara_common.schedule import FaultMark, Phase, Schedule, sample_use, update_order
 
 __all__ = ["Runner", "Diagnostics", "LockstepError", "TOPIC_DIAGNOSTICS"]
 
@@ -96,19 +96,9 @@ class Runner:
         box = self._box[topic]
         if stamp in box:
             raise LockstepError(f"{topic}: duplicate message for tick {stamp}")
-        useful = late = False
-        for i in inputs:
-            if stamp % i.hold:
-                continue            # not on this reader's grid
-            first = stamp + i.delay   # the ticks that read it: [first, first + hold)
-            if self.last is not None and first > self.last:
-                continue            # after the run
-            if first + i.hold - 1 < self.tick:
-                late = True         # those ticks have run
-                continue
-            useful = True
-        if not useful:
-            if late:
+        use = sample_use(inputs, stamp, self.tick, self.last)
+        if use != "use":
+            if use == "late":
                 self.late[topic] = self.late.get(topic, 0) + 1
             return False
         box[stamp] = value

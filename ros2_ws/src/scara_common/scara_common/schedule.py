@@ -42,6 +42,7 @@ __all__ = [
     "stalled_block",
     "next_step",
     "check_graph",
+    "sample_use",
 ]
 
 
@@ -213,6 +214,24 @@ def update_order(graph: Sequence[Schedule]) -> list[Phase]:
         done.add(n)
         order.append(phases[n])
     return order
+
+
+def sample_use(inputs: Iterable[Input], stamp: int, tick: int, last: int | None) -> str:
+    """How a runner now at ``tick`` (its last tick ``last``, None: unbounded) uses an input sample
+    stamped ``stamp`` whose readers are ``inputs``: "use" (a tick still to run reads it), "late"
+    (every tick that reads it has run), "ignore" (on no reader's hold grid, or after the run)."""
+    late = False
+    for i in inputs:
+        if stamp % i.hold:
+            continue                # not on this reader's grid
+        first = stamp + i.delay     # the ticks that read it: [first, first + hold)
+        if last is not None and first > last:
+            continue                # after the run
+        if first + i.hold - 1 < tick:
+            late = True             # those ticks have run
+            continue
+        return "use"
+    return "late" if late else "ignore"
 
 
 def check_graph(graph: Sequence[Schedule]) -> None:

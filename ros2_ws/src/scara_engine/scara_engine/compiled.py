@@ -195,7 +195,7 @@ def run_compiled(job: Any, *, params: RobotParams | None = None, out_dir: str | 
                 timings["write"] += time.perf_counter() - tb
                 bar.update(cr.tick * TICK_NS * 1e-9)
             te = time.perf_counter()
-            writer.close_fast()
+            writer.close()
         finally:
             writer.close()
         timings["write"] += time.perf_counter() - te

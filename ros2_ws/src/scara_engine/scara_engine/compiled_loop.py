@@ -108,30 +108,55 @@ class Rings:
         return (self.sens, self.enc, self.setp, self.pay_stamp, self.pay, self.cmd_stamp, self.cmd, self.pwm_meta,
                 self.pwm_starts, self.pwm_codes, self.pwm_duty)
 
+    def slot(self, kind: str, tick: int) -> tuple[np.ndarray, int]:
+        """(stamp column, index) of the slot the sample of ``kind`` ("sensors", "encoder", "setpoint",
+        "payload", "command", "pwm") stamped ``tick`` goes to; the slot holds it when they are equal."""
+        if kind == "sensors":
+            return self.sens[:, 0], tick % RING
+        if kind == "encoder":
+            return self.enc[:, 0], (tick // PERIODS[3]) % RING
+        if kind == "setpoint":
+            return self.setp[:, 0], (tick // PERIODS[0]) % RING
+        if kind == "payload":
+            return self.pay_stamp, (tick // PERIODS[0]) % RING
+        if kind == "command":
+            return self.cmd_stamp, (tick // PERIODS[1]) % RING
+        if kind == "pwm":
+            return self.pwm_meta[:, 0], tick % RING
+        raise ValueError(f"unknown input kind {kind!r}")
+
+    def holds(self, kind: str, tick: int) -> bool:
+        """Is the sample of ``kind`` stamped ``tick`` in its slot?"""
+        col, i = self.slot(kind, tick)
+        return bool(col[i] == tick)
+
     def put_sensors(self, s) -> None:  # noqa: ANN001
-        r = self.sens[s.tick % RING]
+        _, i = self.slot("sensors", s.tick)
+        r = self.sens[i]
         r[0], r[1:5], r[5:9] = s.tick, s.counts, s.current_adc
 
     def put_encoder(self, e) -> None:  # noqa: ANN001
-        r = self.enc[(e.tick // PERIODS[3]) % RING]
+        _, i = self.slot("encoder", e.tick)
+        r = self.enc[i]
         r[0], r[1:5] = e.tick, e.counts
 
     def put_setpoint(self, sp) -> None:  # noqa: ANN001
-        r = self.setp[(sp.tick // PERIODS[0]) % RING]
+        _, i = self.slot("setpoint", sp.tick)
+        r = self.setp[i]
         r[0], r[1:5] = sp.tick, sp.counts
 
     def put_payload(self, tick: int, kg: float, k: np.ndarray) -> None:
-        i = (tick // PERIODS[0]) % RING
+        _, i = self.slot("payload", tick)
         self.pay_stamp[i] = tick
         self.pay[i, 0], self.pay[i, 1:] = kg, k
 
     def put_command(self, c) -> None:  # noqa: ANN001
-        i = (c.tick // PERIODS[1]) % RING
+        _, i = self.slot("command", c.tick)
         self.cmd_stamp[i] = c.tick
         self.cmd[i, :4], self.cmd[i, 4] = c.volts, 1.0 if c.enabled else 0.0
 
     def put_pwm(self, s) -> None:  # noqa: ANN001
-        i = s.tick % RING
+        _, i = self.slot("pwm", s.tick)
         n = len(s.starts_ns)
         self.pwm_meta[i] = s.tick, n
         self.pwm_starts[i, :n] = s.starts_ns

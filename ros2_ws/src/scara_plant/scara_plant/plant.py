@@ -162,13 +162,17 @@ class Plant(KernelFaults):
         return {**self._status(self.joint_state(), self.payload_kg), **self.fault_status()}
 
     def status_of(self, state: np.ndarray) -> dict[str, str]:
-        """:meth:`status` of another state record of this plant (no trips: the plant trips only from outside)."""
+        """:meth:`status` of another state record of this plant (a snapshot of its own state: the
+        plant trips only from outside, reported once the snapshot has its power stage off)."""
         js = self._js
         kernel.joint_sample(self.kparams, state, js)
         s = state[0]
         sample = JointSample(int(s["tick"]), js[0].copy(), js[1].copy(), js[6].copy(), js[3].copy(), js[4].copy(),
                              js[5].copy(), s["y"][0:4].copy())
-        return {**self._status(sample, float(s["payload_kg"])), **fault_values([], None)}
+        off = bool(s["off"])
+        faults = [self._external] if off and self._external is not None else []
+        return {**self._status(sample, float(s["payload_kg"])),
+                **fault_values(faults, self._disabler if off else None)}
 
     def _status(self, js: JointSample, payload_kg: float) -> dict[str, str]:
         return {

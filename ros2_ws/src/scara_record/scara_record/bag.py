@@ -1,55 +1,41 @@
-"""rosbag2 writer and reader (rosbags 0.11.9, no ROS install needed).
+"""rosbag2 bags: written by :class:`BagWriter` (on scara_record.mcap), read through rosbags' public
+``Reader`` (no ROS install needed).
 
-Storage: **MCAP** (rosbag2 format version 9, the Jazzy default), written by
-``rosbags.rosbag2.Writer`` with ``StoragePlugin.MCAP``. Every connection carries the full
-ros2msg definition and its RIHS01 type hash (so ``ros2 bag info`` / ``ros2 bag play`` and
-Foxglove decode it) and the offered QoS profile of docs/interfaces.md (RELIABLE, KEEP_ALL,
-VOLATILE; ``/robot_description`` RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL).
+Storage: **MCAP** (rosbag2 format version 9, the Jazzy default). Every channel carries the full
+ros2msg definition of its type, its RIHS01 type hash (metadata.yaml; so ``ros2 bag info`` /
+``ros2 bag play`` and Foxglove decode it) and the offered QoS profile of docs/interfaces.md
+(RELIABLE, KEEP_ALL, VOLATILE; ``/robot_description`` RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL).
 
-Memory stays flat with run length: rosbags' MCAP writer appends messages to a chunk that it
-writes to disk every 1 MiB; only a ~100 byte index record per chunk stays in memory.
+Memory stays flat with run length: messages go into a chunk that is written to the file at
+1 MiB; only a ~100 byte index per chunk stays in memory.
 
 Interruption: :meth:`BagWriter.close` (run it in ``finally``; the class is a context
 manager) writes the MCAP summary/footer and ``metadata.yaml``, so a run stopped by
 KeyboardInterrupt / SIGTERM-as-exception leaves a complete bag. If the process dies without
-``close()`` (SIGKILL, power loss) the ``.mcap`` has every chunk written so far but no footer
-and no metadata.yaml; rosbags cannot open that, but :func:`recover_bag` (and
-``mcap recover`` / ``ros2 bag reindex`` after it) rebuilds a readable bag from the complete
-chunks (at most the last ~1 MiB of messages is lost).
+``close()`` (SIGKILL, power loss) the ``.mcap`` has every chunk written so far
+(:meth:`BagWriter.flush` writes the pending one) but no footer and no metadata.yaml; rosbags
+cannot open that, but :func:`recover_bag` (or ``mcap recover`` / ``ros2 bag reindex``) rebuilds
+a readable bag from the complete chunks (at most the last ~1 MiB of messages is lost).
 """
 
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterable, Iterator, Mapping, Sequence
-from importlib.metadata import version
-from io import BytesIO, StringIO
+import zlib
+from collections.abc import Iterable, Iterator, Mapping
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
-from rosbags.interfaces import (
-    Connection,
-    ConnectionExtRosbag2,
-    MessageDefinition,
-    MessageDefinitionFormat,
-    Qos,
-    QosDurability,
-    QosHistory,
-    QosLiveliness,
-    QosReliability,
-    QosTime,
-)
-from rosbags.rosbag2 import Reader, Writer
-from rosbags.rosbag2.enums import CompressionMode, StoragePlugin
-from rosbags.rosbag2.errors import WriterError
-from rosbags.rosbag2.metadata import dump_qos_v8, dump_qos_v9
-from ruamel.yaml import YAML
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import Reader
 from scara_common.msgfields import STRING, TOPIC_TYPES, WireMsg
 from scara_common.records import TOPIC_ROBOT_DESCRIPTION
 
 from scara_record import cdr as messages
+from scara_record.mcap import McapWriter
 
 __all__ = [
     "BagWriter",
@@ -64,10 +50,11 @@ __all__ = [
 ]
 
 STORAGE = "mcap"
-_REC_HEAD = struct.Struct("<BQHIQQ")      # MCAP message record: op, length, channel, sequence, log, publish time
-_CHUNK_HEAD = struct.Struct("<BQQQQIIQ")  # op, length, start, end, uncompressed size, crc, compression "", size
-_INDEX_HEAD = struct.Struct("<BQHI")      # message index: op, length, channel, pairs length
 _ZERO = QosTime(0, 0)
+try:
+    _VERSION = version("scara_record")
+except PackageNotFoundError:   # run from the source tree without an install
+    _VERSION = "source"
 _INFINITE = QosTime(2147483647, 4294967295)  # rmw "infinite" duration as rosbag2 writes it
 
 _QOS_STREAM = Qos(QosHistory.KEEP_ALL, 0, QosReliability.RELIABLE, QosDurability.VOLATILE, _INFINITE, _INFINITE,
@@ -96,129 +83,43 @@ def log_time_from_cdr(msgtype: str, data: bytes | memoryview) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
-#: per-process caches of what rosbags' ``Writer.add_connection`` derives from constant inputs:
-#: (typestore id, msgtype) -> (msgdef, RIHS01 hash); (format version, QoS profiles) -> their YAML
-_MSGDEF_CACHE: dict[tuple[int, str], tuple[str, str]] = {}
-_QOS_YAML_CACHE: dict[tuple[int, tuple[Qos, ...]], str] = {}
-#: the rosbags release whose ``Writer.add_connection`` :func:`_add_connection` reproduces
-_ROSBAGS_REPLICATED = "0.11.9"
+def _qos_dict(q: Qos) -> dict[str, Any]:
+    """A QoS profile as rosbag2 (format 9) writes it in metadata.yaml and the channel metadata."""
+    def dur(t: QosTime) -> dict[str, int]:
+        return {"sec": t.sec, "nsec": t.nsec}
+
+    return {"history": q.history.name.lower(), "depth": q.depth, "reliability": q.reliability.name.lower(),
+            "durability": q.durability.name.lower(), "deadline": dur(q.deadline), "lifespan": dur(q.lifespan),
+            "liveliness": q.liveliness.name.lower(), "liveliness_lease_duration": dur(q.liveliness_lease_duration),
+            "avoid_ros_namespace_conventions": q.avoid_ros_namespace_conventions}
 
 
-def _rosbags_version() -> str:
-    return version("rosbags")
-
-
-_REPLICATE = _rosbags_version() == _ROSBAGS_REPLICATED
-
-
-def _add_connection(writer: Writer, topic: str, msgtype: str, ts: Any, qos: list[Qos]) -> Any:
-    """``writer.add_connection(topic, msgtype, typestore=ts, offered_qos_profiles=qos)`` with the
-    message definition, type hash and QoS YAML cached across bags (rosbags recomputes them and
-    dumps the QoS with ruamel on every call: ~1 ms per connection). The same Connection, schema
-    and channel records as rosbags 0.11.9 writes; any other rosbags version takes its own path."""
-    if not _REPLICATE:
-        return writer.add_connection(topic, msgtype, typestore=ts, offered_qos_profiles=qos)
-    if not writer.storage:
-        raise WriterError("Bag was not opened.")
-    key = (id(ts), msgtype)
-    if key not in _MSGDEF_CACHE:
-        _MSGDEF_CACHE[key] = (ts.generate_msgdef(msgtype, ros_version=2)[0], ts.hash_rihs01(msgtype))
-    msgdef, rihs01 = _MSGDEF_CACHE[key]
-    fmt = MessageDefinitionFormat.IDL if msgdef.startswith("=" * 80 + "\nIDL: ") else MessageDefinitionFormat.MSG
-    connection = Connection(
-        id=len(writer.connections) + 1, topic=topic, msgtype=msgtype, msgdef=MessageDefinition(fmt, msgdef),
-        digest=rihs01, msgcount=0,
-        ext=ConnectionExtRosbag2(serialization_format="cdr", offered_qos_profiles=list(qos)), owner=writer,
-    )
-    for conn in writer.connections:
-        if conn.topic == connection.topic and conn.msgtype == connection.msgtype and conn.ext == connection.ext:
-            raise WriterError(f"Connection can only be added once: {connection!r}.")
-    qkey = (writer.version, tuple(qos))
-    if qkey not in _QOS_YAML_CACHE:
-        dumped = (dump_qos_v9 if writer.version >= 9 else dump_qos_v8)(list(qos))
-        if not isinstance(dumped, str):
-            stream = StringIO()
-            yaml = YAML(typ="safe")
-            yaml.default_flow_style = False
-            yaml.dump(dumped, stream)
-            dumped = stream.getvalue().strip()
-        _QOS_YAML_CACHE[qkey] = dumped
-    if msgtype not in writer.added_types:
-        writer.storage.add_msgtype(connection)
-        writer.added_types.add(msgtype)
-    writer.storage.add_connection(connection, _QOS_YAML_CACHE[qkey])
-    writer.connections.append(connection)
-    writer.counts[connection.id] = 0
-    return connection
-
-
-_SENTINEL0 = 987_654_321_000_000_001   # integers no real bag count or time equals; 19 digits
-_META_CACHE: dict[Any, tuple[list[str], list[str]] | None] = {}
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)   # libyaml's emitter where PyYAML has it
+_SCHEMAS: dict[str, tuple[str, str, str]] = {}   # msgtype -> (encoding, definition, RIHS01 hash), per process
 
 
 def _yaml_dump(obj: Any) -> str:
-    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
-    return yaml.dump(obj, Dumper=dumper, default_flow_style=False, sort_keys=False)
+    return yaml.dump(obj, Dumper=_DUMPER, default_flow_style=False)
 
 
-def _dump_metadata(info: dict[str, Any]) -> tuple[str, str]:
-    """(YAML of ``info``, YAML of ``{"rosbag2_bagfile_information": info}``) as PyYAML dumps them.
-
-    The text of a bag's layout (topics, types, QoS, custom data) is dumped once per process with
-    sentinel integers in place of its counts and times, then the integers are put in (PyYAML
-    writes a plain int as ``str(int)``; the sentinels are checked to occur exactly once).
-    """
-    ints = [info["duration"]["nanoseconds"], info["starting_time"]["nanoseconds_since_epoch"],
-            info["message_count"], *(t["message_count"] for t in info["topics_with_message_count"]),
-            info["files"][0]["duration"]["nanoseconds"],
-            info["files"][0]["starting_time"]["nanoseconds_since_epoch"], info["files"][0]["message_count"]]
-    if len(info["files"]) != 1 or not all(type(v) is int for v in ints):
-        return _yaml_dump(info), _yaml_dump({"rosbag2_bagfile_information": info})
-    n = len(ints)
-    sent = [_SENTINEL0 + i for i in range(n)]
-    tpl = dict(info)
-    tpl["duration"] = {"nanoseconds": sent[0]}
-    tpl["starting_time"] = {"nanoseconds_since_epoch": sent[1]}
-    tpl["message_count"] = sent[2]
-    tpl["topics_with_message_count"] = [dict(t, message_count=sent[3 + i])
-                                        for i, t in enumerate(info["topics_with_message_count"])]
-    tpl["files"] = [dict(info["files"][0], duration={"nanoseconds": sent[n - 3]},
-                         starting_time={"nanoseconds_since_epoch": sent[n - 2]}, message_count=sent[n - 1])]
-    key = repr(tpl)   # the layout: everything but the integers (all plain str/int/bool/None/list/dict)
-    if key not in _META_CACHE:
-        parts = []
-        for text in (_yaml_dump(tpl), _yaml_dump({"rosbag2_bagfile_information": tpl})):
-            pieces, order, rest = [], [], text
-            for _ in range(n):
-                hits = [(rest.find(str(s)), i) for i, s in enumerate(sent) if str(s) in rest]
-                if not hits:
-                    break
-                pos, i = min(hits)
-                pieces.append(rest[:pos])
-                order.append(i)
-                rest = rest[pos + len(str(sent[i])):]
-            if sorted(order) != list(range(n)) or any(text.count(str(s)) != 1 for s in sent):
-                parts = None
-                break
-            parts.append((pieces + [rest], order))
-        _META_CACHE[key] = parts  # type: ignore[assignment]
-    parts = _META_CACHE[key]
-    if parts is None:
-        return _yaml_dump(info), _yaml_dump({"rosbag2_bagfile_information": info})
-    out = []
-    for pieces, order in parts:  # type: ignore[misc]
-        buf = [pieces[0]]
-        for j, i in enumerate(order):
-            buf += (str(ints[i]), pieces[j + 1])
-        out.append("".join(buf))
-    return out[0], out[1]
+def _schema(msgtype: str) -> tuple[str, str, str]:
+    """(schema encoding, ros2msg/ros2idl definition, RIHS01 type hash) of ``msgtype`` from the
+    Jazzy type store (what ``ros2 bag`` and Foxglove decode the messages with)."""
+    if msgtype not in _SCHEMAS:
+        ts = messages.typestore()
+        msgdef = ts.generate_msgdef(msgtype, ros_version=2)[0]
+        enc = "ros2idl" if msgdef.startswith("=" * 80 + "\nIDL: ") else "ros2msg"
+        _SCHEMAS[msgtype] = (enc, msgdef, ts.hash_rihs01(msgtype))
+    return _SCHEMAS[msgtype]
 
 
 class BagWriter:
-    """Stream messages into a new rosbag2 (MCAP) directory ``path``.
+    """Stream messages into a new rosbag2 directory ``path`` (format 9, MCAP storage written by
+    :class:`scara_record.mcap.McapWriter`).
 
     ``topics``: topic -> ROS type (``"sensor_msgs/msg/JointState"``); default: every topic of
-    docs/interfaces.md. Use as a context manager or call :meth:`close` in ``finally``.
+    docs/interfaces.md. ``custom_data``: the bag's custom data (metadata.yaml). Use as a context
+    manager or call :meth:`close` in ``finally``.
     """
 
     def __init__(self, path: str | Path, topics: Mapping[str, str] | None = None, *,
@@ -229,199 +130,113 @@ class BagWriter:
         for topic, msgtype in self.topics.items():
             if msgtype not in ts.types:
                 raise ValueError(f"{topic}: unknown message type {msgtype!r}")
-        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
-        for k, v in (custom_data or {}).items():
-            self._writer.set_custom_data(str(k), str(v))
-        self._writer.open()
-        self._conns = {}
+        self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
+        self.path.mkdir(parents=True)
+        self._mcap = McapWriter(self.path / f"{self.path.name}.mcap", library=f"scara_record {_VERSION}")
         try:
+            schema_ids: dict[str, int] = {}
+            self._cid: dict[str, int] = {}
+            self._qos: dict[str, list[dict[str, Any]]] = {}
             for topic, msgtype in self.topics.items():
-                self._conns[topic] = _add_connection(self._writer, topic, msgtype, ts, [qos_for(topic)])
+                enc, msgdef, _ = _schema(msgtype)
+                if msgtype not in schema_ids:
+                    schema_ids[msgtype] = self._mcap.add_schema(msgtype, enc, msgdef)
+                self._qos[topic] = [_qos_dict(qos_for(topic))]
+                self._cid[topic] = self._mcap.add_channel(
+                    topic, schema_ids[msgtype], "cdr", {"offered_qos_profiles": _yaml_dump(self._qos[topic]).strip()})
         except BaseException:
-            self._writer.abort()
+            self._mcap.abort()
             raise
-        self.counts = dict.fromkeys(self.topics, 0)
         self.closed = False
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written per topic."""
+        return {t: self._mcap.counts[c] for t, c in self._cid.items()}
 
     def write(self, msg: WireMsg) -> None:
         """Serialize a wire message and append it at its log time (``msg.stamp_ns``)."""
-        if msg.topic not in self._conns:
+        cid = self._cid.get(msg.topic)
+        if cid is None:
             raise ValueError(f"{msg.topic}: topic not declared in this bag")
         if self.topics[msg.topic] != msg.msgtype:
             raise ValueError(f"{msg.topic}: type {msg.msgtype} does not match the declared {self.topics[msg.topic]}")
-        self._writer.write(self._conns[msg.topic], msg.stamp_ns, messages.wire_to_cdr(msg))
-        self.counts[msg.topic] += 1
+        self._mcap.write(cid, msg.stamp_ns, messages.wire_to_cdr(msg))
 
     def write_raw(self, topic: str, stamp_ns: int | None, data: bytes | memoryview) -> None:
         """Append already serialized CDR bytes (e.g. from an rclpy raw subscription).
 
         ``stamp_ns`` None: take the log time from the bytes (:func:`log_time_from_cdr`).
         """
-        conn = self._conns.get(topic)
-        if conn is None:
+        cid = self._cid.get(topic)
+        if cid is None:
             raise ValueError(f"{topic}: topic not declared in this bag")
         if stamp_ns is None:
             stamp_ns = log_time_from_cdr(self.topics[topic], data)
-        self._writer.write(conn, int(stamp_ns), bytes(data))
-        self.counts[topic] += 1
+        self._mcap.write(cid, int(stamp_ns), data)
 
     def channel_id(self, topic: str) -> int:
-        """MCAP channel id of a declared topic (the ``cid`` of :meth:`write_records`)."""
-        conn = self._conns.get(topic)
-        if conn is None:
+        """MCAP channel id of a declared topic (the ``rec_cid`` of :meth:`write_records`)."""
+        cid = self._cid.get(topic)
+        if cid is None:
             raise ValueError(f"{topic}: topic not declared in this bag")
-        return int(conn.id)
-
-    def write_many(self, topic: str, stamps_ns: Sequence[int], payloads: Sequence[bytes]) -> None:
-        """Append many already serialized CDR messages of one topic at the given log times, in order."""
-        cid = self.channel_id(topic)
-        if len(stamps_ns) != len(payloads):
-            raise ValueError(f"{topic}: {len(stamps_ns)} stamps for {len(payloads)} payloads")
-        parts, offs, pos = [], [], 0
-        for t, data in zip(stamps_ns, payloads, strict=True):
-            t = int(t)
-            head = _REC_HEAD.pack(0x05, 22 + len(data), cid, 0, t, t)
-            offs.append(pos)
-            parts += (head, bytes(data))
-            pos += len(head) + len(data)
-        n = len(offs)
-        self.write_records(np.frombuffer(b"".join(parts), np.uint8), np.array(offs, np.int64),
-                           np.full(n, cid, np.int64), np.array([int(t) for t in stamps_ns], np.int64))
+        return cid
 
     def write_records(self, buf: np.ndarray, rec_off: np.ndarray, rec_cid: np.ndarray, rec_ts: np.ndarray,
                       nbytes: int | None = None) -> None:
-        """Append complete MCAP message records (op 0x05, as rosbags writes them) in their order.
+        """Append complete MCAP Message records in their order
+        (:meth:`scara_record.mcap.McapWriter.write_records`; ``rec_cid`` from :meth:`channel_id`)."""
+        self._mcap.write_records(buf, rec_off, rec_cid, rec_ts, nbytes)
 
-        ``buf[:nbytes]`` (uint8) holds the records back to back; ``rec_off`` the offset of each in
-        ``buf``, ``rec_cid`` its channel id (:meth:`channel_id`), ``rec_ts`` its log time (ns).
-        Messages written before stay before (the pending rosbags chunk is closed first); the
-        records go into uncompressed chunks of about 1 MiB with their message indexes, chunk
-        index and statistics exactly as rosbags' own MCAP writer keeps them.
-        """
-        storage = self._writer.storage
-        if storage is None or getattr(storage, "compression", None) != "":
-            raise ValueError("write_records needs an open, uncompressed MCAP bag")
-        n = len(rec_off)
-        if n == 0:
-            return
-        total = int(len(buf) if nbytes is None else nbytes)
-        rec_off = np.asarray(rec_off, np.int64)
-        rec_cid = np.asarray(rec_cid, np.int64)
-        rec_ts = np.asarray(rec_ts, np.int64)
-        known = {int(c.id): t for t, c in self._conns.items()}
-        cids, counts = np.unique(rec_cid, return_counts=True)
-        for c in cids.tolist():
-            if c not in known:
-                raise ValueError(f"channel id {c} is not a connection of this bag")
-        if storage.chunk.bio.tell():
-            storage.close_chunk()
-        ends = np.append(rec_off[1:], total)
-        a = 0
-        limit = 1 << 20
-        while a < n:
-            # the chunk ends after the first record that takes it past 1 MiB (rosbags' rule)
-            b = int(np.searchsorted(ends, rec_off[a] + limit, side="right")) + 1
-            b = min(max(b, a + 1), n)
-            self._write_chunk(buf, rec_off[a:b], ends[b - 1], rec_cid[a:b], rec_ts[a:b])
-            a = b
-        w = self._writer
-        lo, hi = int(rec_ts.min()), int(rec_ts.max())
-        storage.message_start_time = min(lo, storage.message_start_time)
-        storage.message_end_time = max(hi, storage.message_end_time)
-        w.min_timestamp = min(lo, w.min_timestamp)
-        w.max_timestamp = max(hi, w.max_timestamp)
-        for c, k in zip(cids.tolist(), counts.tolist(), strict=True):
-            storage.channel_stats[c] += k
-            w.counts[c] += k
-            self.counts[known[c]] += k
+    @property
+    def pending_bytes(self) -> int:
+        """Bytes of messages not yet in the file (at most one ~1 MiB chunk)."""
+        return self._mcap.pending_bytes
 
-    def _write_chunk(self, buf: np.ndarray, offs: np.ndarray, end: int, cids: np.ndarray, ts: np.ndarray) -> None:
-        """One MCAP chunk (0x06) of the records buf[offs[0]:end], its message indexes (0x07), its index."""
-        storage = self._writer.storage
-        bio = storage.bio
-        start = int(offs[0])
-        data = buf[start:int(end)]
-        size = len(data)
-        t0, t1 = int(ts.min()), int(ts.max())
-        chunk_start = bio.tell()
-        bio.write(_CHUNK_HEAD.pack(0x06, 8 + 8 + 8 + 4 + 4 + 8 + size, t0, t1, size, 0, 0, size))
-        bio.write(memoryview(data))
-        chunk_end = bio.tell()
-        _, first = np.unique(cids, return_index=True)
-        index_offsets = []
-        rel = offs - start
-        for c in cids[np.sort(first)].tolist():
-            sel = cids == c
-            m = int(sel.sum())
-            pairs = np.empty((m, 2), "<u8")
-            pairs[:, 0] = ts[sel]
-            pairs[:, 1] = rel[sel]
-            index_offsets.append((c, bio.tell()))
-            bio.write(_INDEX_HEAD.pack(0x07, 2 + 4 + 16 * m, c, 16 * m))
-            bio.write(pairs.tobytes())
-        rec = BytesIO()
-        rec.write(struct.pack("<QQQQI", t0, t1, chunk_start, chunk_end - chunk_start, len(index_offsets) * 10))
-        for c, off in index_offsets:
-            rec.write(struct.pack("<HQ", c, off))
-        rec.write(struct.pack("<QIQQ", bio.tell() - chunk_end, 0, size, size))
-        storage.chunks.append(rec)
+    def flush(self) -> None:
+        """Write the pending chunk and flush the file: a SIGKILL from here on loses nothing written."""
+        self._mcap.flush()
 
-    def close_fast(self) -> None:
-        """:meth:`close` with metadata.yaml (and the MCAP metadata record) dumped by PyYAML's C
-        emitter instead of ruamel (about 1 ms instead of 30): the same metadata mapping as rosbags'
-        ``Writer.close`` (uncompressed MCAP only), formatted by another YAML emitter. Idempotent."""
-        if self.closed:
-            return
-        w = self._writer
-        if w.compression_mode != CompressionMode.NONE or w.storage is None:
-            self.close()
-            return
-        self.closed = True
-        name = w.storage.path.name
-        duration = max(0, w.max_timestamp - w.min_timestamp)
-        start = w.min_timestamp
-        count = sum(w.counts.values())
-        dump_qos = dump_qos_v9 if w.version >= 9 else dump_qos_v8
-        info = {
-            "version": w.version,
-            "storage_identifier": w.storage_plugin.name.lower(),
-            "relative_file_paths": [name],
+    def metadata(self) -> dict[str, Any]:
+        """The ``rosbag2_bagfile_information`` of the messages written so far (metadata.yaml)."""
+        m = self._mcap
+        count = sum(m.counts.values())
+        start, end = m.span_ns
+        duration = end - start
+        name = m.path.name
+        return {
+            "version": 9,
+            "storage_identifier": STORAGE,
             "duration": {"nanoseconds": duration},
             "starting_time": {"nanoseconds_since_epoch": start},
             "message_count": count,
             "topics_with_message_count": [
-                {
-                    "topic_metadata": {
-                        "name": x.topic,
-                        "type": x.msgtype,
-                        "serialization_format": x.ext.serialization_format,
-                        "offered_qos_profiles": dump_qos(x.ext.offered_qos_profiles),
-                        "type_description_hash": x.digest,
-                    },
-                    "message_count": w.counts[x.id],
-                }
-                for x in w.connections
-                if isinstance(x.ext, ConnectionExtRosbag2)
-            ],
+                {"topic_metadata": {"name": t, "type": self.topics[t], "serialization_format": "cdr",
+                                    "offered_qos_profiles": self._qos[t],
+                                    "type_description_hash": _schema(self.topics[t])[2]},
+                 "message_count": m.counts[c]}
+                for t, c in self._cid.items()],
             "compression_format": "",
             "compression_mode": "",
+            "relative_file_paths": [name],
             "files": [{"path": name, "starting_time": {"nanoseconds_since_epoch": start},
                        "duration": {"nanoseconds": duration}, "message_count": count}],
-            "custom_data": w.custom_data or None,
-            "ros_distro": "rosbags",
+            "custom_data": self.custom_data or None,
+            "ros_distro": "jazzy",
         }
-        text, meta = _dump_metadata(info)
-        w.storage.close(w.version, text.strip())
-        w.storage = None
-        tmp = w.metapath.with_suffix(".yaml.tmp")
-        tmp.write_text(meta, "utf8")
-        tmp.replace(w.metapath)
 
     def close(self) -> None:
-        """Write the MCAP summary and metadata.yaml. Idempotent."""
-        if not self.closed:
-            self.closed = True
-            self._writer.close()
+        """Write the MCAP summary (with the rosbag2 metadata record) and metadata.yaml. Idempotent."""
+        if self.closed:
+            return
+        self.closed = True
+        info = self.metadata()
+        self._mcap.add_metadata("rosbag2", {"serialized_metadata": _yaml_dump(info).strip()})
+        self._mcap.close()
+        meta = self.path / "metadata.yaml"
+        tmp = meta.with_suffix(".yaml.tmp")
+        tmp.write_text(_yaml_dump({"rosbag2_bagfile_information": info}), "utf8")
+        tmp.replace(meta)
 
     def __enter__(self) -> BagWriter:
         return self
@@ -563,12 +378,14 @@ def recover_bag(src: str | Path, dst: str | Path) -> dict[str, int]:
 
     for op, body in _records(data, 8):
         if op == 0x06:  # chunk
-            pos = 8 + 8 + 8 + 4
-            compression, pos = _string(body, pos)
+            (crc,) = struct.unpack_from("<I", body, 24)
+            compression, pos = _string(body, 8 + 8 + 8 + 4)
             if compression:
                 raise ValueError(f"{files[0]}: compressed chunks ({compression}) are not supported")
             (size,) = struct.unpack_from("<Q", body, pos)
             inner = body[pos + 8:pos + 8 + size]
+            if crc and zlib.crc32(inner) != crc:
+                break   # damaged: what follows is not trusted either
             for iop, ibody in _records(inner, 0):
                 handle(iop, ibody)
         else:

@@ -250,9 +250,15 @@ class ServoDriver(KernelFaults):
         return {**kernel.status(self.kparams, self.state), **self.fault_status()}
 
     def status_of(self, state: np.ndarray) -> dict[str, str]:
-        """:meth:`status` of another state record of this driver (its own trips and disables only)."""
-        faults = kernel.trip_faults(self.params, self.kparams, state)
-        return {**kernel.status(self.kparams, state), **fault_values(faults, _disabled(state))}
+        """:meth:`status` of another state record of this driver (a snapshot of its own state: the
+        trips and disables latched in it; an external one is reported with the Fault it came with)."""
+        s = state[0]
+        if s["tripped"] and s["external_trip"] and self._external is not None:
+            faults = [self._external]
+        else:
+            faults = kernel.trip_faults(self.params, self.kparams, state)
+        disabled = self._disabler if s["disabled"] and self._disabler is not None else _disabled(state)
+        return {**kernel.status(self.kparams, state), **fault_values(faults, disabled)}
 
 
 def _disabled(state: np.ndarray) -> Fault | None:
