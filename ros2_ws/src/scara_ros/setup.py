@@ -6,7 +6,7 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    package_data={package_name: ["py.typed"]},
+    package_data={package_name: ["py.typed", "fastdds.xml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/scara_ros"]),
         ("share/scara_ros", ["package.xml"]),

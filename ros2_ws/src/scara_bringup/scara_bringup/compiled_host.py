@@ -137,22 +137,32 @@ class CompiledHost(Host):
     def _publish_records(self) -> None:
         cr = self.runner
         rec = cr.rec
-        nbytes, n, nd = (int(x) for x in rec.io)
+        nbytes, n, _ = (int(x) for x in rec.io)
         if not n:
             return
-        off, cid, ts = rec.off[:n].tolist(), rec.cid[:n].tolist(), rec.ts[:n].tolist()
+        off, cid = rec.off[:n].tolist(), rec.cid[:n].tolist()
         ends = off[1:] + [nbytes]
-        buf = rec.buf
         critical = self._critical_cids
-        first = [r for r in range(n) if cid[r] in critical]
-        rest = [r for r in range(n) if cid[r] not in critical]
-        e = 0
-        diag_at = {}
+        order = range(n) if not critical or not any(c in critical for c in cid) else \
+            [r for r in range(n) if cid[r] in critical] + [r for r in range(n) if cid[r] not in critical]
+        diag_at, e = {}, 0       # record index -> its diagnostics event
         for r in range(n):
             if cid[r] >= loop.DIAG_CID:
                 diag_at[r] = e
                 e += 1
-        for r in first + rest:
+        buf = memoryview(rec.buf)
+        if self.stats is None:
+            pub = self._pub_of_cid
+            for r in order:
+                c = cid[r]
+                if c >= loop.DIAG_CID:
+                    tick, node, status = cr.status(diag_at[r])
+                    self._emit(TOPIC_DIAGNOSTICS, tick, Diagnostics(tick, node, status))
+                else:
+                    pub[c](bytes(buf[off[r] + REC_HEADER:ends[r]]))
+            return
+        ts = rec.ts[:n].tolist()
+        for r in order:      # the same, through Host.publish_data (tick statistics per message)
             c = cid[r]
             if c >= loop.DIAG_CID:
                 tick, node, status = cr.status(diag_at[r])
@@ -160,7 +170,7 @@ class CompiledHost(Host):
                 continue
             topic = _TOPIC_OF_CID[c]
             self.publish_data(self._node_of_topic[topic], topic, ts[r] // TICK_NS,
-                              buf[off[r] + REC_HEADER:ends[r]].tobytes())
+                              bytes(buf[off[r] + REC_HEADER:ends[r]]))
 
     @property
     def _critical_cids(self) -> set[int]:
@@ -168,6 +178,16 @@ class CompiledHost(Host):
         if c is None:
             c = self._crit = self._critical()
         return c
+
+    @property
+    def _pub_of_cid(self) -> dict[int, Any]:
+        """Record channel -> ``publish`` of the rclpy publisher of its topic (every output is gated
+        before the first tick: :meth:`scara_ros.host.Host.wait_all_subscribers`)."""
+        p = getattr(self, "_pubc", None)
+        if p is None:
+            p = self._pubc = {c: self._pubs[(self._node_of_topic[t].get_name(), t)].publish
+                              for t, c in T.items() if t in self._node_of_topic}
+        return p
 
     def _waiting_for(self) -> list[str]:
         """The external topics the runner waits for now (mirror of the loop's checks at its cursor)."""
@@ -215,6 +235,7 @@ class CompiledHost(Host):
     def start(self) -> None:
         """/robot_description (the plant's, latched; the compiled runner writes the per-tick messages), then
         what needs no input yet."""
+        self.wait_all_subscribers()
         for n in self.nodes:
             n.get_logger().info("ready")
             if n.core.SCHEDULE.block == "plant":

@@ -85,7 +85,7 @@ class RosRunResult:
     stop_signal: int | None = None        # SIGINT / SIGTERM that stopped the run
     recovered: bool = False               # the bag was rebuilt with recover_bag (recorder died)
     stop_latency_s: float = math.nan      # wall time from detecting a failure to every process gone
-    ticking_wall_s: float = math.nan      # wall from the first /clock seen (50 ms poll) to the last expected message
+    ticking_wall_s: float = math.nan      # wall from the first /clock to the last message of the last tick (recorder)
     ticking_cpu_s: dict[str, float] = field(default_factory=dict)   # CPU per process from the first /clock on
     groups: dict[str, tuple[str, ...]] = field(default_factory=dict)   # process name -> the nodes it hosts
 
@@ -549,6 +549,17 @@ class _Run:
         self._fail(who, "stalled", f"lockstep stalled: no message for {stall_timeout_s:g} s at simulated tick "
                    f"{self.last_tick}; waiting for node {who}: {why}")
 
+    def _ticking_wall(self) -> float:
+        """Wall s from the first /clock to the last message of the last tick, as the recorder saw them
+        (its progress file; CLOCK_MONOTONIC), else from the launcher's 50 ms polls; nan if incomplete."""
+        if self.t_complete is None or self.t_first_clock is None:
+            return math.nan
+        wall = (_read_progress(self.progress_file) or {}).get("wall") or {}
+        a, b = wall.get("first_clock"), wall.get("last_tick")
+        if isinstance(a, float) and isinstance(b, float) and b >= a:
+            return b - a
+        return self.t_complete - self.t_first_clock
+
     def stop(self) -> None:
         """Every node process, then the recorder (SIGINT, SIGKILL after the grace); files, lock."""
         self.wall = (self.t_complete if self.t_complete is not None and self.failed is None and not self.interrupted
@@ -592,8 +603,7 @@ class _Run:
             domain_id=self.lock.id, cpu_s={n: round(self.cpu[p.pid], 3) for n, p in procs.items() if p.pid in self.cpu},
             pids={n: p.pid for n, p in procs.items()}, last_tick=self.last_tick, stop_signal=self.stop_signal,
             recovered=recovered, stop_latency_s=self.stop_latency, groups=dict(self.groups),
-            ticking_wall_s=(self.t_complete - self.t_first_clock) if self.t_complete is not None
-            and self.t_first_clock is not None else math.nan,
+            ticking_wall_s=self._ticking_wall(),
             ticking_cpu_s={n: round(self.cpu[p.pid] - self.cpu_at_clock[p.pid], 3) for n, p in procs.items()
                            if p.pid in self.cpu and math.isfinite(self.cpu_at_clock.get(p.pid, math.nan))})
 

@@ -20,15 +20,19 @@ default: every topic of docs/interfaces.md; the recorder subscribes to every con
 whatever the subset, so a node started with ``record`` finds it on each topic it publishes and
 waits for it, docs/ros.md "Start-up"; messages of the other topics are dropped), ``progress_file``
 (JSON written atomically every ``progress_every`` /clock messages, after 0.1 s without messages and
-at close: ``{"clock_tick", "counts", "last", "closed"}``, ``last`` = the highest tick recorded per
-topic; read by the launcher, which tells from it which node a stalled lockstep waits for).
+at close: ``{"clock_tick", "counts", "last", "closed", "wall"}``, ``last`` = the highest tick recorded
+per topic; read by the launcher, which tells from it which node a stalled lockstep waits for;
+``wall`` = CLOCK_MONOTONIC s of the first /clock and of the last message of the highest tick, the
+run's ticking wall time).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +51,10 @@ from scara_ros.rclpy_msgs import msg_class
 def _topics_check(v: list[str]) -> str | None:
     bad = [t for t in v if t not in TOPIC_TYPES]
     return f"unknown topics {bad} (known: {sorted(TOPIC_TYPES)})" if bad else None
+
+
+def _finite(x: float) -> float | None:
+    return x if math.isfinite(x) else None
 
 
 def _drop(data: bytes) -> None:
@@ -70,6 +78,10 @@ class RecorderNode(Node):
         topics = {t: TOPIC_TYPES[t] for t in self.p["topics"]}
         self.bag = BagWriter(self.p["out"], topics)
         self.clock_tick = -1
+        # wall (CLOCK_MONOTONIC, shared by the processes) of the first /clock and of the last message of
+        # the highest tick so far: the launcher's ticking wall time
+        self.t_first_clock = math.nan
+        self.max_tick, self.t_max_tick = -1, math.nan
         self.last: dict[str, int] = {}
         self._n_clock = 0
         for topic, msgtype in TOPIC_TYPES.items():   # all: the publishers' `record` gate waits for us on each
@@ -93,7 +105,11 @@ class RecorderNode(Node):
             tick = stamp // TICK_NS
             if tick > last.get(topic, -1):
                 last[topic] = tick
+            if tick >= self.max_tick:
+                self.max_tick, self.t_max_tick = tick, time.monotonic()
             if topic == TOPIC_CLOCK:
+                if self.clock_tick < 0:
+                    self.t_first_clock = time.monotonic()
                 self.clock_tick = stamp // TICK_NS
                 self._n_clock += 1
                 if self._n_clock % self.p["progress_every"] == 0:
@@ -120,7 +136,8 @@ class RecorderNode(Node):
         tmp = f"{path}.tmp"
         with open(tmp, "w") as f:
             json.dump({"clock_tick": self.clock_tick, "counts": self.bag.counts, "last": self.last,
-                       "closed": closed}, f)
+                       "closed": closed, "wall": {"first_clock": _finite(self.t_first_clock),
+                                                  "last_tick": _finite(self.t_max_tick)}}, f)
         os.replace(tmp, path)
 
     def close(self) -> None:

@@ -23,7 +23,7 @@ from rclpy.experimental import EventsExecutor
 from sensor_msgs.msg import JointState
 
 from scara_ros.node_base import WaitSetLoop
-from scara_ros.qos import CONTROL
+from scara_ros.qos import CONTROL, use_transport_profile
 
 
 def _spinner(node, mode: str):
@@ -39,6 +39,7 @@ def _spinner(node, mode: str):
 
 
 def _pong(mode: str, n: int) -> None:
+    use_transport_profile()
     rclpy.init()
     node = rclpy.create_node("bench_pong", start_parameter_services=False)
     pub = node.create_publisher(JointState, "/bench/pong", CONTROL)
@@ -58,6 +59,7 @@ def _pong(mode: str, n: int) -> None:
 
 
 def _ping(mode: str, n: int, extra: int) -> list[float]:
+    use_transport_profile()
     rclpy.init()
     node = rclpy.create_node("bench_ping", start_parameter_services=False)
     pub = node.create_publisher(JointState, "/bench/ping", CONTROL)

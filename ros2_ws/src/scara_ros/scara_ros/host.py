@@ -42,7 +42,7 @@ from scara_record import fastcdr
 from scara_ros import tickstats
 from scara_ros.node_base import WaitSetLoop
 from scara_ros.params import ROBOT_FILE, NodeParameterError, Param, declare_params, load_robot_param
-from scara_ros.qos import CONTROL, LATCHED
+from scara_ros.qos import CONTROL, LATCHED, use_transport_profile
 from scara_ros.rclpy_msgs import cdr_stamp_tick, from_cdr, to_cdr, to_msg, topic_class
 from scara_ros.watchdog import WallWatchdog
 
@@ -288,8 +288,19 @@ class Host:
         block = self.runner.order[min(self.runner._phase, len(self.runner.order) - 1)].block
         return next(n for n in self.nodes if n.core.SCHEDULE.block == block)
 
+    def wait_all_subscribers(self) -> None:
+        """:meth:`wait_subscribers` of every output of every node, before the first message: a run
+        that has started ticking never waits for discovery (an endpoint matched late would stall it
+        mid-run and count in its wall time)."""
+        for (name, topic) in self._pubs:
+            if topic != TOPIC_ROBOT_DESCRIPTION and (name, topic) not in self._gated:
+                self.wait_subscribers(self._node_of_name[name], topic)
+                self._gated.add((name, topic))
+
     def start(self) -> None:
-        """Run what needs no input yet (tick 0 of the blocks, the plant's first outputs)."""
+        """Once every output is matched, run what needs no input yet (tick 0 of the blocks, the
+        plant's first outputs)."""
+        self.wait_all_subscribers()
         for n in self.nodes:
             n.get_logger().info("ready")
         self.pump()
@@ -306,7 +317,9 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     /diagnostics as ERROR by the node whose block failed, acknowledged by its readers before the
     teardown, at most ``FAULT_ACK_S``).
     """
+    use_transport_profile()
     rclpy.init(args=sys.argv if args is None else args)
+    prof = tickstats.profiler()
     nodes: list[Node] = []
     host: Host | None = None
     loop = None
@@ -349,6 +362,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     finally:
         if stats is not None:
             stats.dump()
+        if prof is not None:
+            tickstats.dump_profile(prof, "+".join(n.get_name() for n in nodes) or "node")
         # the nodes' own data first (the recorder's bag), then the ROS teardown: a crash in the
         # middleware's teardown (seen once: SIGSEGV) must not cost the bag
         for n in nodes:

@@ -24,6 +24,7 @@ ctx_switches, span_ns, pub: {topic: [[tick, ns], ...]}, arr: {...}}``.
 
 from __future__ import annotations
 
+import cProfile
 import json
 import os
 import resource
@@ -49,6 +50,30 @@ def enabled(name: str, env: dict[str, str] | None = None) -> TickStats | None:
     """A :class:`TickStats` for process ``name`` if ``SCARA_TICK_STATS`` is set, else None."""
     out = (os.environ if env is None else env).get(ENV, "")
     return TickStats(name, Path(out)) if out else None
+
+
+#: environment variable: a directory for a cProfile dump of every node process (``<process>.prof``)
+CPROFILE_ENV = "SCARA_CPROFILE"
+
+
+def profiler(env: dict[str, str] | None = None) -> cProfile.Profile | None:
+    """A started :class:`cProfile.Profile` if ``SCARA_CPROFILE`` names a directory, else None
+    (:func:`scara_ros.host.run_nodes` dumps it with :func:`dump_profile` at exit)."""
+    if not (os.environ if env is None else env).get(CPROFILE_ENV):
+        return None
+    prof = cProfile.Profile()
+    prof.enable()
+    return prof
+
+
+def dump_profile(prof: cProfile.Profile, name: str) -> Path:
+    """Stop ``prof`` and write it to ``$SCARA_CPROFILE/<name>.prof`` (read with :mod:`pstats`)."""
+    prof.disable()
+    out = Path(os.environ[CPROFILE_ENV])
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{name}.prof"
+    prof.dump_stats(path)
+    return path
 
 
 def percentile(sorted_values: list[int], q: float) -> float:
