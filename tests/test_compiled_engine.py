@@ -72,6 +72,20 @@ def test_trips_run_compiled_and_identical(tmp_path):
     assert faults and faults[0]["unit"] == "axis" and faults[0]["kind"] == "following_error"
 
 
+def test_a_topic_subset_records_those_messages_of_the_full_bag(tmp_path):
+    """``topics``: the observation topics only (a sweep's bag); every message recorded is the full
+    bag's, in its order; the 5 kHz topics are computed and not written."""
+    keep = {mf.TOPIC_JOINT_STATES, mf.TOPIC_SETPOINT, mf.TOPIC_CLOCK}
+    full = run_compiled(SHORT, out_dir=tmp_path / "full", progress=False)
+    part = run_compiled(SHORT, out_dir=tmp_path / "part", progress=False, topics=keep)
+    want = keep | {mf.TOPIC_DIAGNOSTICS, mf.TOPIC_ROBOT_DESCRIPTION}
+    got = _messages(part.bag)
+    assert {t for t, _, _ in got} == want
+    assert got == [m for m in _messages(full.bag) if m[0] in want]
+    with pytest.raises(ValueError, match="not contract topics"):
+        run_compiled(SHORT, out_dir=tmp_path / "bad", progress=False, topics={"/scara/nope"})
+
+
 def test_the_loop_follows_the_schedule(monkeypatch):
     """The loop's fixed structure is checked against the update order the schedule derives."""
     assert compiled_loop.check_order() == {"plant": 1, "main": 80, "axis": 8, "servo": 1}

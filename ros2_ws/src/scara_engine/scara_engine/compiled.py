@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import tempfile
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,7 +42,7 @@ from scara_engine.graph import build_cores
 from scara_engine.inprocess import ENGINE, RunResult, _prepare_run
 from scara_engine.progress import Progress
 
-__all__ = ["CompiledRunResult", "run_compiled", "BLOCK_TICKS", "CompiledRunner", "warm_up"]
+__all__ = ["CompiledRunResult", "run_compiled", "BLOCK_TICKS", "CompiledRunner", "recorded_topics", "warm_up"]
 
 #: ticks per compiled block (records buffered in between)
 BLOCK_TICKS = 4000
@@ -143,9 +144,23 @@ class CompiledRunner:
         return int(self.snaps.tick[e]), _NODE[block], core.status_of(self.snaps.state(e))
 
 
+def recorded_topics(topics: Iterable[str] | None) -> dict[str, str] | None:
+    """topic -> type of a bag recording ``topics`` (None: every topic) plus /diagnostics and
+    /robot_description; a topic outside the contract is refused."""
+    if topics is None:
+        return None
+    wanted = set(topics) | {mf.TOPIC_DIAGNOSTICS, mf.TOPIC_ROBOT_DESCRIPTION}
+    unknown = sorted(wanted - set(mf.TOPIC_TYPES))
+    if unknown:
+        raise ValueError(f"topics: {unknown} are not contract topics (docs/interfaces.md)")
+    return {t: m for t, m in mf.TOPIC_TYPES.items() if t in wanted}
+
+
 def _channels(writer: BagWriter) -> tuple[np.ndarray, int]:
+    """The channel id per record template (-1: the topic is not in this bag) and that of /diagnostics."""
     topics = sorted(T, key=T.get)   # type: ignore[arg-type]
-    return np.array([writer.channel_id(t) for t in topics], np.int64), writer.channel_id(mf.TOPIC_DIAGNOSTICS)
+    return (np.array([writer.channel_id(t) if t in writer.topics else -1 for t in topics], np.int64),
+            writer.channel_id(mf.TOPIC_DIAGNOSTICS))
 
 
 def _write_block(cr: CompiledRunner, writer: BagWriter, cid_diag: int) -> None:
@@ -164,11 +179,13 @@ def _write_block(cr: CompiledRunner, writer: BagWriter, cid_diag: int) -> None:
 
 def run_compiled(job: Any, *, params: RobotParams | None = None, out_dir: str | Path, mode: str = "switched",
                  progress: bool = True, robot_file: str | Path | None = None, end_tick: int | None = None,
-                 ) -> CompiledRunResult:
+                 topics: Iterable[str] | None = None) -> CompiledRunResult:
     """Run a job (job YAML path or :class:`Plan`) like :func:`scara_engine.inprocess.run_inprocess`, compiled.
 
     Same arguments and outputs (``out_dir/bag``, robot.yaml, job.yaml); the bag's custom data adds
-    ``implementation: compiled``.
+    ``implementation: compiled``. ``topics``: record only these (default: every topic;
+    ``/diagnostics`` and ``/robot_description`` always), the rest is computed and not written: the
+    recorded messages are those of the full bag on these topics (a sweep's observation topics).
     """
     t_setup = time.perf_counter()
     prm, plan, job_path, out, bag_path = _prepare_run(job, params, out_dir, robot_file)
@@ -179,7 +196,8 @@ def run_compiled(job: Any, *, params: RobotParams | None = None, out_dir: str | 
     end = cores.main.end_tick if end_tick is None else int(end_tick)
     bar = Progress(end * TICK_NS * 1e-9, label="compiled", enabled=progress)
     try:
-        writer = BagWriter(bag_path, custom_data={"engine": ENGINE, "pwm_mode": mode, "implementation": "compiled"})
+        writer = BagWriter(bag_path, recorded_topics(topics),
+                           custom_data={"engine": ENGINE, "pwm_mode": mode, "implementation": "compiled"})
         try:
             writer.write(mf.encode(mf.TOPIC_ROBOT_DESCRIPTION, 0, cores.plant.robot_description()))
             cids, cid_diag = _channels(writer)

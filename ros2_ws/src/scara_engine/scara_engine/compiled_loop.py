@@ -214,6 +214,8 @@ def _placeholder(buf, off, cid, ts, io, block, tick, tick_ns):  # pragma: no cov
 
 @numba.njit(cache=True)
 def _record(buf, off, cid_arr, ts_arr, io, t, cids, ts, tm, vals, fbuf, fbytes):  # pragma: no cover - compiled
+    if cids[t] < 0:       # a topic not recorded
+        return
     nr = io[1]
     off[nr], cid_arr[nr], ts_arr[nr] = io[0], cids[t], ts
     io[0] = _fixed(buf, io[0], t, cids[t], ts, tm, vals, 0, fbuf, fbytes)
@@ -377,11 +379,12 @@ def run(cur, end, until, max_ticks, loc, marks, hold, tick_ns, periods, diag_tic
                     for i in range(4):
                         vrow[0, i], vrow[0, 4 + i] = svs.w_meas[i], svs.i_d[i]
                     _record(buf, off, cid, ts_arr, io, _CC, cids, ts, tm, vrow, fbuf, fbytes)
-                nr = io[1]
-                off[nr], cid[nr], ts_arr[nr] = io[0], cids[9], ts
-                io[0] = _pwm_msg(buf, io[0], cids[9], ts, tm, svs.nfti, svs.starts, svs.codes, svs.pwm_duty, rowf,
-                                 fbuf, fbytes)
-                io[1] = nr + 1
+                if cids[9] >= 0:
+                    nr = io[1]
+                    off[nr], cid[nr], ts_arr[nr] = io[0], cids[9], ts
+                    io[0] = _pwm_msg(buf, io[0], cids[9], ts, tm, svs.nfti, svs.starts, svs.codes, svs.pwm_duty,
+                                     rowf, fbuf, fbytes)
+                    io[1] = nr + 1
                 m = 0
                 if svs.tripped != 0 and svs.external_trip == 0:
                     for i in range(4):
