@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from rosbags.rosbag2 import Reader
 from scara_common import msgfields as mf
 from scara_common.params import DEFAULT_PATH, load_robot
@@ -84,6 +85,36 @@ def test_a_topic_subset_records_those_messages_of_the_full_bag(tmp_path):
     assert got == [m for m in _messages(full.bag) if m[0] in want]
     with pytest.raises(ValueError, match="not contract topics"):
         run_compiled(SHORT, out_dir=tmp_path / "bad", progress=False, topics={"/scara/nope"})
+
+
+@pytest.mark.parametrize("delays", [{"plant.pwm": 2}, {"servo.speed_command": 3, "plant.pwm": 1}],
+                         ids=["pwm2", "cmd3+pwm1"])
+def test_link_delays_identical_in_both_engines(tmp_path, delays):
+    """Both engines implement the same link delays: the bags are equal, and differ from the undelayed run."""
+    fast = _same_run(tmp_path, SHORT, "switched", delays=delays)
+    plain = run_compiled(SHORT, out_dir=tmp_path / "plain", progress=False)
+    assert _messages(plain.bag) != _messages(fast.bag)
+    meta = yaml.safe_load((fast.bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["custom_data"]["link_delay_ticks"] == ",".join(f"{k}={v}" for k, v in sorted(delays.items()))
+
+
+def test_a_delayed_command_takes_effect_d_ticks_later(monkeypatch):
+    """The plant at tick k applies the PWM the servo computed at k - d (bridges off before the first),
+    the servo at k uses the speed command of the axis sample in force at k - d."""
+    from scara_engine.inprocess import build_cores, run_cores
+    from scara_main.controller import from_job_file
+
+    prm, plan, _ = from_job_file(SHORT, None)
+    cores = build_cores(prm, plan, delays={"plant.pwm": 3, "servo.speed_command": 5})
+    took, used = [], []
+    take, step = cores.plant.take, cores.servo.step
+    monkeypatch.setattr(cores.plant, "take", lambda k, ins: (took.append((k, ins.get("pwm"))), take(k, ins))[1])
+    monkeypatch.setattr(cores.servo, "step", lambda k, s, c: (used.append((k, c)), step(k, s, c))[1])
+    run_cores(cores, lambda m: None, end_tick=40)
+    assert [(k, p) for k, p in took[:3]] == [(0, None), (1, None), (2, None)]
+    assert all(p.tick == k - 3 for k, p in took[3:])
+    cmds = {k: c for k, c in used if c is not None}
+    assert min(cmds) == 5 and all(c.tick == (k - 5) - (k - 5) % 8 for k, c in cmds.items())
 
 
 def test_the_loop_follows_the_schedule(monkeypatch):

@@ -160,3 +160,15 @@ def test_bad_declarations():
         Schedule("a", "n", 8, (), (Output("/o", 4),), "/o")
     with pytest.raises(ValueError):
         Input("a", "/a", hold=0)
+
+
+def test_link_delays_are_checked():
+    from scara_common.graph import MAX_LINK_DELAY, link_delays, with_link_delays
+
+    assert link_delays({"plant.pwm": 2, "servo.speed_command": 0}) == {"plant.pwm": 2}
+    assert with_link_delays({"plant.pwm": 2})["plant"].input("pwm").delay == 2
+    for bad, why in [({"axis.setpoint": 1}, "not a delayable input"), ({"plant.pwm": -1}, "0..80"),
+                     ({"plant.pwm": MAX_LINK_DELAY + 1}, "0..80"), ({"plant.pwm": 1.5}, "integer"),
+                     ({"plant.pwm": True}, "integer")]:
+        with pytest.raises(ValueError, match=why):
+            link_delays(bad)

@@ -90,6 +90,25 @@ def test_the_python_host_records_the_in_process_bag(reference, tmp_path, compose
         assert not [n for n, pid in r.pids.items() if _alive(pid)]
 
 
+@pytest.mark.parametrize("compose", [[], [("servo", "plant")]], ids=["separate", "drive"])
+def test_link_delays_record_the_in_process_bag_with_the_same_delays(tmp_path, compose):
+    """The receiving nodes' ``link_delay_ticks`` (set by run_ros(delays=...)) delay the commands as the
+    in-process engine does: the bags are equal topic by topic."""
+    delays = {"plant.pwm": 2, "servo.speed_command": 3}
+    ref = _by_topic(run_inprocess(JOB, out_dir=tmp_path / "inproc", progress=False, end_tick=STOP,
+                                  delays=delays).bag)
+    r = run_ros(JOB, None, tmp_path / "run", progress=False, stop_tick=STOP, timeout_s=120, compose=compose,
+                delays=delays)
+    try:
+        assert r.returncode == 0, r.message
+        got = _by_topic(r.bag)
+        assert sorted(got) == sorted(ref)
+        for topic in ref:
+            assert got[topic] == ref[topic], topic
+    finally:
+        assert not [n for n, pid in r.pids.items() if _alive(pid)]
+
+
 def test_a_composed_process_that_dies_is_named_by_all_its_nodes(tmp_path):
     out = tmp_path / "run"
     box: dict = {}

@@ -30,6 +30,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from scara_common.graph import link_delays
 from scara_common.params import AXES, ParameterError, RobotParams, load_robot
 from scara_design.report import write_report
 from scara_design.summary import summarize_run
@@ -108,10 +109,26 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     ap.add_argument("--fast", action="store_true",
                     help="inprocess engine: the compiled twin (same messages in the bag, faster; no Ctrl-C mid-run)")
+    ap.add_argument("--link-delay", action="append", default=[], metavar="BLOCK.INPUT=TICKS",
+                    help="a fixed link delay, e.g. plant.pwm=2 or servo.speed_command=3: a command computed "
+                         "from the samples of tick k takes effect at k + TICKS (any engine; repeatable)")
     ap.add_argument("--stall-timeout", type=float, default=None, metavar="S",
                     help="ROS engine: wall seconds without a recorded message that count as a stalled lockstep "
                          "(default 5)")
     return ap
+
+
+def parse_delays(items: list[str]) -> dict[str, int]:
+    """``["plant.pwm=2", ...]`` -> ``{"plant.pwm": 2}`` checked (scara_common.graph.link_delays)."""
+    spec: dict[str, object] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not value.strip().lstrip("-").isdigit():
+            raise ValueError(f"{item!r}: expected BLOCK.INPUT=TICKS (an integer), e.g. plant.pwm=2")
+        if key.strip() in spec:
+            raise ValueError(f"{key.strip()} given twice")
+        spec[key.strip()] = int(value)
+    return link_delays(spec)
 
 
 def _validate(job: Path, robot: str | None) -> tuple[RobotParams, Any]:
@@ -148,6 +165,10 @@ def main(argv: list[str] | None = None) -> int:
             return _fail("--external-plant: set ROS_DOMAIN_ID (0..232) to the domain of the running driver, "
                          f"got {raw!r}")
         domain_id = int(raw)
+    try:
+        delays = parse_delays(args.link_delay)
+    except ValueError as exc:
+        return _fail(f"--link-delay: {exc}")
     if args.stall_timeout is not None and not args.stall_timeout > 0:
         return _fail(f"--stall-timeout: must be > 0 s, got {args.stall_timeout}")
     compose: list[tuple[str, ...]] = []
@@ -175,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
         extra = {} if args.stall_timeout is None else {"stall_timeout_s": args.stall_timeout}
         try:
             res = run_ros(job, args.robot, out, pwm_mode=args.pwm, external_plant=args.external_plant,
-                          compose=compose, progress=progress, domain_id=domain_id, **extra)
+                          compose=compose, progress=progress, domain_id=domain_id, delays=delays, **extra)
         except RosRunError as exc:   # nothing ran: e.g. the driver's domain is locked by another run
             print(f"error: ROS run failed: {exc}", file=sys.stderr)
             return 1
@@ -185,7 +206,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: ROS run failed: node {res.failed_node or '-'}: {res.message}", file=sys.stderr)
     else:
         run = run_compiled if args.fast else run_inprocess
-        res = run(job, params=params, out_dir=out, mode=args.pwm, progress=progress, robot_file=args.robot)
+        res = run(job, params=params, out_dir=out, mode=args.pwm, progress=progress, robot_file=args.robot,
+                  delays=delays)
         summary, ok, interrupted = summarize_run(res), True, res.interrupted
         stop_signal = getattr(res, "stop_signal", None)
     if stop_signal is not None:

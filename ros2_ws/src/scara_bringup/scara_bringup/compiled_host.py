@@ -48,9 +48,10 @@ class CompiledHost(Host):
     """Run ``nodes`` (block nodes of one process) on the compiled runner; see the module docstring."""
 
     def make_runner(self) -> CompiledRunner:
-        blocks = {n.core.SCHEDULE.block: n.core for n in self.nodes}
+        blocks = {n.block: n.core for n in self.nodes}
         params = self.nodes[0].robot
-        cr = CompiledRunner(params, blocks, end_tick=self.last, block_ticks=256)
+        cr = CompiledRunner(params, blocks, end_tick=self.last, block_ticks=256,
+                            schedules={n.block: n.schedule for n in self.nodes})
         self._local = set(blocks)
         self.late: dict[str, int] = {}   # per topic: samples that came after the ticks reading them had run
         return cr
@@ -59,7 +60,7 @@ class CompiledHost(Host):
         local = self._local
         out = []
         for n in self.nodes:
-            for i in n.core.SCHEDULE.inputs:
+            for i in n.schedule.inputs:
                 src = next((s.block for s in BLOCKS.values() if any(o.topic == i.topic for o in s.outputs)), None)
                 if src not in local and i.topic not in out:
                     out.append(i.topic)
@@ -81,10 +82,10 @@ class CompiledHost(Host):
             TOPIC_PAYLOAD: lambda p: rings.put_payload(p.tick, p.kg, cr.constants(float(p.kg))),
         }[topic]
         kind = _RING_KIND[topic]
-        inputs = [i for n in self.nodes for i in n.core.SCHEDULE.inputs if i.topic == topic]
+        inputs = [i for n in self.nodes for i in n.schedule.inputs if i.topic == topic]
         grid = min(i.hold for i in inputs)
         watch = [wd for n in self.nodes for name, wd in n.watchdogs.items()
-                 if n.core.SCHEDULE.input(name).topic == topic]
+                 if n.schedule.input(name).topic == topic]
         st = self.stats
         late = self.late
 
@@ -217,7 +218,7 @@ class CompiledHost(Host):
         k = self.runner.tick
         for n in self.nodes:
             for name, wd in n.watchdogs.items():
-                topic = n.core.SCHEDULE.input(name).topic
+                topic = n.schedule.input(name).topic
                 wd.watch(k if waiting == [topic] else None)
 
     def emit_diagnostics_now(self, node: BlockNode) -> None:
@@ -238,11 +239,11 @@ class CompiledHost(Host):
         self.wait_all_subscribers()
         for n in self.nodes:
             n.get_logger().info("ready")
-            if n.core.SCHEDULE.block == "plant":
+            if n.block == "plant":
                 self.publish(n, TOPIC_ROBOT_DESCRIPTION, 0, n.core.robot_description())
         self.pump()
 
     def current_node(self) -> BlockNode:
         ph = int(self.runner.cur[1])
         block = {0: "plant", 1: "main", 2: "axis", 3: "servo", 4: "plant"}.get(ph, "plant")
-        return next((n for n in self.nodes if n.core.SCHEDULE.block == block), self.nodes[0])
+        return next((n for n in self.nodes if n.block == block), self.nodes[0])

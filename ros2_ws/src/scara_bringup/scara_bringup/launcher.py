@@ -38,7 +38,7 @@ from typing import IO, Any
 import yaml
 from scara_common import records as c
 from scara_common import schedule
-from scara_common.graph import BLOCKS, GRAPH
+from scara_common.graph import BLOCKS, GRAPH, link_delays
 from scara_common.params import RobotParams, load_robot
 from scara_common.timebase import tick_s
 from scara_design.summary import summarize
@@ -337,7 +337,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
             stop_tick: int | None = None, domain_id: int | None = None, summarize: bool = True,
             stall_timeout_s: float = STALL_TIMEOUT_S, handle_signals: bool = True,
             tick_stats: bool = False, node_params: Mapping[str, Mapping[str, Any]] | None = None,
-            compose: Sequence[Sequence[str]] = (), host: str = "compiled") -> RosRunResult:
+            compose: Sequence[Sequence[str]] = (), host: str = "compiled",
+            delays: Mapping[str, int] | None = None) -> RosRunResult:
     """Run ``job_path`` on the ROS graph into ``out_dir`` (``bag/``, ``logs/``, ``summary.json``).
 
     ``timeout_s`` (wall): default 60 s + 20x the simulated length. ``stop_tick``: end earlier
@@ -352,6 +353,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     parameters, ``{node: {name: value}}`` (e.g. ``{"servo": {"watchdog_timeout_s": 1.0}}``).
     ``host``: "compiled" (the block kernels run by the compiled runner, scara_bringup.compiled_host)
     or "python" (the blocks' Python faces, scara_ros.host, as ``ros2 run`` starts each node).
+    ``delays``: link delays in ticks (``{"plant.pwm": 2}``, scara_common.graph.link_delays), set as
+    the receiving nodes' ``link_delay_ticks.<input>`` parameters.
     Returns :class:`RosRunResult`; never raises for a node failure (``returncode`` 1,
     ``failed_node``).
     """
@@ -365,7 +368,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
         raise ValueError(f"stall_timeout_s must be > 0, got {stall_timeout_s}")
     groups = process_groups(compose, external_plant=external_plant)
     run = _Run(Path(out_dir), groups, tick_stats, domain_id, host)
-    run.prepare(_node_parameters(job_path, robot_path, stop, pwm_mode, node_params))
+    run.prepare(_node_parameters(job_path, robot_path, stop, pwm_mode, node_params, link_delays(delays)))
     bar = Progress(tick_s(stop), label="ros", enabled=progress)
     try:
         with _signals(handle_signals) as got_signal:
@@ -381,14 +384,19 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
 
 
 def _node_parameters(job: Path, robot: str | Path | None, stop: int, pwm_mode: str,
-                     extra: Mapping[str, Mapping[str, Any]] | None) -> dict[str, dict[str, Any]]:
-    """The parameters of every node of the run (docs/ros.md), with ``extra`` merged in."""
+                     extra: Mapping[str, Mapping[str, Any]] | None, delays: Mapping[str, int] | None = None,
+                     ) -> dict[str, dict[str, Any]]:
+    """The parameters of every node of the run (docs/ros.md): the link delays as the receiving
+    nodes' ``link_delay_ticks.<input>``, then ``extra`` merged in."""
     common: dict[str, Any] = {"record": True}
     if robot is not None:
         common["robot_file"] = str(Path(robot).resolve())
     j = str(job.resolve())
     out = {"main": {**common, "job": j, "stop_tick": stop}, "axis": {**common, "job": j},
            "servo": dict(common), "plant": {**common, "job": j, "pwm_mode": pwm_mode, "stop_tick": stop}}
+    for key, d in (delays or {}).items():
+        block, name = key.split(".", 1)
+        out[block][f"link_delay_ticks.{name}"] = int(d)
     for name, more in (extra or {}).items():
         if name not in out:
             raise ValueError(f"node_params: unknown node {name!r} (one of {sorted(out)})")

@@ -12,6 +12,8 @@ order, lockstep rules, expected counts, diagnostics grids, stall diagnosis).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 from scara_common.records import (
     TOPIC_CLOCK,
     TOPIC_CURRENT_COMMAND,
@@ -29,7 +31,8 @@ from scara_common.records import (
 from scara_common.schedule import Input, Output, Schedule, update_order
 from scara_common.timebase import CURRENT_TICKS, JOINT_STATE_TICKS, MAIN_TICKS, POSITION_TICKS, SPEED_TICKS
 
-__all__ = ["MAIN", "AXIS", "SERVO", "PLANT", "GRAPH", "ORDER", "BLOCKS", "readers"]
+__all__ = ["MAIN", "AXIS", "SERVO", "PLANT", "GRAPH", "ORDER", "BLOCKS", "readers", "DELAYABLE", "MAX_LINK_DELAY",
+           "link_delays", "with_link_delays"]
 
 #: the main controller's schedule: every 16 ms, one period ahead of the measurement it checks (the
 #: encoder counts of the previous setpoint tick, a delay of 80 ticks), so it is never on the
@@ -85,3 +88,37 @@ BLOCKS = {s.block: s for s in GRAPH}
 def readers(topic: str, *, besides: tuple[str, ...] = ()) -> tuple[str, ...]:
     """Nodes of the graph whose block reads ``topic`` (excluding the blocks named in ``besides``)."""
     return tuple(s.node for s in GRAPH if s.block not in besides and any(i.topic == topic for i in s.inputs))
+
+
+#: the command links that may carry a fixed delay (ticks; the receiving node's ``link_delay_ticks``):
+#: a command computed from the samples of tick k takes effect at tick k + d. The measurement links
+#: (sensors, encoder) carry none: in real time they trigger their readers, which act on arrival;
+#: the setpoint and payload links need none (main works one 16 ms period ahead of its measurement).
+DELAYABLE = {"plant": ("pwm",), "servo": ("speed_command",)}
+#: the largest link delay (ticks; 16 ms): the compiled runner's rings hold that much history
+MAX_LINK_DELAY = MAIN_TICKS
+
+
+def link_delays(spec: Mapping[str, object] | None) -> dict[str, int]:
+    """``{"plant.pwm": 2, ...}`` checked: known delayable inputs, integers in [0, MAX_LINK_DELAY];
+    raises ValueError naming the key and the reason. Zero delays are dropped."""
+    out: dict[str, int] = {}
+    known = [f"{b}.{i}" for b, ins in DELAYABLE.items() for i in ins]
+    for key, v in dict(spec or {}).items():
+        if key not in known:
+            raise ValueError(f"link delay {key!r}: not a delayable input (one of {', '.join(known)})")
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= MAX_LINK_DELAY:
+            raise ValueError(f"link delay {key}: must be an integer number of ticks in 0..{MAX_LINK_DELAY}, got {v!r}")
+        if v:
+            out[key] = v
+    return out
+
+
+def with_link_delays(spec: Mapping[str, object] | None) -> dict[str, Schedule]:
+    """Block name -> its schedule behind the link delays ``spec`` (:func:`link_delays`)."""
+    delays = link_delays(spec)
+    out = {}
+    for s in GRAPH:
+        mine = {k.split(".", 1)[1]: v for k, v in delays.items() if k.split(".", 1)[0] == s.block}
+        out[s.block] = s.with_delays(mine) if mine else s
+    return out

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import tempfile
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,6 +27,7 @@ from scara_axis import kernel as axis_k
 from scara_common import msgfields as mf
 from scara_common.graph import BLOCKS
 from scara_common.params import RobotParams
+from scara_common.schedule import Schedule
 from scara_common.timebase import TICK_NS
 from scara_main import jobs_dir
 from scara_main import kernel as main_k
@@ -39,7 +40,7 @@ from scara_servo import kernel as servo_k
 
 from scara_engine import compiled_loop as loop
 from scara_engine.graph import build_cores
-from scara_engine.inprocess import ENGINE, RunResult, _prepare_run
+from scara_engine.inprocess import RunResult, _custom, _prepare_run
 from scara_engine.progress import Progress
 
 __all__ = ["CompiledRunResult", "run_compiled", "BLOCK_TICKS", "CompiledRunner", "recorded_topics", "warm_up"]
@@ -70,9 +71,13 @@ class CompiledRunner:
     NAMES = ("plant", "main", "axis", "servo")   # the loop's block indices
 
     def __init__(self, params: RobotParams, blocks: dict[str, Any], *, end_tick: int | None = None,
-                 block_ticks: int = BLOCK_TICKS, cids: np.ndarray | None = None) -> None:
+                 block_ticks: int = BLOCK_TICKS, cids: np.ndarray | None = None,
+                 schedules: dict[str, Schedule] | None = None) -> None:
         self.params = params
         self.blocks = blocks
+        #: the local blocks' schedules (their link delays; default: the declared ones)
+        self.schedules = {b: (schedules or {}).get(b, BLOCKS[b]) for b in blocks}
+        self.dly = loop.delays_of(self.schedules)
         self.loc = np.array([b in blocks for b in self.NAMES] + [0], np.int64)   # [4]: speed command dropped
         main = blocks.get("main")
         if end_tick is None:
@@ -131,7 +136,7 @@ class CompiledRunner:
                                            self.records[6], self.records[7], self.records[0], self.records[1])
         code = loop.run(
             self.cur, self.end, 2 ** 62 if until is None else until, self.block_ticks, self.loc, self.marks, self.hold,
-            TICK_NS, loop.PERIODS, loop.DIAG_TICKS, mp, ms, *self.table, self.kdyn, ap, as_, sp, ss, pp, ps,
+            self.dly, TICK_NS, loop.PERIODS, loop.DIAG_TICKS, mp, ms, *self.table, self.kdyn, ap, as_, sp, ss, pp, ps,
             *self.rings.args(), self.tm, self.cids, ROW_FLOATS, *self.rec.args(), *self.snaps.args())
         if code < 0:
             raise FloatingPointError(f"{loop.ERRORS[code]} at tick {self.tick}")
@@ -179,7 +184,7 @@ def _write_block(cr: CompiledRunner, writer: BagWriter, cid_diag: int) -> None:
 
 def run_compiled(job: Any, *, params: RobotParams | None = None, out_dir: str | Path, mode: str = "switched",
                  progress: bool = True, robot_file: str | Path | None = None, end_tick: int | None = None,
-                 topics: Iterable[str] | None = None) -> CompiledRunResult:
+                 topics: Iterable[str] | None = None, delays: Mapping[str, int] | None = None) -> CompiledRunResult:
     """Run a job (job YAML path or :class:`Plan`) like :func:`scara_engine.inprocess.run_inprocess`, compiled.
 
     Same arguments and outputs (``out_dir/bag``, robot.yaml, job.yaml); the bag's custom data adds
@@ -189,20 +194,20 @@ def run_compiled(job: Any, *, params: RobotParams | None = None, out_dir: str | 
     """
     t_setup = time.perf_counter()
     prm, plan, job_path, out, bag_path = _prepare_run(job, params, out_dir, robot_file)
-    cores = build_cores(prm, plan, mode=mode)
+    cores = build_cores(prm, plan, mode=mode, delays=delays)
     t0 = time.perf_counter()
     timings = dict.fromkeys(("kernel", "python", "write"), 0.0)
     timings["setup"] = t0 - t_setup
     end = cores.main.end_tick if end_tick is None else int(end_tick)
     bar = Progress(end * TICK_NS * 1e-9, label="compiled", enabled=progress)
     try:
-        writer = BagWriter(bag_path, recorded_topics(topics),
-                           custom_data={"engine": ENGINE, "pwm_mode": mode, "implementation": "compiled"})
+        writer = BagWriter(bag_path, recorded_topics(topics), custom_data=_custom(mode, cores.delays,
+                                                                                 implementation="compiled"))
         try:
             writer.write(mf.encode(mf.TOPIC_ROBOT_DESCRIPTION, 0, cores.plant.robot_description()))
             cids, cid_diag = _channels(writer)
             cr = CompiledRunner(prm, {"plant": cores.plant, "main": cores.main, "axis": cores.axis,
-                                      "servo": cores.servo}, end_tick=end, cids=cids)
+                                      "servo": cores.servo}, end_tick=end, cids=cids, schedules=cores.schedules)
             while not cr.done:
                 cr.rec.clear()
                 ta = time.perf_counter()

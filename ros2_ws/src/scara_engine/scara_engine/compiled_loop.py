@@ -24,8 +24,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 from scara_axis import kernel as axis_k
-from scara_common.graph import BLOCKS, ORDER
-from scara_common.records import TOPIC_ENCODER
+from scara_common.graph import BLOCKS, DELAYABLE, MAX_LINK_DELAY, ORDER
+from scara_common.records import ROW_INDEX, TOPIC_ENCODER
 from scara_main import kernel as main_k
 from scara_plant import kernel as plant_k
 from scara_record.blockwriter import (
@@ -47,7 +47,7 @@ from scara_record.blockwriter import (
 from scara_servo import kernel as servo_k
 
 __all__ = ["run", "check_order", "Rings", "Records", "Snapshots", "PLANT", "MAIN", "AXIS", "SERVO", "DIAG_CID",
-           "DONE", "WAIT", "FULL", "UNTIL", "ERRORS", "RING", "N_SLOTS"]
+           "DONE", "WAIT", "FULL", "UNTIL", "ERRORS", "RING", "N_SLOTS", "DLY_PWM", "DLY_CMD", "delays_of"]
 
 #: block indices of ``loc``, ``marks`` and the diagnostics placeholders
 PLANT, MAIN, AXIS, SERVO = 0, 1, 2, 3
@@ -57,8 +57,13 @@ DIAG_CID = 60000
 DONE, WAIT, FULL, UNTIL = 0, 1, 2, 3
 ERRORS = {-1: "plant state became non-finite", -2: "a servo loop error became non-finite",
           -3: "an axis position error became non-finite"}
-#: ring slots per external input (a producer is never more than a few samples ahead in lockstep)
-RING = 64
+#: ring slots per input (a producer is never more than a few samples ahead in lockstep; a delayed
+#: link reads up to scara_common.graph.MAX_LINK_DELAY ticks back)
+RING = 128
+#: indices of the link delays (``dly``): the plant's PWM, the servo's speed command
+DLY_PWM, DLY_CMD = 0, 1
+#: row code of every bridge in freewheel (the PWM-off schedule, scara_common.faults.pwm_off_schedule)
+OFF_ROW = ROW_INDEX[(0, 0, 0, 0)]
 #: the records one tick can write at most (sensors, encoder, 3 joint-state topics, 3 main topics,
 #: speed and current command, pwm, 4 diagnostics) and their bytes (generous; /scara/pwm <= 1.1 kB)
 N_SLOTS, SLOT_BYTES = 16, 6000
@@ -80,6 +85,24 @@ PERIOD = check_order()
 PERIODS = np.array([PERIOD["main"], PERIOD["axis"], BLOCKS["servo"].output("/scara/current_command").period,
                     BLOCKS["plant"].output(TOPIC_ENCODER).period,
                     BLOCKS["plant"].output("/scara/joint_states").period], np.int64)
+assert RING > MAX_LINK_DELAY, "the rings must hold the longest link delay"
+
+
+def delays_of(schedules: dict) -> np.ndarray:
+    """The ``dly`` array of :func:`run` from the blocks' schedules (the extra delays of the inputs
+    scara_common.graph.DELAYABLE lists; any other delay is the declared one)."""
+    out = np.zeros(2, np.int64)
+    for (block, name), at in ((("plant", "pwm"), DLY_PWM), (("servo", "speed_command"), DLY_CMD)):
+        s = schedules.get(block)
+        if s is not None:
+            out[at] = s.input(name).delay - BLOCKS[block].input(name).delay
+    for block, s in schedules.items():
+        for i in s.inputs:
+            if i.name not in DELAYABLE.get(block, ()) and i.delay != BLOCKS[block].input(i.name).delay:
+                raise ValueError(f"{block}.{i.name}: the compiled runner delays only {DELAYABLE}")
+    return out
+
+
 #: /diagnostics grid of each block (PLANT, MAIN, AXIS, SERVO)
 DIAG_TICKS = np.array([BLOCKS[b].diagnostics_period for b in ("plant", "main", "axis", "servo")], np.int64)
 
@@ -223,7 +246,7 @@ def _record(buf, off, cid_arr, ts_arr, io, t, cids, ts, tm, vals, fbuf, fbytes):
 
 
 @numba.njit(cache=True)
-def run(cur, end, until, max_ticks, loc, marks, hold, tick_ns, periods, diag_ticks,
+def run(cur, end, until, max_ticks, loc, marks, hold, dly, tick_ns, periods, diag_ticks,
         main_p, main_s, sp_counts, sp_q_next, sp_q_des, sp_qd_des, sp_payload, kdyn,
         axis_p, axis_s, servo_p, servo_s, plant_p, plant_s,
         r_sens, r_enc, r_setp, r_pay_stamp, r_pay, r_cmd_stamp, r_cmd, r_pwm_meta, r_pwm_starts, r_pwm_codes,
@@ -238,8 +261,11 @@ def run(cur, end, until, max_ticks, loc, marks, hold, tick_ns, periods, diag_tic
     (:data:`DIAG_TICKS`): the schedule's grids. ``loc`` int64 (5,): 1 where the block (PLANT, MAIN,
     AXIS, SERVO) is local; ``loc[4]`` 1: the servo no longer waits for external speed commands.
     ``marks`` (4,): the fault marks last seen; ``hold`` int64 (16,): the values held across calls
-    (counts, current codes, the measured counts of the last main tick, S_n). Returns DONE, WAIT,
-    FULL, UNTIL or a negative error (ERRORS).
+    (counts, current codes, the measured counts of the last main tick, S_n). ``dly`` int64 (2,):
+    the link delays (ticks) of the plant's PWM and the servo's speed command (:data:`DLY_PWM`,
+    :data:`DLY_CMD`): both are read from their rings at the stamp in force (local producers write
+    there too), and before the first sample the plant's bridges are off and the servo holds its
+    initial command. Returns DONE, WAIT, FULL, UNTIL or a negative error (ERRORS).
     """
     p_main, p_axis, p_cc, p_enc, p_js = periods[0], periods[1], periods[2], periods[3], periods[4]
     d_plant, d_main, d_axis, d_servo = diag_ticks[0], diag_ticks[1], diag_ticks[2], diag_ticks[3]
@@ -252,6 +278,8 @@ def run(cur, end, until, max_ticks, loc, marks, hold, tick_ns, periods, diag_tic
     out_qd = np.zeros(4)
     vrow = np.zeros((1, 12))
     cmd = np.zeros(5)
+    off_starts = np.zeros(17, np.int64)
+    off_codes = np.full(17, OFF_ROW, np.int64)
     fbuf = np.empty(1)
     fbytes = fbuf.view(np.uint8)
     ms, axs, svs = main_s[0], axis_s[0], servo_s[0]
@@ -339,6 +367,11 @@ def run(cur, end, until, max_ticks, loc, marks, hold, tick_ns, periods, diag_tic
                     vrow[0, i], vrow[0, 4 + i] = axs.da[i], axs.volts[i]
                     vrow[0, 8 + i] = 1.0 if axs.enabled != 0 else 0.0
                 _record(buf, off, cid, ts_arr, io, _SPD, cids, ts, tm, vrow, fbuf, fbytes)
+                j = (k // p_axis) % RING        # the servo reads it from the ring, behind its delay
+                r_cmd_stamp[j] = k
+                for i in range(4):
+                    r_cmd[j, i] = axs.volts[i]
+                r_cmd[j, 4] = 1.0 if axs.enabled != 0 else 0.0
                 m = axs.tripped
                 if m != marks[2] or k % d_axis == 0:
                     marks[2] = m
@@ -352,29 +385,29 @@ def run(cur, end, until, max_ticks, loc, marks, hold, tick_ns, periods, diag_tic
         if ph == 3:
             # ---- servo: Sensors(k) and the speed command in force at its speed and axis samples
             if loc[3] != 0 and k <= end:
-                need_cmd = k % p_cc == 0 or k % p_axis == 0
+                kc = k - dly[DLY_CMD]          # the command in force: stamp c = the axis sample of kc
+                c = kc - kc % p_axis
+                need_cmd = (k % p_cc == 0 or k % p_axis == 0) and kc >= 0
                 if loc[0] == 0 and r_sens[k % RING, 0] != k:
                     return WAIT
                 if need_cmd and loc[2] == 0 and loc[4] != 0:
                     need_cmd = False    # the stream was given up (watchdog): the held command stays
-                if need_cmd and loc[2] == 0:
-                    j = (k // p_axis) % RING
-                    if r_cmd_stamp[j] != k - k % p_axis:
+                if need_cmd:
+                    j = (c // p_axis) % RING
+                    if r_cmd_stamp[j] != c:
                         return WAIT
+                    for i in range(5):
+                        cmd[i] = r_cmd[j, i]
                 if loc[0] == 0:
                     for i in range(4):
                         counts[i], codes[i] = r_sens[k % RING, 1 + i], r_sens[k % RING, 5 + i]
-                if need_cmd:
-                    if loc[2] != 0:
-                        for i in range(4):
-                            cmd[i] = axs.volts[i]
-                        cmd[4] = axs.enabled
-                    else:
-                        for i in range(5):
-                            cmd[i] = r_cmd[(k // p_axis) % RING, i]
                 if servo_k.step(servo_p, servo_s, k, counts, codes, 1 if need_cmd else 0, cmd[:4],
                                 1 if cmd[4] != 0 else 0) < 0:
                     return -2
+                j = k % RING                   # the plant reads it from the ring, behind its delay
+                r_pwm_meta[j, 0], r_pwm_meta[j, 1] = k, svs.nfti
+                for f in range(svs.nfti):
+                    r_pwm_starts[j, f], r_pwm_codes[j, f] = svs.starts[f], svs.codes[f]
                 if k % p_cc == 0:
                     for i in range(4):
                         vrow[0, i], vrow[0, 4 + i] = svs.w_meas[i], svs.i_d[i]
@@ -407,8 +440,9 @@ def run(cur, end, until, max_ticks, loc, marks, hold, tick_ns, periods, diag_tic
                 pay_j = (k // p_main) % RING
                 if k % p_main == 0 and loc[1] == 0 and r_pay_stamp[pay_j] != k:
                     return WAIT
-                pw_j = k % RING
-                if k < end and loc[3] == 0 and r_pwm_meta[pw_j, 0] != k:
+                kp = k - dly[DLY_PWM]          # the schedule in force was computed at kp
+                pw_j = kp % RING
+                if k < end and kp >= 0 and r_pwm_meta[pw_j, 0] != kp:
                     return WAIT
                 if k % p_main == 0:
                     if loc[1] != 0:
@@ -425,8 +459,8 @@ def run(cur, end, until, max_ticks, loc, marks, hold, tick_ns, periods, diag_tic
                 if k >= end:
                     cur[1] = 5
                     return DONE
-                if loc[3] != 0:
-                    ok = plant_k.advance(plant_p, plant_s, svs.nfti, svs.starts, svs.codes)
+                if kp < 0:                     # no schedule yet: every bridge off
+                    ok = plant_k.advance(plant_p, plant_s, 1, off_starts, off_codes)
                 else:
                     ok = plant_k.advance(plant_p, plant_s, r_pwm_meta[pw_j, 1], r_pwm_starts[pw_j],
                                          r_pwm_codes[pw_j])

@@ -25,7 +25,7 @@ from __future__ import annotations
 import shutil
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -89,9 +89,17 @@ def run_cores(cores: Cores, write: Callable[[msgfields.WireMsg], None], *, end_t
             progress.update(k * TICK_NS * 1e-9)
         return stop()
 
-    runner = Runner(cores.blocks, emit, last=end)
+    runner = Runner(cores.blocks, emit, last=end, schedules=cores.schedules)
     runner.pump(stopping)
     return runner.last if runner.last is not None else end
+
+
+def _custom(mode: str, delays: Mapping[str, int], **extra: str) -> dict[str, str]:
+    """The bag's custom data: engine, PWM mode, link delays (when any)."""
+    out = {"engine": ENGINE, "pwm_mode": mode, **extra}
+    if delays:
+        out["link_delay_ticks"] = ",".join(f"{k}={v}" for k, v in sorted(delays.items()))
+    return out
 
 
 def _load(job: Any, params: RobotParams | None) -> tuple[RobotParams, Plan, str | None]:
@@ -122,15 +130,16 @@ def _prepare_run(job: Any, params: RobotParams | None, out_dir: str | Path, robo
 
 def run_inprocess(job: Any, *, params: RobotParams | None = None, out_dir: str | Path, mode: str = "switched",
                   progress: bool = True, end_tick: int | None = None, robot_file: str | Path | None = None,
-                  implementation: str = "fast") -> RunResult:
+                  implementation: str = "fast", delays: Mapping[str, int] | None = None) -> RunResult:
     """Run a job (path of a job YAML, or a :class:`Plan`) in-process; the bag in ``out_dir/bag``.
 
     ``params``: robot (default: the job's own robot file). ``end_tick``: stop earlier than the
-    plan's end (tests). SIGINT/SIGTERM stop the run after the current 16 ms period: the bag is
-    closed cleanly and the result says ``interrupted``.
+    plan's end (tests). ``delays``: link delays in ticks (``{"plant.pwm": 2}``,
+    scara_common.graph.link_delays). SIGINT/SIGTERM stop the run after the current 16 ms period:
+    the bag is closed cleanly and the result says ``interrupted``.
     """
     prm, plan, job_path, out, bag_path = _prepare_run(job, params, out_dir, robot_file)
-    cores = build_cores(prm, plan, mode=mode, implementation=implementation)
+    cores = build_cores(prm, plan, mode=mode, implementation=implementation, delays=delays)
     end = cores.main.end_tick if end_tick is None else int(end_tick)
     bar = Progress(end * TICK_NS * 1e-9, label="inprocess", enabled=progress)
     stop_flag: dict[str, Any] = {"stop": False, "signal": None}
@@ -148,7 +157,7 @@ def run_inprocess(job: Any, *, params: RobotParams | None = None, out_dir: str |
     t0 = time.perf_counter()
     last = -1
     try:
-        with BagWriter(bag_path, custom_data={"engine": ENGINE, "pwm_mode": mode}) as writer:
+        with BagWriter(bag_path, custom_data=_custom(mode, cores.delays)) as writer:
             last = run_cores(cores, writer.write, end_tick=end, progress=bar, stop=lambda: stop_flag["stop"])
     finally:
         for sig, handler in previous.items():

@@ -26,6 +26,7 @@ bridge in freewheel (0 V: the armature is shorted through the low side, dynamic 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -275,11 +276,19 @@ class Plant(KernelFaults):
         return out
 
     def take(self, tick: int, inputs: dict[str, object]) -> None:
-        """The inputs of ``tick``: the payload of the period (at k % 80 == 0) and the PWM schedule."""
+        """The inputs of ``tick``: the payload of the period (at k % 80 == 0) and the PWM schedule in
+        force. Behind a link delay d (scara_common.schedule.Input.delay) that is the schedule the servo
+        computed at tick - d, applied over [t_tick, t_tick+1); before the first one arrives (tick < d)
+        every bridge is off (freewheel)."""
         pay = inputs.get("payload")
         if pay is not None:
             self.set_payload(pay.kg)   # type: ignore[attr-defined]
-        self._pwm_in = inputs.get("pwm")
+        pwm = inputs.get("pwm")
+        if pwm is None:
+            pwm = pwm_off_schedule(tick)
+        elif pwm.tick != tick:          # type: ignore[attr-defined]
+            pwm = dataclasses.replace(pwm, tick=tick)
+        self._pwm_in = pwm
 
     def update(self, tick: int) -> None:
         """Integrate [t_tick, t_tick+1) with the PWM schedule taken for ``tick``."""

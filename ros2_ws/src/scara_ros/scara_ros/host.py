@@ -34,8 +34,9 @@ from rclpy.node import Node
 from scara_common import msgfields
 from scara_common.composition import TOPIC_DIAGNOSTICS, Diagnostics, Runner
 from scara_common.faults import Fault
-from scara_common.graph import readers
+from scara_common.graph import DELAYABLE, MAX_LINK_DELAY, readers, with_link_delays
 from scara_common.records import TOPIC_ROBOT_DESCRIPTION
+from scara_common.schedule import Schedule
 from scara_common.timebase import TICK_NS
 from scara_record import fastcdr
 
@@ -50,6 +51,10 @@ __all__ = ["BlockNode", "Host", "run_nodes", "RECORDER_NODE"]
 
 RECORDER_NODE = "scara_recorder"
 FAULT_ACK_S = 2.0   # bound on the wait for a dying node's last /diagnostics to be acknowledged
+
+def _delay_check(v: int) -> str | None:
+    return None if 0 <= v <= MAX_LINK_DELAY else f"must be 0..{MAX_LINK_DELAY} ticks, got {v}"
+
 
 def _decoder(topic: str) -> Callable[[bytes], Any]:
     """CDR -> the value a block takes (scara_ros.rclpy_msgs.from_cdr)."""
@@ -67,18 +72,35 @@ class BlockNode(Node):
 
     def __init__(self, name: str, specs: list[Param]) -> None:
         super().__init__(name, start_parameter_services=False)
+        self.block = name.removeprefix("scara_")
         common = [
             ROBOT_FILE,
             Param("record", False, "wait for the recorder before publishing"),
             Param("start_timeout_s", 60.0, "bound on the start-up wait for subscribers (s)",
                   lambda v: None if v > 0 else "must be > 0"),
-        ]
+        ] + [Param(f"link_delay_ticks.{i}", 0, f"ticks from the {i} computed at tick k to the tick it takes "
+                   f"effect at, k + d (scara_common.graph.DELAYABLE)", _delay_check)
+             for i in DELAYABLE.get(self.block, ())]
         self.p = declare_params(self, common + specs)
         self.robot = load_robot_param(self, self.p["robot_file"])
         self.core: Any = None
         self.last_tick: int | None = None
         self.watchdogs: dict[str, WallWatchdog] = {}
         self.tick = 0
+
+    @property
+    def link_delays(self) -> dict[str, int]:
+        """This node's link delays, ``{"plant.pwm": d}`` (scara_common.graph.link_delays)."""
+        return {f"{self.block}.{i}": int(self.p[f"link_delay_ticks.{i}"]) for i in DELAYABLE.get(self.block, ())
+                if self.p[f"link_delay_ticks.{i}"]}
+
+    @property
+    def schedule(self) -> Schedule:
+        """The block's schedule behind this node's link delays."""
+        s = getattr(self, "_schedule", None)
+        if s is None:
+            s = self._schedule = with_link_delays(self.link_delays)[self.block]
+        return s
 
     def on_watchdog(self, host: Host, name: str, fault: Fault) -> None:
         """A watchdog on input ``name`` expired (default: nothing)."""
@@ -101,13 +123,13 @@ class Host:
         lasts = [n.last_tick for n in self.nodes if n.last_tick is not None]
         self.last = min(lasts) if lasts else None
         self.runner = self.make_runner()
-        local = tuple(n.core.SCHEDULE.block for n in self.nodes)
+        local = tuple(n.schedule.block for n in self.nodes)
         self._node_of_topic: dict[str, BlockNode] = {}
         self._node_of_name = {n.get_name(): n for n in self.nodes}
         self._pubs: dict[tuple[str, str], Any] = {}
         self._need: dict[str, tuple[str, ...]] = {}
         for n in self.nodes:
-            for o in n.core.SCHEDULE.outputs:
+            for o in n.schedule.outputs:
                 self._node_of_topic[o.topic] = n
                 self._add_publisher(n, o.topic)
                 self._need[o.topic] = readers(o.topic, besides=local)
@@ -115,13 +137,14 @@ class Host:
         self._need[TOPIC_DIAGNOSTICS] = ()
         self._gated: set[tuple[str, str]] = set()
         for topic in self.external_topics():
-            reader = next(n for n in self.nodes if any(i.topic == topic for i in n.core.SCHEDULE.inputs))
+            reader = next(n for n in self.nodes if any(i.topic == topic for i in n.schedule.inputs))
             reader.create_subscription(topic_class(topic), topic, self._receiver(topic), CONTROL, raw=True)
         self.tick = 0
 
     def make_runner(self) -> Any:
         """The runner of the blocks (here scara_common.composition.Runner over their Python faces)."""
-        return Runner([n.core for n in self.nodes], self._emit, last=self.last)
+        return Runner([n.core for n in self.nodes], self._emit, last=self.last,
+                      schedules={n.block: n.schedule for n in self.nodes})
 
     def external_topics(self) -> list[str]:
         """The topics the local blocks read from other processes."""
@@ -211,7 +234,7 @@ class Host:
         inputs = runner.external[topic]
         holds = sorted({i.hold for i in inputs})
         watch = [(n, name, wd) for n in self.nodes for name, wd in n.watchdogs.items()
-                 if n.core.SCHEDULE.input(name).topic == topic]
+                 if n.schedule.input(name).topic == topic]
         st = self.stats
 
         def on_raw(data: bytes) -> None:
@@ -245,7 +268,7 @@ class Host:
         missing = self.runner.missing()
         for n in self.nodes:
             for name, wd in n.watchdogs.items():
-                topic = n.core.SCHEDULE.input(name).topic
+                topic = n.schedule.input(name).topic
                 mine = [s for t, s in missing if t == topic]
                 wd.watch(mine[0] if mine and len(mine) == len(missing) else None)
 
@@ -270,7 +293,7 @@ class Host:
 
     def emit_diagnostics_now(self, node: BlockNode) -> None:
         """/diagnostics of ``node`` at the current tick if its fault mark changed outside a step."""
-        block = node.core.SCHEDULE.block
+        block = node.block
         if self.runner.refresh_diagnostics_mark(block):
             self._emit(TOPIC_DIAGNOSTICS, self.runner.tick, Diagnostics(self.runner.tick, node.get_name(),
                                                                         node.core.status()))
@@ -286,7 +309,7 @@ class Host:
     def current_node(self) -> BlockNode:
         """The node whose block the runner is at (the one a failure is reported on)."""
         block = self.runner.order[min(self.runner._phase, len(self.runner.order) - 1)].block
-        return next(n for n in self.nodes if n.core.SCHEDULE.block == block)
+        return next(n for n in self.nodes if n.schedule.block == block)
 
     def wait_all_subscribers(self) -> None:
         """:meth:`wait_subscribers` of every output of every node, before the first message: a run
