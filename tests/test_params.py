@@ -187,7 +187,7 @@ def test_invalid_yaml_syntax(tmp_path):
     with pytest.raises(ParameterError) as info:
         load_robot(p)
     msg = str(info.value)
-    assert str(p) in msg and "not valid YAML" in msg and "line" in msg
+    assert f"{p}:3: " in msg and "not valid YAML" in msg
 
 
 def test_unreadable_and_empty_file(tmp_path):

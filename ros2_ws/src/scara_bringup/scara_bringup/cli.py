@@ -31,7 +31,8 @@ from pathlib import Path
 from typing import Any
 
 from scara_common.graph import link_delays
-from scara_common.params import AXES, ParameterError, RobotParams, load_robot
+from scara_common.inputfile import InputError, check_output_dir, make_output_dir
+from scara_common.params import AXES, RobotParams, load_robot
 from scara_design.report import write_report
 from scara_design.summary import summarize_run
 from scara_engine.compiled import run_compiled
@@ -149,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         if not job.is_file():
             raise JobError(job, None, "<file>", "no such job file")
         params, _ = _validate(job, args.robot)
-    except (ParameterError, JobError) as exc:
+    except InputError as exc:   # ParameterError, JobError, PlanError
         return _fail(str(exc))
     except ValueError as exc:  # anything else the loaders or planner reject
         return _fail(f"{job}: <job>: {exc}")
@@ -183,13 +184,21 @@ def main(argv: list[str] | None = None) -> int:
     if engine == "ros" and not ros_available():
         return _fail("--engine ros: rclpy is not importable (run scripts/setup, or use --engine inprocess)")
 
-    if args.out:
+    if args.out is not None:
         out = Path(args.out)
     else:
         stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
         out = ROOT / "runs" / f"{job.stem}-{engine}-{stamp}"
+    try:   # a run directory that cannot be created or written is refused before anything starts
+        check_output_dir(args.out if args.out is not None else out, "--out")
+    except InputError as exc:
+        return _fail(str(exc))
     if (out / "bag").exists():
-        return _fail(f"{out}: <out>: already holds a bag; choose another --out")
+        return _fail(f"{out}: --out: already holds a bag; choose another --out")
+    try:
+        make_output_dir(out, "--out")
+    except InputError as exc:
+        return _fail(str(exc))
 
     progress = not args.no_progress
     if engine == "ros":

@@ -23,9 +23,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
+from scara_common import inputfile
 from scara_common import timebase as tb
+from scara_common.inputfile import InputError
 
 AXES = ("A", "B", "Z", "W")
 JOINT_NAMES = ("joint_a", "joint_b", "joint_z", "joint_w")
@@ -38,20 +39,17 @@ DEG = math.pi / 180.0
 MM = 1e-3
 
 DEFAULT_PATH = Path(__file__).resolve().parent / "config" / "scara.yaml"
-# libyaml's safe loader when PyYAML has it (10x faster, same YAML 1.1 safe types), else the Python one
-_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 OVERLAY_KEY = "overlay_of"
 MAX_OVERLAY_DEPTH = 8
 
 
-class ParameterError(ValueError):
-    """A parameter file is invalid. ``str()`` names the file, the key and the reason."""
+class ParameterError(InputError):
+    """A parameter file is invalid. ``str()`` names the file (and the line when the YAML reader
+    found the problem), the key and the reason (:class:`scara_common.inputfile.InputError`)."""
 
-    def __init__(self, path: str | Path, key: str, reason: str) -> None:
-        self.path = str(path)
+    def __init__(self, path: str | Path, key: str, reason: str, line: int | None = None) -> None:
         self.key = key
-        self.reason = reason
-        super().__init__(f"{self.path}: {key}: {reason}")
+        super().__init__(path, line, key, reason)
 
 
 @dataclass(frozen=True)
@@ -357,16 +355,12 @@ def _ns(path: Path, key: str, seconds: float, tick_ns: int | None = None, *, all
 
 
 def _read_yaml(path: Path) -> Any:
+    """The file's data (:func:`scara_common.inputfile.load`: UTF-8, no duplicate keys, no
+    self-containing aliases, exponent numbers as floats), its errors as :class:`ParameterError`."""
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ParameterError(path, "<file>", f"cannot read: {exc.strerror or exc}") from None
-    try:
-        return yaml.load(text, Loader=_YAML_LOADER)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark is not None else "<file>"
-        raise ParameterError(path, where, f"not valid YAML: {getattr(exc, 'problem', exc)}") from None
+        return inputfile.load(path).data
+    except InputError as exc:
+        raise ParameterError(exc.path, exc.field, exc.reason, exc.line) from None
 
 
 def _check_overlay_keys(path: Path, prefix: str, data: Any, schema: Any) -> None:
@@ -442,6 +436,20 @@ def load_robot(path: str | Path | None = None) -> RobotParams:
     return _convert(path, load_robot_data(path))
 
 
+def robot_from_text(path: str | Path, text: str) -> RobotParams:
+    """A complete robot file's text (no overlay) validated and converted like :func:`load_robot`;
+    errors name ``path``."""
+    path = Path(path)
+    try:
+        data = inputfile.parse(path, text).data
+    except InputError as exc:
+        raise ParameterError(exc.path, exc.field, exc.reason, exc.line) from None
+    if isinstance(data, dict) and OVERLAY_KEY in data:
+        raise ParameterError(path, OVERLAY_KEY, "an overlay needs a file (load_robot)")
+    _check(path, "", data, _SCHEMA)
+    return _convert(path, data)
+
+
 def standalone_robot_text(path: str | Path) -> str:
     """Text of a robot file that stands on its own: the file itself, or an overlay merged with its
     base (YAML, file units; comments of the base are not kept)."""
@@ -450,7 +458,7 @@ def standalone_robot_text(path: str | Path) -> str:
     if base is None:
         return path.read_text()
     head = f"# {path.name} (overlay of {base}) merged with its base\n"
-    return head + yaml.safe_dump(load_robot_data(path), sort_keys=False)
+    return head + inputfile.dump(load_robot_data(path))
 
 
 def _convert(path: Path, d: dict[str, Any]) -> RobotParams:

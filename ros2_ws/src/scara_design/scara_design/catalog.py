@@ -18,7 +18,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from scara_common.params import AXES, DEFAULT_PATH, RobotParams, load_robot, load_robot_data
+from scara_common import inputfile
+from scara_common.params import AXES, DEFAULT_PATH, RobotParams, load_robot, load_robot_data, robot_from_text
 
 __all__ = [
     "CATALOG_PATH",
@@ -186,6 +187,39 @@ def apply_motor(raw: dict[str, Any], axis: int | str, motor: MotorEntry) -> None
         prot["following_error_limit_counts"][i] = int(math.ceil(fe - 1e-9))
 
 
+def robot_text_with(
+    base: str | Path | dict[str, Any] | None = None,
+    overrides: dict[str, Any] | None = None,
+    motors: dict[str, str] | None = None,
+    catalog: dict[str, MotorEntry] | None = None,
+) -> str:
+    """YAML text of ``base`` (file or mapping) with ``motors`` ({axis: catalog name}) then
+    ``overrides`` ({dotted key: value}) applied. Motors go first so that an explicit override of one
+    of their keys wins."""
+    raw = copy.deepcopy(base) if isinstance(base, dict) else load_raw(base)
+    if motors:
+        catalog = catalog if catalog is not None else load_catalog()
+        for axis, name in motors.items():
+            if not isinstance(name, str) or name not in catalog:
+                raise ValueError(f"motor {name!r} is not in the catalog (have {sorted(catalog)})")
+            apply_motor(raw, axis, catalog[name])
+    for key, value in (overrides or {}).items():
+        set_dotted(raw, key, value)
+    return inputfile.dump(raw)
+
+
+def robot_with(
+    base: str | Path | dict[str, Any] | None = None,
+    overrides: dict[str, Any] | None = None,
+    motors: dict[str, str] | None = None,
+    catalog: dict[str, MotorEntry] | None = None,
+) -> RobotParams:
+    """The validated :class:`RobotParams` of :func:`robot_text_with` without writing a file (errors
+    name the base file, ``with the run's values``)."""
+    label = f"{base if not isinstance(base, dict) else '<robot>'} (with the run's values)"
+    return robot_from_text(label, robot_text_with(base, overrides, motors, catalog))
+
+
 def write_robot_file(
     path: str | Path,
     base: str | Path | dict[str, Any] | None = None,
@@ -193,21 +227,9 @@ def write_robot_file(
     motors: dict[str, str] | None = None,
     catalog: dict[str, MotorEntry] | None = None,
 ) -> RobotParams:
-    """Write ``base`` (file or mapping) with ``motors`` ({axis: catalog name}) then ``overrides``
-    ({dotted key: value}) applied to ``path``; return its validated :class:`RobotParams`.
-
-    Motors go first so that an explicit override of one of their keys wins.
-    """
-    raw = copy.deepcopy(base) if isinstance(base, dict) else load_raw(base)
-    if motors:
-        catalog = catalog if catalog is not None else load_catalog()
-        for axis, name in motors.items():
-            if name not in catalog:
-                raise ValueError(f"motor {name!r} is not in the catalog (have {sorted(catalog)})")
-            apply_motor(raw, axis, catalog[name])
-    for key, value in (overrides or {}).items():
-        set_dotted(raw, key, value)
+    """Write :func:`robot_text_with` to ``path``; return its validated :class:`RobotParams`."""
+    text = robot_text_with(base, overrides, motors, catalog)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(yaml.safe_dump(raw, sort_keys=False))
+    path.write_text(text)
     return load_robot(path)

@@ -32,19 +32,23 @@ import argparse
 import base64
 import html
 import json
+import struct
 import sys
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import yaml
+from scara_common import inputfile
+from scara_common.inputfile import InputError
 from scara_common.params import RobotParams, load_robot
 from scara_main import jobs_dir
+from scara_record.bag import recover_bag
 
 from scara_design.animation import animation_html
 from scara_design.compare import write_compare
 from scara_design.figures import PLOTS, plot_run
-from scara_design.rundata import RunData, load_run, run_plan
+from scara_design.rundata import RunData, check_run_dir, load_run, run_plan
 from scara_design.traces import load_traces
 from scara_design.verdicts import verdicts, verdicts_html
 
@@ -81,18 +85,18 @@ def paper_case(run_dir: Path, summary: dict[str, Any]) -> str | None:
     paper's case of that figure (the same points, start, motions and settle as the shipped job), else None."""
     jobs = jobs_dir()
     cand = [run_dir / "job.yaml", summary.get("job")]
-    path = next((Path(c) for c in cand if c and Path(c).is_file()), None)
+    path = next((Path(c) for c in cand if isinstance(c, (str, Path)) and c and Path(c).is_file()), None)
     if path is None:
         return None
     keys = ("points", "start", "motions", "settle")
     try:
-        mine = yaml.safe_load(path.read_text())
-        for case in ("fig7", "fig8"):
-            ref = yaml.safe_load((jobs / f"{case}.yaml").read_text())
-            if isinstance(mine, dict) and all(mine.get(k) == ref.get(k) for k in keys):
-                return case
-    except (OSError, yaml.YAMLError):
+        mine = inputfile.load(path).data
+    except InputError:   # not the paper's case: the report goes on without a figure name
         return None
+    for case in ("fig7", "fig8"):
+        ref = inputfile.load(jobs / f"{case}.yaml").data
+        if isinstance(mine, dict) and all(mine.get(k) == ref.get(k) for k in keys):
+            return case
     return None
 
 
@@ -178,18 +182,21 @@ def _html(run: RunData, run_dir: Path, pngs: dict[str, Path], case: str | None) 
     return "\n".join(parts)
 
 
-def write_report(run_dir: str | Path, params: RobotParams | None = None, run: RunData | None = None) -> Path:
+def write_report(run_dir: str | Path, params: RobotParams | None = None, run: RunData | None = None,
+                 bag: str | Path | None = None) -> Path:
     """Write ``run_dir/report/{*.png, verdicts.json, index.html}``; return the HTML path.
 
-    ``run`` (already loaded data) skips reading the bag; ``params`` overrides the robot file.
+    ``run`` (already loaded data) skips reading the bag; ``params`` overrides the robot file; ``bag``
+    reads another bag than ``run_dir/bag`` (a recovered copy of a damaged one).
     """
     run_dir = Path(run_dir)
-    run = run if run is not None else load_run(run_dir, params)
+    bag = Path(bag) if bag is not None else run_dir / "bag"
+    run = run if run is not None else load_run(run_dir, params, bag=bag)
     out = run_dir / "report"
     out.mkdir(parents=True, exist_ok=True)
     case = paper_case(run_dir, run.summary)
     plan = run_plan(run_dir, run.summary, run.params)
-    pngs = plot_run(run, load_traces(run_dir / "bag", run.params), out, case, plan)
+    pngs = plot_run(run, load_traces(bag, run.params), out, case, plan)
     if run.summary:
         v = verdicts(run.summary, run.params, run.q[-1] if len(run.q) else None)
         (out / "verdicts.json").write_text(json.dumps(v.to_dict(), indent=2, default=_fmt) + "\n")
@@ -198,25 +205,53 @@ def write_report(run_dir: str | Path, params: RobotParams | None = None, run: Ru
     return index
 
 
+def _load_or_recover(run_dir: Path, params: RobotParams | None, scratch: Path) -> tuple[RunData, Path]:
+    """The run and the bag it was read from: ``run_dir/bag``, or when that cannot be read a copy
+    rebuilt from its complete MCAP chunks in ``scratch`` (:func:`scara_record.bag.recover_bag`,
+    a warning on stderr); :class:`InputError` naming what is damaged when neither works."""
+    bag = run_dir / "bag"
+    try:
+        return load_run(run_dir, params), bag
+    except InputError as exc:
+        if exc.field != "bag":
+            raise
+        damage = exc.reason
+    copy = scratch / "bag"
+    try:
+        counts = recover_bag(bag, copy)
+    except (OSError, ValueError, struct.error) as err:
+        raise InputError(bag, None, "bag", f"{damage}; not recoverable: {err}") from None
+    if not sum(counts.values()):
+        raise InputError(bag, None, "bag", f"{damage}; not recoverable: no complete chunk holds a message")
+    print(f"warning: {bag}: {damage}; the report uses the {sum(counts.values())} messages recovered from its "
+          "complete chunks (the bag itself is unchanged)", file=sys.stderr)
+    return load_run(run_dir, params, bag=copy), copy
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="scripts/report", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="scripts/report", description=__doc__.split("\n")[0] +
+                                 " (exit 0 written, 2 bad input or a damaged run: nothing written)")
     ap.add_argument("run_dir", help="run directory holding bag/ and summary.json")
     ap.add_argument("--robot", help="robot parameter file (default: RUN_DIR/robot.yaml or the paper's SCARA)")
     ap.add_argument("--compare", nargs="+", metavar="OTHER_RUN", default=[],
                     help="also compare RUN_DIR with these runs (RUN_DIR/report/compare/index.html)")
     a = ap.parse_args(argv)
     run_dir = Path(a.run_dir)
-    for d in (run_dir, *map(Path, a.compare)):
-        if not (d / "bag" / "metadata.yaml").is_file():
-            what = "no such directory" if not d.is_dir() else "holds no recorded bag (bag/metadata.yaml)"
-            print(f"error: {d}: {what}; give a run directory written by scripts/simulate", file=sys.stderr)
-            return 2
     try:
+        for d in (run_dir, *map(Path, a.compare)):
+            if not (d / "bag" / "metadata.yaml").is_file():
+                what = "no such directory" if not d.is_dir() else "holds no recorded bag (bag/metadata.yaml)"
+                raise InputError(d, None, "<run>", f"{what}; give a run directory written by scripts/simulate")
+        inputfile.check_output_dir(run_dir / "report", "report")
         params = load_robot(a.robot) if a.robot else None
-    except ValueError as exc:  # ParameterError
+        with tempfile.TemporaryDirectory(prefix="scara-report-") as scratch:
+            run, bag = _load_or_recover(run_dir, params, Path(scratch))
+            for d in a.compare:   # each checked before anything is written
+                check_run_dir(Path(d))
+            path = write_report(run_dir, params, run=run, bag=bag)
+    except InputError as exc:   # ParameterError, damaged run directories, --robot, the report location
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    path = write_report(run_dir, params)
     print(path)
     if a.compare:
         print(write_compare(run_dir, a.compare))

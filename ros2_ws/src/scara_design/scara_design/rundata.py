@@ -17,7 +17,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rosbags.rosbag2 import ReaderError
+from scara_common import inputfile
 from scara_common import msgfields as wire
+from scara_common.inputfile import InputError
 from scara_common.params import RobotParams, load_robot
 from scara_common.records import TOPIC_DESIRED, TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_PWM, TOPIC_SPEED_COMMAND
 from scara_common.timebase import TICK_NS
@@ -25,9 +28,10 @@ from scara_main.job import load_job
 from scara_main.planner import Plan
 from scara_plant.model import averaged_voltage
 from scara_record import cdr, fastcdr
-from scara_record.bag import multi_joint_state_arrays
+from scara_record.bag import multi_joint_state_arrays, topic_counts
 
-__all__ = ["RunData", "load_run", "run_plan", "hermite", "desired_at", "fk_xy", "fk_xyz", "tcp_error_mm",
+__all__ = ["RunData", "load_run", "read_summary", "check_run_dir",
+           "run_plan", "hermite", "desired_at", "fk_xy", "fk_xyz", "tcp_error_mm",
            "tcp_error_norm_mm", "moving_axes", "motion_end_s", "settling_time"]
 
 
@@ -63,20 +67,50 @@ class RunData:
 
 def _params_for(run_dir: Path, summary: dict[str, Any]) -> RobotParams:
     for cand in (run_dir / "robot.yaml", summary.get("robot_file"), summary.get("params_file")):
-        if cand and Path(cand).is_file():
+        if isinstance(cand, (str, Path)) and cand and Path(cand).is_file():
             return load_robot(cand)
     return load_robot()
 
 
-def load_run(run_dir: str | Path, params: RobotParams | None = None) -> RunData:
-    """Read ``run_dir/bag`` and ``run_dir/summary.json`` (optional) into a :class:`RunData`.
+def read_summary(run_dir: str | Path) -> dict[str, Any]:
+    """``run_dir/summary.json`` ({} when there is none); :class:`InputError` if it is not a JSON object."""
+    path = Path(run_dir) / "summary.json"
+    if not path.exists():
+        return {}
+    try:
+        summary = json.loads(inputfile.read_text(path))
+    except json.JSONDecodeError as exc:
+        raise InputError(path, exc.lineno, "<file>", f"not JSON: {exc.msg}") from None
+    except RecursionError:
+        raise InputError(path, None, "<file>", "not JSON: nested too deeply") from None
+    if not isinstance(summary, dict):
+        raise InputError(path, 1, "<top>", f"must be a JSON object, got {type(summary).__name__}")
+    return summary
+
+
+def check_run_dir(run_dir: str | Path) -> None:
+    """A run directory readable as it stands: summary.json, its robot file, the bag's index;
+    :class:`InputError` naming what is damaged."""
+    run_dir = Path(run_dir)
+    _params_for(run_dir, read_summary(run_dir))
+    bag = run_dir / "bag"
+    try:
+        topic_counts(bag)
+    except ReaderError as exc:
+        raise InputError(bag, None, "bag", f"cannot be read: {exc}") from None
+
+
+def load_run(run_dir: str | Path, params: RobotParams | None = None, bag: str | Path | None = None) -> RunData:
+    """Read ``run_dir/bag`` (or ``bag``) and ``run_dir/summary.json`` (optional) into a :class:`RunData`.
 
     /scara/pwm is read as raw CDR (:func:`scara_record.fastcdr.pwm_from_bytes`); its mean voltage per
     period is the plant's averaged-mode voltage (:func:`scara_plant.model.averaged_voltage`).
+    Raises :class:`InputError`: summary.json not a JSON object, an invalid robot file, a bag that
+    cannot be read (field ``bag``).
     """
     run_dir = Path(run_dir)
-    summary_path = run_dir / "summary.json"
-    summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
+    bag = Path(bag) if bag is not None else run_dir / "bag"
+    summary = read_summary(run_dir)
     params = params or _params_for(run_dir, summary)
     dcv = params.drive.bus_voltage_V
     t_cmd, volts, t_pwm, duty, vm = [], [], [], [], []
@@ -94,8 +128,11 @@ def load_run(run_dir: str | Path, params: RobotParams | None = None) -> RunData:
             duty.append(s.duty)
             vm.append(averaged_voltage(s, dcv, TICK_NS))
 
-    js = multi_joint_state_arrays(run_dir / "bag", [TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DESIRED],
-                                  [TOPIC_SPEED_COMMAND, TOPIC_PWM], other, raw_others=[TOPIC_PWM])
+    try:
+        js = multi_joint_state_arrays(bag, [TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DESIRED],
+                                      [TOPIC_SPEED_COMMAND, TOPIC_PWM], other, raw_others=[TOPIC_PWM])
+    except ReaderError as exc:
+        raise InputError(bag, None, "bag", f"cannot be read: {exc}") from None
     tj, qj, qdj, _ = js[TOPIC_JOINT_STATES]
     tm, _, wm, taum = js[TOPIC_MOTOR_STATES]
     tdes, qdes, qddes, _ = js[TOPIC_DESIRED]

@@ -35,8 +35,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scara_common import inputfile
+from scara_common.inputfile import InputError
 from scara_common.params import AXES, RobotParams, load_robot
-from scara_main.job import Job, load_job, load_job_params
+from scara_main.job import Job, JobError, load_job, load_job_params
 from scara_main.planner import Plan
 from scara_plant.robot import Robot
 
@@ -208,13 +210,14 @@ def job_with(job: Job, *, payload_kg: float | None = None, speed_pct: float | No
     if not changes:
         return job
     for k, v in changes.items():
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-            raise ValueError(f"{k} must be a finite number >= 0, got {v!r}")
+        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
+            raise JobError(job.path, None, k, f"must be a finite number >= 0, got {v!r}")
     if "payload_kg" in changes and changes["payload_kg"] > job.params.max_payload_kg:
-        raise ValueError(f"payload {changes['payload_kg']} kg exceeds the robot's {job.params.max_payload_kg} kg")
+        raise JobError(job.path, None, "payload_kg",
+                       f"payload {changes['payload_kg']} kg exceeds the robot's {job.params.max_payload_kg} kg")
     for k in ("speed_pct", "accel_pct"):
         if k in changes and not 0 < changes[k] <= 100:
-            raise ValueError(f"{k} must be in (0, 100], got {changes[k]}")
+            raise JobError(job.path, None, k, f"must be in (0, 100], got {changes[k]}")
     return replace(job, motions=tuple(replace(m, **{k: float(v) for k, v in changes.items()}) for m in job.motions))
 
 
@@ -357,13 +360,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="robot parameter file (default: the job's robot, else the paper's SCARA)")
     ap.add_argument("--out", default=None, help="output directory (default: sizing/<job name>)")
     a = ap.parse_args(argv)
-    try:
+    out = Path(a.out) if a.out is not None else Path("sizing") / Path(a.job).stem
+    try:  # every input problem: exit 2 before anything is written
+        if a.payload is not None and not (math.isfinite(a.payload) and a.payload >= 0):
+            raise InputError("", None, "--payload", f"must be a finite number >= 0 (kg), got {a.payload}")
+        inputfile.check_output_dir(a.out if a.out is not None else out, "--out")
         params = load_robot(a.robot) if a.robot else None
         res = size_job(a.job, a.payload, params)
-    except ValueError as exc:  # ParameterError, JobError (both ValueError) and bad --payload
+        inputfile.make_output_dir(out, "--out")
+    except InputError as exc:  # ParameterError, JobError, PlanError, options, --out
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    out = Path(a.out) if a.out else Path("sizing") / Path(a.job).stem
     paths = write_outputs(res, out)
     print(table_text(res))
     for p in paths.values():

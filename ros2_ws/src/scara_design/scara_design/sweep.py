@@ -54,7 +54,9 @@ import json
 import math
 import multiprocessing
 import os
+import re
 import shutil
+import socket
 import sys
 import time
 import traceback
@@ -66,14 +68,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
-from scara_common.params import DEFAULT_PATH
+from scara_common import inputfile
+from scara_common.inputfile import InputError
+from scara_common.params import DEFAULT_PATH, ParameterError
 from scara_common.timebase import TICK_NS
 from scara_engine.compiled import run_compiled, warm_up
 from scara_main.job import load_job
 from scara_main.planner import Plan
 
-from scara_design.catalog import axis_index, get_dotted, load_catalog, load_raw, write_robot_file
+from scara_design.catalog import axis_index, get_dotted, load_catalog, load_raw, robot_with, write_robot_file
 from scara_design.figures import plt
 from scara_design.rundata import load_run, settling_time, tcp_error_norm_mm
 from scara_design.sizing import job_with
@@ -146,12 +149,47 @@ def _resolve(base: Path, p: str | None) -> str | None:
     return str(q if q.is_absolute() else (base / q).resolve())
 
 
+_DISTRIBUTIONS = ("uniform", "log_uniform", "int_uniform", "choice")
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def check_distribution(doc: inputfile.Document, where: tuple, dist: Any) -> None:
+    """A ``random.params`` entry: a non-empty list (choice) or one of ``{uniform: [lo, hi]}``,
+    ``{log_uniform: [lo, hi]}`` (0 < lo), ``{int_uniform: [lo, hi]}`` (integers), ``{choice: [...]}``
+    with lo <= hi; :class:`InputError` at ``where`` otherwise."""
+    if isinstance(dist, list):
+        if not dist:
+            raise doc.err(where, "an empty list of choices")
+        return
+    if not isinstance(dist, dict) or len(dist) != 1:
+        raise doc.err(where, "expected a list (choice) or one of {uniform: [lo, hi]}, {log_uniform: [lo, hi]}, "
+                             f"{{int_uniform: [lo, hi]}}, {{choice: [...]}}, got {dist!r}")
+    (kind, arg), = dist.items()
+    at = where + (kind,)
+    if kind not in _DISTRIBUTIONS:
+        raise doc.err(at, f"unknown distribution (expected one of {list(_DISTRIBUTIONS)})")
+    if kind == "choice":
+        if not isinstance(arg, list) or not arg:
+            raise doc.err(at, f"must be a non-empty list of values, got {arg!r}")
+        return
+    if not (isinstance(arg, list) and len(arg) == 2 and all(_is_num(x) for x in arg)):
+        raise doc.err(at, f"must be [lo, hi], two finite numbers, got {arg!r}")
+    lo, hi = arg
+    if not lo <= hi:
+        raise doc.err(at, f"lo must not exceed hi, got {arg!r}")
+    if kind == "log_uniform" and not lo > 0:
+        raise doc.err(at, f"lo must be > 0 for a log-uniform range, got {arg!r}")
+    if kind == "int_uniform" and not all(isinstance(x, int) and abs(x) < 2**62 for x in arg):
+        raise doc.err(at, f"must be two integers, got {arg!r}")
+
+
 def _sample(rng: np.random.Generator, key: str, dist: Any) -> Any:
+    """One value of a checked distribution (:func:`check_distribution`)."""
     if isinstance(dist, list):
         return dist[int(rng.integers(len(dist)))]
-    if not isinstance(dist, dict) or len(dist) != 1:
-        raise ValueError(f"random.params.{key}: expected a list (choice) or one of "
-                         "{uniform: [lo, hi]}, {log_uniform: [lo, hi]}, {int_uniform: [lo, hi]}, {choice: [...]}")
     (kind, arg), = dist.items()
     if kind == "choice":
         return _sample(rng, key, list(arg))
@@ -160,9 +198,7 @@ def _sample(rng: np.random.Generator, key: str, dist: Any) -> Any:
         return float(rng.uniform(lo, hi))
     if kind == "log_uniform":
         return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
-    if kind == "int_uniform":
-        return int(rng.integers(int(lo), int(hi) + 1))
-    raise ValueError(f"random.params.{key}: unknown distribution {kind!r}")
+    return int(rng.integers(int(lo), int(hi) + 1))
 
 
 def _check_key(key: str, raw_robot: dict[str, Any], catalog: dict[str, Any], values: Iterable[Any]) -> None:
@@ -171,53 +207,151 @@ def _check_key(key: str, raw_robot: dict[str, Any], catalog: dict[str, Any], val
     if key.startswith(MOTOR_PREFIX):
         axis_index(key[len(MOTOR_PREFIX):])
         for v in values:
-            if v not in catalog:
-                raise ValueError(f"{key}: motor {v!r} is not in the catalog (have {sorted(catalog)})")
+            if not isinstance(v, str) or v not in catalog:
+                raise ValueError(f"motor {v!r} is not in the catalog (have {sorted(catalog)})")
         return
     get_dotted(raw_robot, key)  # KeyError with the key if the robot file has no such entry
 
 
-def load_spec(path: str | Path) -> SweepSpec:
-    """Parse and check a sweep spec (paths relative to the spec file); ``ValueError`` on a bad spec."""
-    path = Path(path)
-    d = yaml.safe_load(path.read_text())
-    known = {"job", "robot", "mode", "settle_band_mm", "keep_bags", "grid", "random"}
-    if not isinstance(d, dict):
-        raise ValueError(f"{path}: a sweep spec must be a mapping")
-    if unknown := sorted(set(d) - known):
-        raise ValueError(f"{path}: unknown keys {unknown} (expected {sorted(known)})")
-    if "job" not in d:
-        raise ValueError(f"{path}: job: missing")
-    base = path.resolve().parent
-    job = _resolve(base, d["job"])
-    robot = _resolve(base, d.get("robot")) or str(DEFAULT_PATH)
+MAX_RUNS = 1_000_000
+SPEC_KEYS = ("job", "robot", "mode", "settle_band_mm", "keep_bags", "grid", "random")
+
+
+def spec_path(doc: inputfile.Document, d: dict[str, Any], key: str, *, required: bool) -> str | None:
+    """The file named by ``d[key]`` (a non-empty string, relative to the spec) resolved, or None;
+    :class:`InputError` if it is not a string or names no file."""
+    if key not in d or (d[key] is None and not required):
+        if required:
+            raise InputError(doc.path, 1, key, "missing")
+        return None
+    v = d[key]
+    if not isinstance(v, str) or not v.strip():
+        raise doc.err((key,), f"must be a path to a file (relative to the spec), got {v!r}")
+    out = _resolve(doc.path.resolve().parent, v)
+    if not Path(out).is_file():
+        raise doc.err((key,), f"{out}: not a file (missing, or a directory)")
+    return out
+
+
+def run_options(doc: inputfile.Document, d: dict[str, Any]) -> tuple[str, float, bool]:
+    """``mode``, ``settle_band_mm`` and ``keep_bags`` of a sweep or tuning spec, checked."""
     mode = d.get("mode", "averaged")
     if mode not in ("averaged", "switched"):
-        raise ValueError(f"{path}: mode must be 'averaged' or 'switched', got {mode!r}")
+        raise doc.err(("mode",), f"must be 'averaged' or 'switched', got {mode!r}")
+    band = d.get("settle_band_mm", DEFAULT_BAND_MM)
+    if not _is_num(band) or not band > 0:
+        raise doc.err(("settle_band_mm",), f"must be a finite number > 0 (mm), got {band!r}")
+    keep = d.get("keep_bags", False)
+    if not isinstance(keep, bool):
+        raise doc.err(("keep_bags",), f"must be true or false (unquoted), got {keep!r}")
+    return mode, float(band), keep
+
+
+def _key_error(doc: inputfile.Document, where: tuple, exc: Exception) -> InputError:
+    msg = str(exc.args[0] if isinstance(exc, KeyError) and exc.args else exc)
+    return doc.err(where, msg)
+
+
+def load_spec(path: str | Path) -> SweepSpec:
+    """Parse and check a sweep spec (paths relative to the spec file).
+
+    Raises :class:`~scara_common.inputfile.InputError` (``FILE:LINE: FIELD: REASON``) on a bad spec;
+    the runs' robot files and jobs are checked by :func:`check_runs`.
+    """
+    path = Path(path)
+    doc = inputfile.load(path)
+    d = doc.data
+    if not isinstance(d, dict):
+        raise doc.err((), f"a sweep spec must be a mapping, got {type(d).__name__}")
+    for k in d:
+        if k not in SPEC_KEYS:
+            raise doc.err((k,), f"unknown key (expected one of {sorted(SPEC_KEYS)})")
+    job = spec_path(doc, d, "job", required=True)
+    robot = spec_path(doc, d, "robot", required=False) or str(DEFAULT_PATH)
+    mode, band, keep = run_options(doc, d)
     if ("grid" in d) == ("random" in d):
-        raise ValueError(f"{path}: give exactly one of 'grid' or 'random'")
+        raise InputError(path, None, "grid/random", "give exactly one of 'grid' or 'random'")
     if "grid" in d:
         grid = d["grid"]
         if not isinstance(grid, dict) or not grid:
-            raise ValueError(f"{path}: grid must map parameter -> list of values")
+            raise doc.err(("grid",), "must map parameter -> non-empty list of values")
         keys = tuple(grid)
+        n = 1
         for k in keys:
+            if not isinstance(k, str):
+                raise doc.err(("grid", k), "a parameter name must be a string")
             if not isinstance(grid[k], list) or not grid[k]:
-                raise ValueError(f"{path}: grid.{k}: must be a non-empty list of values")
+                raise doc.err(("grid", k), f"must be a non-empty list of values, got {grid[k]!r}")
+            n *= len(grid[k])
+        if n > MAX_RUNS:
+            raise doc.err(("grid",), f"{n} runs (more than {MAX_RUNS})")
         runs = tuple(dict(zip(keys, combo, strict=True)) for combo in itertools.product(*(grid[k] for k in keys)))
+        at = {k: ("grid", k) for k in keys}
     else:
         r = d["random"]
-        if not isinstance(r, dict) or not {"seed", "count", "params"} <= set(r):
-            raise ValueError(f"{path}: random needs seed, count and params")
-        keys = tuple(r["params"])
-        rng = np.random.default_rng(int(r["seed"]))
-        runs = tuple({k: _sample(rng, k, r["params"][k]) for k in keys} for _ in range(int(r["count"])))
-    raw = load_raw(robot)
+        if not isinstance(r, dict):
+            raise doc.err(("random",), "must be a mapping with seed, count and params")
+        for k in r:
+            if k not in ("seed", "count", "params"):
+                raise doc.err(("random", k), "unknown key (expected seed, count, params)")
+        for k in ("seed", "count", "params"):
+            if k not in r:
+                raise doc.err(("random",), f"{k}: missing (random needs seed, count and params)")
+        seed, count, params = r["seed"], r["count"], r["params"]
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise doc.err(("random", "seed"), f"must be an integer >= 0, got {seed!r}")
+        if not isinstance(count, int) or isinstance(count, bool) or not 1 <= count <= MAX_RUNS:
+            raise doc.err(("random", "count"), f"must be an integer in 1..{MAX_RUNS}, got {count!r}")
+        if not isinstance(params, dict) or not params:
+            raise doc.err(("random", "params"), "must map parameter -> distribution")
+        keys = tuple(params)
+        for k in keys:
+            if not isinstance(k, str):
+                raise doc.err(("random", "params", k), "a parameter name must be a string")
+            check_distribution(doc, ("random", "params", k), params[k])
+        rng = np.random.default_rng(seed)
+        runs = tuple({k: _sample(rng, k, params[k]) for k in keys} for _ in range(count))
+        at = {k: ("random", "params", k) for k in keys}
+    try:
+        raw = load_raw(robot)
+    except ParameterError as exc:
+        raise doc.err(("robot",), f"robot file is invalid: {exc}") from None
     catalog = load_catalog()
     for k in keys:
-        _check_key(k, raw, catalog, (run[k] for run in runs))
-    band = float(d.get("settle_band_mm", DEFAULT_BAND_MM))
-    return SweepSpec(str(path), job, robot, mode, band, bool(d.get("keep_bags", False)), keys, runs)
+        try:
+            _check_key(k, raw, catalog, (run[k] for run in runs))
+        except (KeyError, ValueError) as exc:
+            raise _key_error(doc, at[k], exc) from None
+    return SweepSpec(str(path), job, robot, mode, band, keep, keys, runs)
+
+
+def _values_text(values: dict[str, Any]) -> str:
+    text = ", ".join(f"{k}={v!r}" for k, v in values.items())
+    return text if len(text) < 200 else text[:197] + "..."
+
+
+def check_run(spec: RunSpec, values: dict[str, Any]) -> tuple[Any, Any]:
+    """(params, plan) of one run: its robot file (in memory), the job with its changes, planned.
+    Raises :class:`InputError` naming the spec, the run's values and the loader's reason."""
+    job_changes, motors, overrides = _split(values)
+    try:
+        params = robot_with(spec.robot, overrides, motors)
+        job = job_with(load_job(spec.job, params), **job_changes)
+        return params, Plan(params, job)
+    except (ValueError, KeyError) as exc:   # ParameterError, JobError, PlanError, bad values
+        msg = str(exc.args[0] if isinstance(exc, KeyError) and exc.args else exc)
+        raise InputError(spec.path, None, f"run {{{_values_text(values)}}}", msg) from None
+
+
+def check_runs(spec: SweepSpec) -> None:
+    """Every run's robot file and job, loaded and planned before the first run starts
+    (:func:`check_run`); each distinct setting once."""
+    seen: set[str] = set()
+    for values in spec.runs:
+        key = json.dumps(values, sort_keys=True, default=str)
+        if key not in seen:
+            seen.add(key)
+            check_run(spec, values)
 
 
 def _digest(path: str) -> str:
@@ -528,7 +662,7 @@ def _run_on_dask(tasks: list[dict[str, Any]], scheduler: str, record: Callable[[
     """Every task on the dask.distributed cluster at ``scheduler``; ``record`` each row as it arrives."""
     import distributed
 
-    client = distributed.Client(scheduler)
+    client = distributed.Client(scheduler, timeout="10s")
     try:
         futs = [client.submit(execute_run, t, pure=False) for t in tasks]
         for f in distributed.as_completed(futs):
@@ -549,27 +683,70 @@ def _run_on_pool(tasks: list[dict[str, Any]], workers: int | None, record: Calla
         then(ex if n > 1 else None)
 
 
+def check_results_file(csv_path: Path, cols: list[str]) -> None:
+    """An existing ``results.csv`` must have this spec's columns (a restarted sweep appends to it)."""
+    if not csv_path.exists():
+        return
+    if not csv_path.is_file():
+        raise InputError(csv_path, None, "<file>", "is not a file")
+    try:
+        with csv_path.open(newline="", encoding="utf-8") as fh:
+            header = next(csv.reader(fh), [])
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise InputError(csv_path, 1, "<file>", f"cannot read the results file: {exc}") from None
+    if header != cols:
+        raise InputError(csv_path, 1, "columns",
+                         f"{header} differ from this spec's {cols}; use another --out")
+
+
+_ADDRESS = re.compile(r"(?:(tcp|tls)://)?(\[[0-9a-fA-F:]+\]|[A-Za-z0-9_.-]+):([0-9]{1,5})/?")
+
+
+def check_scheduler(address: str, timeout_s: float = 3.0) -> None:
+    """A dask scheduler address ``[tcp://]HOST:PORT`` that accepts a TCP connection within
+    ``timeout_s``; :class:`InputError` (``ADDRESS: --scheduler: reason``) otherwise."""
+    m = _ADDRESS.fullmatch(address)
+    if not m or not 0 < int(m.group(3)) < 65536:
+        raise InputError(address or "''", None, "--scheduler", "expected tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786")
+    host = m.group(2).strip("[]")
+    try:
+        with socket.create_connection((host, int(m.group(3))), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise InputError(address, None, "--scheduler",
+                         f"cannot connect: {reason} (is the scheduler running?)") from None
+
+
+def _prepare(a: argparse.Namespace) -> tuple[SweepSpec, Path]:
+    """Everything checked before anything is written: spec, every run, --out, results.csv, scheduler."""
+    if a.workers is not None and a.workers < 1:
+        raise InputError("", None, "--workers", f"must be >= 1, got {a.workers}")
+    spec = load_spec(a.spec)
+    if a.out is not None and a.out == "":
+        raise InputError("''", None, "--out", "must not be empty")
+    out = Path(a.out) if a.out else Path(a.spec).resolve().parent / "out" / Path(a.spec).stem
+    inputfile.check_output_dir(out, "--out")
+    check_results_file(out / CSV_NAME, columns(spec))
+    check_runs(spec)
+    if a.scheduler is not None:
+        check_scheduler(a.scheduler)
+    return spec, out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="scripts/sweep", description="Parameter sweep with the in-process engine")
+    ap = argparse.ArgumentParser(prog="scripts/sweep", description="Parameter sweep with the in-process engine "
+                                 "(exit 0 every run completed, 1 a run failed, 2 bad input: nothing run)")
     ap.add_argument("spec", help="sweep spec YAML (docs/design_tools.md)")
     ap.add_argument("--workers", type=int, default=None, help="parallel processes (default: number of cores)")
     ap.add_argument("--scheduler", default=None, help="dask.distributed scheduler address (e.g. tcp://host:8786)")
     ap.add_argument("--out", default=None, help="output directory (default: <spec dir>/out/<spec name>)")
     a = ap.parse_args(argv)
-    if a.workers is not None and a.workers < 1:
-        ap.error(f"--workers: must be >= 1, got {a.workers}")
-    out = Path(a.out) if a.out else Path(a.spec).resolve().parent / "out" / Path(a.spec).stem
-    try:  # a bad spec (missing file, unknown key, motor, dotted path, job) is an input error: exit 2
-        spec = load_spec(a.spec)
-        for f in (spec.job, spec.robot):
-            if not Path(f).is_file():
-                raise ValueError(f"{a.spec}: {f}: not a file (missing, or a directory)")
-    except (OSError, ValueError, KeyError, yaml.YAMLError) as exc:
-        if isinstance(exc, OSError):
-            msg = f"{exc.filename or a.spec}: cannot read: {exc.strerror or exc}"
-        else:
-            msg = str(exc.args[0] if isinstance(exc, KeyError) and exc.args else exc)
-        print(f"error: {msg if msg.startswith(str(a.spec)) else f'{a.spec}: {msg}'}", file=sys.stderr)
+    try:  # every input problem (spec, runs, --out, scheduler) is an input error: exit 2, nothing written
+        spec, out = _prepare(a)
+        inputfile.make_output_dir(out, "--out")
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     res = run_sweep(spec, out, workers=a.workers, scheduler=a.scheduler)
     n_err = sum(r["status"] != "ok" for r in res["rows"])

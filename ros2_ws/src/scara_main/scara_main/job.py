@@ -21,7 +21,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
+from scara_common import inputfile
+from scara_common.inputfile import InputError
 from scara_common.kinematics import (
     KinematicsError,
     check_joint_limits,
@@ -54,6 +55,7 @@ DEFAULT_SETTLE_S = 0.3
 # a typo (e.g. speed: 1e-7), and the planner checks every motion on its 1.6 ms grid.
 MAX_TIME_S = 600.0
 ELBOW_TOL_RAD = 1e-9   # |theta2| below this: arm stretched/folded, either elbow
+MAX_NAME_LEN = 128    # a point name (a YAML key: PyYAML reads plain keys up to 1024 characters)
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_.-]*$")
 
 _TOP_KEYS = {"job", "robot", "points", "start", "motions", "settle"}
@@ -61,16 +63,9 @@ _TOP_REQUIRED = ("job", "points", "start", "motions")
 _MOTION_KEYS = {"type", "to", "via", "speed", "accel", "payload", "dwell"}
 
 
-class JobError(ValueError):
-    """An invalid job file or motion. ``str()`` is ``FILE:LINE: FIELD: REASON``."""
-
-    def __init__(self, path: str | Path, line: int | None, field: str, reason: str) -> None:
-        self.path = str(path)
-        self.line = line
-        self.field = field
-        self.reason = reason
-        where = f"{self.path}:{line}" if line is not None else self.path
-        super().__init__(f"{where}: {field}: {reason}")
+class JobError(InputError):
+    """An invalid job file or motion. ``str()`` is ``FILE:LINE: FIELD: REASON``
+    (:class:`scara_common.inputfile.InputError`)."""
 
 
 @dataclass(frozen=True)
@@ -132,44 +127,18 @@ class Job:
 
 
 class _Tree:
-    """Plain Python data from a composed YAML node plus the line (1-based) of every path."""
+    """A job file's data and the line of every path (:class:`scara_common.inputfile.Document`), its
+    errors as :class:`JobError`."""
 
     def __init__(self, path: Path, text: str) -> None:
         self.path = path
-        self.lines: dict[tuple, int] = {}
         try:
-            node = yaml.compose(text, Loader=yaml.SafeLoader)
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            line = mark.line + 1 if mark is not None else None
-            raise JobError(path, line, "<yaml>", f"not valid YAML: {getattr(exc, 'problem', None) or exc}") from None
-        if node is None:
+            doc = inputfile.parse(path, text)
+        except InputError as exc:
+            raise JobError(exc.path, exc.line, exc.field, exc.reason) from None
+        if doc.empty:
             raise JobError(path, 1, "<file>", "empty file")
-        self._loader = yaml.SafeLoader("")
-        self.data = self._build(node, ())
-
-    def _build(self, node: yaml.Node, where: tuple) -> Any:
-        self.lines.setdefault(where, node.start_mark.line + 1)
-        if isinstance(node, yaml.MappingNode):
-            out: dict[Any, Any] = {}
-            for knode, vnode in node.value:
-                key = self._scalar(knode, where)
-                if key in out:
-                    raise JobError(self.path, knode.start_mark.line + 1, _field(where + (key,)), "duplicate key")
-                self.lines[where + (key,)] = knode.start_mark.line + 1
-                out[key] = self._build(vnode, where + (key,))
-            return out
-        if isinstance(node, yaml.SequenceNode):
-            return [self._build(v, where + (i,)) for i, v in enumerate(node.value)]
-        return self._scalar(node, where)
-
-    def _scalar(self, node: yaml.Node, where: tuple) -> Any:
-        if not isinstance(node, yaml.ScalarNode):
-            raise JobError(self.path, node.start_mark.line + 1, _field(where), "keys must be plain scalars")
-        try:
-            return self._loader.construct_object(node, deep=True)
-        except yaml.YAMLError as exc:
-            raise JobError(self.path, node.start_mark.line + 1, _field(where), f"bad value: {exc}") from None
+        self.lines, self.data = doc.lines, doc.data
 
     @classmethod
     def empty(cls, path: Path) -> _Tree:
@@ -187,11 +156,7 @@ class _Tree:
         return JobError(self.path, self.line(where), _field(where), reason)
 
 
-def _field(where: tuple) -> str:
-    out = ""
-    for k in where:
-        out += f"[{k}]" if isinstance(k, int) else (f".{k}" if out else str(k))
-    return out or "<top>"
+_field = inputfile.field_name
 
 
 def _is_number(v: Any) -> bool:
@@ -215,6 +180,8 @@ def _vector4(tree: _Tree, where: tuple, v: Any, what: str) -> list[float]:
 def _name(tree: _Tree, where: tuple, v: Any, what: str) -> str:
     if not isinstance(v, str) or not _NAME_RE.match(v):
         raise tree.err(where, f"{what} must be a name (letters, digits, _ . -; not starting with a digit), got {v!r}")
+    if len(v) > MAX_NAME_LEN:
+        raise tree.err(where, f"{what} must be at most {MAX_NAME_LEN} characters, got {len(v)}")
     return v
 
 
@@ -287,9 +254,9 @@ def _robot_path(job_path: Path, robot: Any) -> Path | None:
 
 def _read(path: Path) -> _Tree:
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise JobError(path, None, "<file>", f"cannot read: {exc.strerror or exc}") from None
+        text = inputfile.read_text(path)
+    except InputError as exc:
+        raise JobError(exc.path, exc.line, exc.field, exc.reason) from None
     return _Tree(path, text)
 
 
@@ -324,8 +291,8 @@ def load_job(path: str | Path, params: RobotParams | None = None) -> Job:
             raise JobError(path, 1, k, "missing")
 
     name = d["job"]
-    if not isinstance(name, str) or not name.strip():
-        raise tree.err(("job",), f"must be a non-empty name, got {name!r}")
+    if not isinstance(name, str) or not name.strip() or not name.isprintable():
+        raise tree.err(("job",), f"must be a non-empty name of printable characters, got {name!r}")
     robot = d.get("robot")
     if robot is not None and not isinstance(robot, str):
         raise tree.err(("robot",), f"must be a path to a robot file or null, got {robot!r}")

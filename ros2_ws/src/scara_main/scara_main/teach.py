@@ -20,7 +20,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-import yaml
+from scara_common import inputfile
 from scara_common.params import ParameterError, load_robot
 
 from scara_main.job import (
@@ -28,6 +28,7 @@ from scara_main.job import (
     JobError,
     Point,
     _name,
+    _read,
     _robot_path,
     _Tree,
     load_job,
@@ -39,7 +40,7 @@ __all__ = ["teach_point", "dump_job", "main"]
 
 
 def _flow(value: Any) -> str:
-    text = yaml.safe_dump(value, default_flow_style=True, sort_keys=False, width=1 << 30)
+    text = inputfile.dump(value, default_flow_style=True, width=1 << 30)
     return text.removesuffix("\n...\n").strip()  # a bare scalar ends with a document-end marker
 
 
@@ -72,11 +73,11 @@ def teach_point(path: str | Path, name: str, *, joints: list[float] | None = Non
     if not path.parent.is_dir():
         raise JobError(path, None, "<file>", f"directory {path.parent} does not exist")
     if path.exists():
-        tree = _Tree(path, path.read_text())
+        tree = _read(path)
         data = tree.data
         if not isinstance(data, dict):
             raise JobError(path, 1, "<top>", f"a job file must be a mapping, got {type(data).__name__}")
-        lines = path.read_text().splitlines()
+        lines = inputfile.read_text(path).splitlines()
         lead = []
         for ln in lines:
             if not ln.startswith("#"):
@@ -107,15 +108,34 @@ def teach_point(path: str | Path, name: str, *, joints: list[float] | None = Non
     points[name] = spec  # replacing keeps the point's place in the file
     data["points"] = points
 
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or Path("."))
+    text = dump_job(data, header)
+    if _Tree(path, text).data != data:   # pragma: no cover - dump_job quotes what would read differently
+        raise JobError(path, None, "<file>", "the rewritten file would not read back the same; file unchanged")
+    _write_if_it_loads(path, text)
+    return point
+
+
+def _write_if_it_loads(path: Path, text: str) -> None:
+    """Replace ``path`` by ``text`` only if the result loads as a job (checked on a temporary file
+    next to it, renamed over it); errors name ``path``, never the temporary file."""
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or Path("."))
+    except OSError as exc:
+        raise JobError(path, None, "<file>", f"cannot write in {path.parent}: {exc.strerror or exc}") from None
     try:
         with os.fdopen(fd, "w") as fh:
-            fh.write(dump_job(data, header))
+            fh.write(text)
+        try:
+            load_job(tmp)
+        except JobError as exc:
+            reason = exc.reason.replace(tmp, str(path))
+            raise JobError(path, exc.line, exc.field, f"{reason} (the job would not load after teaching; "
+                                                      "file unchanged)") from None
         os.replace(tmp, path)
-    except BaseException:
+    except OSError as exc:
+        raise JobError(path, None, "<file>", f"cannot write: {exc.strerror or exc}") from None
+    finally:
         Path(tmp).unlink(missing_ok=True)
-        raise
-    return point
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -141,17 +161,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         point = teach_point(args.job, args.name, joints=args.joints, xyz=args.xyz, elbow=args.elbow)
     except (JobError, ValueError, OSError) as exc:
-        print(f"teach: error: {exc}", file=sys.stderr)
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     a, b, z, w = point.q
     print(
         f"teach: {args.job}: point {args.name} = joints [{math.degrees(a):.4f} deg, {math.degrees(b):.4f} deg, "
         f"{z * 1e3:.4f} mm, {math.degrees(w):.4f} deg]"
     )
-    try:
-        load_job(args.job)
-    except JobError as exc:
-        print(f"teach: note: the job does not load yet: {exc}", file=sys.stderr)
     return 0
 
 
