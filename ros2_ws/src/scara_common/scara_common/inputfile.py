@@ -32,8 +32,8 @@ from typing import Any
 
 import yaml
 
-__all__ = ["InputError", "Document", "MAX_NODES", "read_text", "parse", "load", "dump", "field_name",
-           "check_output_dir", "make_output_dir", "remove_created"]
+__all__ = ["InputError", "exit_status_help", "Document", "MAX_NODES", "read_text", "parse", "load", "dump",
+           "field_name", "check_output_dir", "make_output_dir", "remove_created"]
 
 MAX_NODES = 200_000
 # YAML 1.2 floats in exponent form that YAML 1.1 leaves as strings (no dot, or an unsigned exponent)
@@ -52,6 +52,14 @@ class InputError(ValueError):
         self.reason = reason
         where = f"{self.path}:{line}" if line is not None else self.path
         super().__init__(f"{where}: {field}: {reason}" if self.path else f"{field}: {reason}")
+
+
+def exit_status_help(*others: str) -> str:
+    """The ``--help`` epilog of every command: its exit statuses, the error line's form."""
+    codes = ", ".join(("0 done", *others, "2 bad input"))
+    return (f"exit status: {codes}. Bad input (a file, a value, an option, an output location, a damaged "
+            "run) prints one line 'error: FILE[:LINE]: FIELD: REASON' (or 'error: --OPTION: REASON') on "
+            "stderr before anything is started or written (docs/faults.md).")
 
 
 class _Loader(_BASE):  # type: ignore[misc,valid-type]

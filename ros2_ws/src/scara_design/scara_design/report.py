@@ -229,8 +229,8 @@ def _load_or_recover(run_dir: Path, params: RobotParams | None, scratch: Path) -
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="scripts/report", description=__doc__.split("\n")[0] +
-                                 " (exit 0 written, 2 bad input or a damaged run: nothing written)")
+    ap = argparse.ArgumentParser(prog="scripts/report", description=__doc__.split("\n")[0],
+                                 epilog=inputfile.exit_status_help())
     ap.add_argument("run_dir", help="run directory holding bag/ and summary.json")
     ap.add_argument("--robot", help="robot parameter file (default: RUN_DIR/robot.yaml or the paper's SCARA)")
     ap.add_argument("--compare", nargs="+", metavar="OTHER_RUN", default=[],

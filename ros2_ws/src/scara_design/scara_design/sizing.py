@@ -353,7 +353,8 @@ def _plot_gear_scan(pyplot, res: SizingResult, path: Path) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="scripts/size", description="Motor sizing along a job's planned trajectory")
+    ap = argparse.ArgumentParser(prog="scripts/size", description="Motor sizing along a job's planned trajectory",
+                                 epilog=inputfile.exit_status_help())
     ap.add_argument("job", help="job YAML")
     ap.add_argument("--payload", type=float, default=None, help="payload (kg) for every motion (overrides the job)")
     ap.add_argument("--robot", default=None,

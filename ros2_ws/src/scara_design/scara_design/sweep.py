@@ -70,7 +70,7 @@ from typing import Any
 import numpy as np
 from scara_common import inputfile
 from scara_common.inputfile import InputError
-from scara_common.params import DEFAULT_PATH, ParameterError
+from scara_common.params import DEFAULT_PATH, ParameterError, load_robot
 from scara_common.timebase import TICK_NS
 from scara_engine.compiled import run_compiled, warm_up
 from scara_main.job import load_job
@@ -351,7 +351,16 @@ def check_runs(spec: SweepSpec) -> None:
         key = json.dumps(values, sort_keys=True, default=str)
         if key not in seen:
             seen.add(key)
-            check_run(spec, values)
+            try:
+                check_run(spec, values)
+            except InputError:
+                _check_base(spec)   # a broken base job or robot: its own error, naming its file
+                raise
+
+
+def _check_base(spec: RunSpec) -> None:
+    """The base robot file and job as the spec names them (errors name those files)."""
+    load_job(spec.job, load_robot(spec.robot))
 
 
 def _digest(path: str) -> str:
@@ -704,18 +713,18 @@ _ADDRESS = re.compile(r"(?:(tcp|tls)://)?(\[[0-9a-fA-F:]+\]|[A-Za-z0-9_.-]+):([0
 
 def check_scheduler(address: str, timeout_s: float = 3.0) -> None:
     """A dask scheduler address ``[tcp://]HOST:PORT`` that accepts a TCP connection within
-    ``timeout_s``; :class:`InputError` (``ADDRESS: --scheduler: reason``) otherwise."""
+    ``timeout_s``; :class:`InputError` (``--scheduler: ADDRESS: reason``) otherwise."""
     m = _ADDRESS.fullmatch(address)
     if not m or not 0 < int(m.group(3)) < 65536:
-        raise InputError(address or "''", None, "--scheduler", "expected tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786")
+        raise InputError("", None, "--scheduler", f"{address!r}: expected tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786")
     host = m.group(2).strip("[]")
     try:
         with socket.create_connection((host, int(m.group(3))), timeout=timeout_s):
             pass
     except OSError as exc:
         reason = exc.strerror or type(exc).__name__
-        raise InputError(address, None, "--scheduler",
-                         f"cannot connect: {reason} (is the scheduler running?)") from None
+        raise InputError("", None, "--scheduler",
+                         f"{address}: cannot connect: {reason} (is the scheduler running?)") from None
 
 
 def _prepare(a: argparse.Namespace) -> tuple[SweepSpec, Path]:
@@ -735,8 +744,8 @@ def _prepare(a: argparse.Namespace) -> tuple[SweepSpec, Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="scripts/sweep", description="Parameter sweep with the in-process engine "
-                                 "(exit 0 every run completed, 1 a run failed, 2 bad input: nothing run)")
+    ap = argparse.ArgumentParser(prog="scripts/sweep", description="Parameter sweep with the in-process engine",
+                                 epilog=inputfile.exit_status_help("1 a run failed (its 'error' column says why)"))
     ap.add_argument("spec", help="sweep spec YAML (docs/design_tools.md)")
     ap.add_argument("--workers", type=int, default=None, help="parallel processes (default: number of cores)")
     ap.add_argument("--scheduler", default=None, help="dask.distributed scheduler address (e.g. tcp://host:8786)")

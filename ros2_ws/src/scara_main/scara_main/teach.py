@@ -140,8 +140,8 @@ def _write_if_it_loads(path: Path, text: str) -> None:
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="teach", description="Teach mode: add or replace a named point of a job file (checked first)."
-    )
+        prog="teach", description="Teach mode: add or replace a named point of a job file (checked first; the "
+        "file is rewritten only if the result loads).", epilog=inputfile.exit_status_help())
     ap.add_argument("job", help="job YAML file (created if missing)")
     ap.add_argument("name", help="point name")
     g = ap.add_mutually_exclusive_group(required=True)
