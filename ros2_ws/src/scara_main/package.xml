@@ -10,7 +10,6 @@
   <exec_depend>scara_common</exec_depend>
   <exec_depend>scara_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
   <!-- pip-only, pinned in requirements.txt (no rosdep key that resolves on Jazzy, Ubuntu 24.04): numba -->
 
   <test_depend>python3-pytest</test_depend>
