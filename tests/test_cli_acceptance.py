@@ -26,9 +26,9 @@ def _err_only(capsys) -> str:
 
 @pytest.mark.parametrize(("args", "words"), [
     ([str(FIG8), "--payload", "5"], ("payload 5.0 kg", "4.0 kg")),
-    ([str(FIG8), "--payload", "-1"], ("payload_kg", ">= 0")),
+    ([str(FIG8), "--payload", "-1"], ("--payload", ">= 0")),
     (["/nonexistent/job.yaml"], ("/nonexistent/job.yaml", "cannot read")),
-    ([str(JOBS)], ("Is a directory",)),
+    ([str(JOBS)], ("is a directory",)),
     ([str(FIG8), "--robot", "/nonexistent/robot.yaml"], ("/nonexistent/robot.yaml", "cannot read")),
 ])
 def test_size_bad_input_exits_2_with_message(tmp_path, capsys, args, words):
@@ -73,7 +73,7 @@ def _spec(tmp_path: Path, **over) -> Path:
 @pytest.mark.parametrize(("over", "words"), [
     ({"grid": {"gains_si.speed_kp_A_per_rad[0]": [0.5]}}, ("no key 'speed_kp_A_per_rad'",)),
     ({"grid": {"motor.A": ["alt_999W"]}}, ("alt_999W", "not in the catalog")),
-    ({"grdi": {"speed_pct": [60]}}, ("unknown keys", "grdi")),
+    ({"grdi": {"speed_pct": [60]}}, ("unknown key", "grdi")),
     ({"job": "/nonexistent/job.yaml"}, ("/nonexistent/job.yaml", "not a file")),
     ({"job": str(JOBS)}, (str(JOBS), "not a file")),
 ])
@@ -88,7 +88,7 @@ def test_sweep_bad_spec_exits_2_before_any_run(tmp_path, capsys, over, words):
     out = tmp_path / "out"
     assert main([str(spec), "--out", str(out), "--workers", "1"]) == 2
     err = _err_only(capsys)
-    assert err.startswith(f"error: {spec}: ") and all(w in err for w in words), err
+    assert err.startswith(f"error: {spec}:") and all(w in err for w in words), err
     assert not out.exists()
 
 
@@ -97,19 +97,20 @@ def test_sweep_missing_spec_and_bad_workers(tmp_path, capsys):
 
     assert main([str(tmp_path / "nope.yaml")]) == 2
     assert "cannot read: No such file" in _err_only(capsys)
-    with pytest.raises(SystemExit) as info:
-        main([str(_spec(tmp_path)), "--workers", "0", "--out", str(tmp_path / "o")])
-    assert info.value.code == 2 and "--workers: must be >= 1" in capsys.readouterr().err
+    assert main([str(_spec(tmp_path)), "--workers", "0", "--out", str(tmp_path / "o")]) == 2
+    assert "error: --workers: must be >= 1" in capsys.readouterr().err
 
 
-def test_sweep_whose_runs_fail_exits_1(tmp_path, capsys):
+def test_sweep_whose_runs_cannot_run_exits_2_before_any_run(tmp_path, capsys):
+    """Every run's job and robot are checked before the first starts (docs/design_tools.md)."""
     from scara_design.sweep import main
 
-    spec = _spec(tmp_path, grid={"speed_pct": [150]})   # every run's plan is refused
+    spec = _spec(tmp_path, grid={"speed_pct": [60, 150]})   # the second run's setting is refused
     out = tmp_path / "out"
-    assert main([str(spec), "--out", str(out), "--workers", "1"]) == 1
-    assert "1 of 1 runs failed" in capsys.readouterr().err
-    assert (out / "results.csv").is_file()
+    assert main([str(spec), "--out", str(out), "--workers", "1"]) == 2
+    err = _err_only(capsys)
+    assert err.startswith(f"error: {spec}: run {{speed_pct=150}}: ") and "(0, 100]" in err, err
+    assert not out.exists()
 
 
 # ---------------------------------------------------------------- scripts/report

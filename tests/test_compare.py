@@ -95,4 +95,4 @@ def test_cli_refuses_a_missing_run_before_writing(runs, tmp_path, capsys):
     a, _ = runs
     assert report.main([str(a), "--compare", str(tmp_path / "nope")]) == 2
     err = capsys.readouterr().err
-    assert f"error: {tmp_path / 'nope'}: no such directory" in err
+    assert f"error: {tmp_path / 'nope'}: <run>: no such directory" in err
