@@ -56,6 +56,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from scara_common import inputfile
 from scara_common.params import DEFAULT_PATH, load_robot
 
 from scara_design import sweep
@@ -122,7 +123,8 @@ def _dist(path: Path, key: str, d: Any) -> tuple[str, Any]:
 def load_tune_spec(path: str | Path) -> TuneSpec:
     """Parse and check a tuning spec; ``ValueError`` naming the file and field on a bad one."""
     path = Path(path)
-    d = yaml.safe_load(path.read_text())
+    doc = inputfile.load(path)   # UTF-8, duplicate keys, aliases, exponent numbers: InputError with the line
+    d = doc.data
     if not isinstance(d, dict):
         raise ValueError(f"{path}: a tuning spec must be a mapping")
     if unknown := sorted(set(d) - _KEYS):
@@ -130,12 +132,9 @@ def load_tune_spec(path: str | Path) -> TuneSpec:
     for k in ("job", "params", "objective"):
         if k not in d:
             raise ValueError(f"{path}: {k}: missing")
-    base = path.resolve().parent
-    job = sweep._resolve(base, d["job"])
-    robot = sweep._resolve(base, d.get("robot")) or str(DEFAULT_PATH)
-    mode = d.get("mode", "averaged")
-    if mode not in ("averaged", "switched"):
-        raise ValueError(f"{path}: mode: must be 'averaged' or 'switched', got {mode!r}")
+    job = sweep.spec_path(doc, d, "job", required=True)
+    robot = sweep.spec_path(doc, d, "robot", required=False) or str(DEFAULT_PATH)
+    mode, band, keep_bags = sweep.run_options(doc, d)
     if not isinstance(d["params"], dict) or not d["params"]:
         raise ValueError(f"{path}: params: must map parameter -> distribution")
     params = {str(k): _dist(path, str(k), v) for k, v in d["params"].items()}
@@ -165,8 +164,7 @@ def load_tune_spec(path: str | Path) -> TuneSpec:
     raw, catalog = load_raw(robot), load_catalog()
     for k, (kind, arg) in params.items():
         sweep._check_key(k, raw, catalog, arg if kind == "choice" else [])
-    band = float(d.get("settle_band_mm", sweep.DEFAULT_BAND_MM))
-    return TuneSpec(str(path), job, robot, mode, band, bool(d.get("keep_bags", False)), ints["trials"], ints["seed"],
+    return TuneSpec(str(path), job, robot, mode, band, keep_bags, ints["trials"], ints["seed"],
                     sampler, ints["startup_trials"], params, objective, direction, cons)
 
 
