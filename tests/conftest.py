@@ -14,6 +14,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# hypothesis profiles: the default one is the CI size; `pytest --hypothesis-profile=long` (hypothesis'
+# pytest plugin) for a long local fuzzing run (tests/test_fuzz_cli.py takes its example counts from it)
+settings.register_profile("long", max_examples=2000, deadline=None)
 
 GUARD_DIR = Path(__file__).resolve().parent / "nodeguard"
 sys.path.insert(0, str(GUARD_DIR))

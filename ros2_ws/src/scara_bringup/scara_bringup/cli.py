@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from scara_common.graph import link_delays
-from scara_common.inputfile import InputError, check_output_dir, exit_status_help, make_output_dir
+from scara_common.inputfile import ArgumentParser, InputError, check_output_dir, exit_status_help, make_output_dir
 from scara_common.params import AXES, RobotParams, load_robot
 from scara_design.report import write_report
 from scara_design.summary import summarize_run
@@ -96,7 +96,7 @@ def format_summary(s: dict[str, Any]) -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="simulate", description=__doc__.split("\n\n")[0], epilog=exit_status_help(
+    ap = ArgumentParser(prog="simulate", description=__doc__.split("\n\n")[0], epilog=exit_status_help(
         "1 the run failed (a node died, the lockstep stalled)", "130 / 143 stopped by SIGINT / SIGTERM"))
     ap.add_argument("job", nargs="?", help="job file (default: the shipped fig8 job)")
     ap.add_argument("--engine", choices=("ros", "inprocess"), help="default: ros if available, else inprocess")

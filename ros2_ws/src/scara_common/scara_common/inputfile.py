@@ -22,18 +22,19 @@ whether an output directory can be created and written.
 
 from __future__ import annotations
 
+import argparse
 import errno
 import os
 import re
 import shutil
 import stat
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import yaml
 
-__all__ = ["InputError", "exit_status_help", "Document", "MAX_NODES", "read_text", "parse", "load", "dump",
-           "field_name", "check_output_dir", "make_output_dir", "remove_created"]
+__all__ = ["InputError", "ArgumentParser", "exit_status_help", "Document", "MAX_NODES", "read_text", "parse",
+           "load", "dump", "field_name", "check_output_dir", "make_output_dir", "remove_created"]
 
 MAX_NODES = 200_000
 # YAML 1.2 floats in exponent form that YAML 1.1 leaves as strings (no dot, or an unsigned exponent)
@@ -50,8 +51,14 @@ class InputError(ValueError):
         self.line = line
         self.field = field
         self.reason = reason
-        where = f"{self.path}:{line}" if line is not None else self.path
-        super().__init__(f"{where}: {field}: {reason}" if self.path else f"{field}: {reason}")
+        path_, field_, reason_ = (_printable(x) for x in (self.path, field, reason))
+        where = f"{path_}:{line}" if line is not None else path_
+        super().__init__(f"{where}: {field_}: {reason_}" if self.path else f"{field_}: {reason_}")
+
+
+def _printable(s: str) -> str:
+    """``s`` on one line: control characters (newlines, NUL, ...) as escapes."""
+    return s if s.isprintable() else "".join(c if c.isprintable() else repr(c)[1:-1] for c in s)
 
 
 def exit_status_help(*others: str) -> str:
@@ -60,6 +67,21 @@ def exit_status_help(*others: str) -> str:
     return (f"exit status: {codes}. Bad input (a file, a value, an option, an output location, a damaged "
             "run) prints one line 'error: FILE[:LINE]: FIELD: REASON' (or 'error: --OPTION: REASON') on "
             "stderr before anything is started or written (docs/faults.md).")
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """``argparse.ArgumentParser`` whose usage errors follow the contract: one line
+    ``error: --OPTION: REASON`` (or ``error: REASON``), exit 2; negative numbers in exponent form
+    (``-1e3``, ``-inf``) are values, not options."""
+
+    def __init__(self, *args: Any, **kw: Any) -> None:
+        super().__init__(*args, **kw)
+        self._negative_number_matcher = re.compile(r"^-(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?$|^-(?:inf|nan)$")
+
+    def error(self, message: str) -> NoReturn:
+        m = re.match(r"argument ([^:]+): (.*)", message, re.S)
+        text = f"{m.group(1).split('/')[0]}: {m.group(2)}" if m else message
+        self.exit(2, f"error: {_printable(text)} (see --help)\n")
 
 
 class _Loader(_BASE):  # type: ignore[misc,valid-type]
@@ -110,6 +132,11 @@ class Document:
         self._budget = MAX_NODES
         try:
             node = yaml.compose(text, Loader=_Loader)
+        except yaml.reader.ReaderError as exc:   # a character YAML does not allow (NUL, other controls)
+            line = text.count("\n", 0, exc.position) + 1 if isinstance(exc.position, int) else None
+            what = f"#x{exc.character:04x}" if isinstance(exc.character, int) else repr(exc.character)
+            raise InputError(self.path, line, "<yaml>",
+                             f"not valid YAML: character {what} is not allowed ({exc.reason})") from None
         except yaml.YAMLError as exc:
             mark = getattr(exc, "problem_mark", None)
             line = mark.line + 1 if mark is not None else None

@@ -28,7 +28,6 @@ stamps with cubic Hermite interpolation of (q_des, qd_des) for position, linearl
 
 from __future__ import annotations
 
-import argparse
 import base64
 import html
 import json
@@ -229,7 +228,7 @@ def _load_or_recover(run_dir: Path, params: RobotParams | None, scratch: Path) -
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="scripts/report", description=__doc__.split("\n")[0],
+    ap = inputfile.ArgumentParser(prog="scripts/report", description=__doc__.split("\n")[0],
                                  epilog=inputfile.exit_status_help())
     ap.add_argument("run_dir", help="run directory holding bag/ and summary.json")
     ap.add_argument("--robot", help="robot parameter file (default: RUN_DIR/robot.yaml or the paper's SCARA)")

@@ -88,6 +88,11 @@ def read_summary(run_dir: str | Path) -> dict[str, Any]:
     return summary
 
 
+def _reader_error(exc: Exception) -> str:
+    """What the bag reader said (its own errors as they are, others with their type)."""
+    return str(exc) if isinstance(exc, ReaderError) else f"{type(exc).__name__}: {exc}"
+
+
 def check_run_dir(run_dir: str | Path) -> None:
     """A run directory readable as it stands: summary.json, its robot file, the bag's index;
     :class:`InputError` naming what is damaged."""
@@ -96,8 +101,8 @@ def check_run_dir(run_dir: str | Path) -> None:
     bag = run_dir / "bag"
     try:
         topic_counts(bag)
-    except ReaderError as exc:
-        raise InputError(bag, None, "bag", f"cannot be read: {exc}") from None
+    except Exception as exc:  # noqa: BLE001 - a damaged bag makes the reader fail in any way
+        raise InputError(bag, None, "bag", f"cannot be read: {_reader_error(exc)}") from None
 
 
 def load_run(run_dir: str | Path, params: RobotParams | None = None, bag: str | Path | None = None) -> RunData:
@@ -131,8 +136,8 @@ def load_run(run_dir: str | Path, params: RobotParams | None = None, bag: str | 
     try:
         js = multi_joint_state_arrays(bag, [TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DESIRED],
                                       [TOPIC_SPEED_COMMAND, TOPIC_PWM], other, raw_others=[TOPIC_PWM])
-    except ReaderError as exc:
-        raise InputError(bag, None, "bag", f"cannot be read: {exc}") from None
+    except Exception as exc:  # noqa: BLE001 - a damaged bag makes the reader fail in any way
+        raise InputError(bag, None, "bag", f"cannot be read: {_reader_error(exc)}") from None
     tj, qj, qdj, _ = js[TOPIC_JOINT_STATES]
     tm, _, wm, taum = js[TOPIC_MOTOR_STATES]
     tdes, qdes, qddes, _ = js[TOPIC_DESIRED]

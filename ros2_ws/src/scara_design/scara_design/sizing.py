@@ -24,7 +24,6 @@ minimum is at the edge of the scan, e.g. a pure holding load).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
@@ -353,7 +352,7 @@ def _plot_gear_scan(pyplot, res: SizingResult, path: Path) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="scripts/size", description="Motor sizing along a job's planned trajectory",
+    ap = inputfile.ArgumentParser(prog="scripts/size", description="Motor sizing along a job's planned trajectory",
                                  epilog=inputfile.exit_status_help())
     ap.add_argument("job", help="job YAML")
     ap.add_argument("--payload", type=float, default=None, help="payload (kg) for every motion (overrides the job)")

@@ -744,7 +744,7 @@ def _prepare(a: argparse.Namespace) -> tuple[SweepSpec, Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="scripts/sweep", description="Parameter sweep with the in-process engine",
+    ap = inputfile.ArgumentParser(prog="scripts/sweep", description="Parameter sweep with the in-process engine",
                                  epilog=inputfile.exit_status_help("1 a run failed (its 'error' column says why)"))
     ap.add_argument("spec", help="sweep spec YAML (docs/design_tools.md)")
     ap.add_argument("--workers", type=int, default=None, help="parallel processes (default: number of cores)")

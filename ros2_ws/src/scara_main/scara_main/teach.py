@@ -139,7 +139,7 @@ def _write_if_it_loads(path: Path, text: str) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = inputfile.ArgumentParser(
         prog="teach", description="Teach mode: add or replace a named point of a job file (checked first; the "
         "file is rewritten only if the result loads).", epilog=inputfile.exit_status_help())
     ap.add_argument("job", help="job YAML file (created if missing)")
@@ -157,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = _parser()
     args = ap.parse_args(argv)
     if args.elbow is not None and args.xyz is None:
-        ap.error("--elbow only applies with --xyz")
+        ap.error("argument --elbow: only applies with --xyz")
     try:
         point = teach_point(args.job, args.name, joints=args.joints, xyz=args.xyz, elbow=args.elbow)
     except (JobError, ValueError, OSError) as exc:
