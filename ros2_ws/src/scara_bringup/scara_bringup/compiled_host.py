@@ -14,6 +14,7 @@ per topic are those of the Python host and of the in-process engines (tests/test
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from scara_common.composition import TOPIC_DIAGNOSTICS, Diagnostics, LockstepError
@@ -186,9 +187,14 @@ class CompiledHost(Host):
         before the first tick: :meth:`scara_ros.host.Host.wait_all_subscribers`)."""
         p = getattr(self, "_pubc", None)
         if p is None:
-            p = self._pubc = {c: self._pubs[(self._node_of_topic[t].get_name(), t)].publish
-                              for t, c in T.items() if t in self._node_of_topic}
+            p = self._pubc = {c: self._held(t) for t, c in T.items() if t in self._node_of_topic}
         return p
+
+    def _held(self, topic: str) -> Callable[[bytes], None]:
+        """``publish`` of ``topic``'s publisher, held while a reader stopped (Host.publish_held)."""
+        node = self._node_of_topic[topic]
+        pub = self._pubs[(node.get_name(), topic)]
+        return lambda data: self.publish_held(node, topic, pub, data)
 
     def _waiting_for(self) -> list[str]:
         """The external topics the runner waits for now (mirror of the loop's checks at its cursor)."""

@@ -515,8 +515,14 @@ class _Run:
                 return
             dead = self._dead()
             if dead is not None:
-                self._fail(dead, "node_exited", f"node {dead} {_exit_text(self.procs[dead].returncode)} during the "
-                           f"run (see {self.logs / (dead + '.log')})")
+                exited = f"node {dead} {_exit_text(self.procs[dead].returncode)} during the run (see " \
+                         f"{self.logs / (dead + '.log')})"
+                stopped = self._stopped()
+                if stopped:   # the stopped process is the cause, not the one that gave up on it
+                    self._fail(stopped[0], "stalled", f"node {stopped[0]}: its process is stopped (SIGSTOP); "
+                               f"then {exited}")
+                else:
+                    self._fail(dead, "node_exited", exited)
                 return
             prog = _read_progress(self.progress_file)
             if prog is not None:
@@ -547,8 +553,12 @@ class _Run:
     def _process_of(self, block: str) -> str:
         return next((n for n, g in self.groups.items() if block in g), block)
 
+    def _stopped(self) -> list[str]:
+        """The processes found stopped (state ``T``/``t`` in /proc/<pid>/stat)."""
+        return [name for name, p in self.procs.items() if _proc_state(p.pid) in ("T", "t")]
+
     def _stalled(self, prog: dict[str, Any], stall_timeout_s: float) -> None:
-        stopped = [name for name, p in self.procs.items() if _proc_state(p.pid) in ("T", "t")]
+        stopped = self._stopped()
         if stopped:
             who, why = stopped[0], "its process is stopped (SIGSTOP)"
         else:

@@ -47,6 +47,8 @@ from scara_ros.qos import CONTROL, LATCHED, use_transport_profile
 from scara_ros.rclpy_msgs import cdr_stamp_tick, from_cdr, to_cdr, to_msg, topic_class
 from scara_ros.watchdog import WallWatchdog
 
+PUBLISH_RETRY_S = 0.05   # pause between publishes of a held message (each also blocks up to Fast DDS's 100 ms)
+
 __all__ = ["BlockNode", "Host", "run_nodes", "RECORDER_NODE"]
 
 RECORDER_NODE = "scara_recorder"
@@ -183,13 +185,40 @@ class Host:
             self._gated.add(key)
         st = self.stats
         if st is None:
-            self._pubs[key].publish(data)
+            self.publish_held(node, topic, self._pubs[key], data)
             return
         old = st.switch(tickstats.PHASE["publish"])
         t0 = st.t
-        self._pubs[key].publish(data)
+        self.publish_held(node, topic, self._pubs[key], data)
         st.switch(old)
         st.published(topic, stamp * TICK_NS, t0)
+
+    def publish_held(self, node: Node, topic: str, pub: Any, data: Any) -> None:
+        """``pub.publish(data)``; while it fails because a reader stopped taking messages (the reliable
+        keep-all history is full: Fast DDS's "cannot publish data" after its blocking time), the
+        message is held and published again: the publisher waits with the lockstep instead of dying,
+        logs the condition once per episode and counts it (``blocked_publishes``); the launcher's
+        stall diagnosis names the stopped process (docs/faults.md). Any other failure, or a failure
+        once the context is shut down (SIGINT/SIGTERM), is raised."""
+        try:
+            pub.publish(data)
+            return
+        except _rclpy.RCLError as exc:
+            if "cannot publish" not in str(exc) or not node.context.ok():
+                raise
+            first = exc
+        self.blocked_publishes = getattr(self, "blocked_publishes", 0) + 1
+        node.get_logger().warning(f"publish of {topic} blocked: a reader stopped taking messages ({first}); "
+                                  "holding the message until it is taken")
+        while True:
+            time.sleep(PUBLISH_RETRY_S)
+            try:
+                pub.publish(data)
+                node.get_logger().info(f"publish of {topic} taken again")
+                return
+            except _rclpy.RCLError as exc:
+                if "cannot publish" not in str(exc) or not node.context.ok():
+                    raise
 
     def wait_subscribers(self, node: BlockNode, topic: str) -> None:
         """Block until as many readers as the graph has outside this process (any node may stand in for
