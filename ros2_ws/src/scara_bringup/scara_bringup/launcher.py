@@ -524,6 +524,12 @@ class _Run:
                 else:
                     self._fail(dead, "node_exited", exited)
                 return
+            held = self._stopped_longer_than(stall_timeout_s, now)
+            if held is not None:   # stopped, even while the others run on without it (e.g. the axis)
+                self._fail(held, "stalled", f"node {held}: its process is stopped (SIGSTOP, state T in "
+                           f"/proc/{self.procs[held].pid}/stat) for more than {stall_timeout_s:g} s at simulated "
+                           f"tick {self.last_tick}")
+                return
             prog = _read_progress(self.progress_file)
             if prog is not None:
                 self.last_tick = max(self.last_tick, int(prog.get("clock_tick", -1)))
@@ -552,6 +558,18 @@ class _Run:
 
     def _process_of(self, block: str) -> str:
         return next((n for n, g in self.groups.items() if block in g), block)
+
+    def _stopped_longer_than(self, limit_s: float, now: float) -> str | None:
+        """The first process found stopped in every poll for more than ``limit_s`` (wall), else None."""
+        since = self.__dict__.setdefault("_t_stopped", {})
+        stopped = set(self._stopped())
+        for name in list(since):
+            if name not in stopped:
+                del since[name]
+        for name in stopped:
+            since.setdefault(name, now)
+        late = [n for n, t in since.items() if now - t > limit_s]
+        return min(late, key=since.__getitem__) if late else None
 
     def _stopped(self) -> list[str]:
         """The processes found stopped (state ``T``/``t`` in /proc/<pid>/stat)."""
