@@ -519,16 +519,16 @@ class _Run:
                          f"{self.logs / (dead + '.log')})"
                 stopped = self._stopped()
                 if stopped:   # the stopped process is the cause, not the one that gave up on it
-                    self._fail(stopped[0], "stalled", f"node {stopped[0]}: its process is stopped (SIGSTOP); "
-                               f"then {exited}")
+                    self._fail(stopped[0], "stalled", f"lockstep stalled: node {stopped[0]}: its process is stopped "
+                               f"(SIGSTOP); then {exited}")
                 else:
                     self._fail(dead, "node_exited", exited)
                 return
             held = self._stopped_longer_than(stall_timeout_s, now)
             if held is not None:   # stopped, even while the others run on without it (e.g. the axis)
-                self._fail(held, "stalled", f"node {held}: its process is stopped (SIGSTOP, state T in "
-                           f"/proc/{self.procs[held].pid}/stat) for more than {stall_timeout_s:g} s at simulated "
-                           f"tick {self.last_tick}")
+                self._fail(held, "stalled", f"lockstep stalled at simulated tick {self.last_tick}: node {held}: its "
+                           f"process is stopped (SIGSTOP, state T in /proc/{self.procs[held].pid}/stat) for more "
+                           f"than {stall_timeout_s:g} s")
                 return
             prog = _read_progress(self.progress_file)
             if prog is not None:
