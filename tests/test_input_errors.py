@@ -478,3 +478,18 @@ def test_help_states_the_exit_status(capsys, command):
     text = capsys.readouterr().out
     assert "exit" in text.lower() and "2" in text, text
 
+
+
+def test_robot_file_the_plant_cannot_integrate(tmp_path):
+    """Found by the fuzzer: a rated torque of 33603 kgf cm on W made the gear loss so large that the
+    plant's state became non-finite at tick 43; the robot file is refused, naming the section."""
+    raw = yaml.safe_load(DEFAULT_PATH.read_text())
+    raw["table3_motors"]["rated_torque_kgfcm"][3] = 33603
+    p = tmp_path / "robot.yaml"
+    p.write_text(yaml.safe_dump(raw, sort_keys=False))
+    with pytest.raises(ParameterError) as e:
+        load_robot(p)
+    assert e.value.field == "table3_motors" and "axis W" in e.value.reason and "gear loss" in e.value.reason
+    raw["table3_motors"]["rated_torque_kgfcm"][3] = 330    # 10x the paper's: still integrable
+    p.write_text(yaml.safe_dump(raw, sort_keys=False))
+    load_robot(p)

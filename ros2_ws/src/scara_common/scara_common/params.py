@@ -471,6 +471,7 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
     tick_ns = _table4_tick_ns(path, d["table4_control"])
     drive = _drive(path, asm, tick_ns)
     protection = _protection(path, d["protection"], drive, tick_ns)
+    _check_integrable(path, motors, asm["joint_viscous_friction"], tick_ns)
     return RobotParams(
         source=str(path),
         joints=joints,
@@ -491,6 +492,41 @@ def _convert(path: Path, d: dict[str, Any]) -> RobotParams:
         max_cartesian_accel_m_s2=float(asm["max_cartesian_accel_m_s2"]),
         protection=protection,
     )
+
+
+# The plant integrates each motor with one RK4 step per 0.2 ms period (or shorter, switched PWM):
+# RK4 is stable for h |lambda| below about 2.78 on the real axis (2.83 on the imaginary one).
+RK4_STABLE_H_LAMBDA = 2.78
+
+
+def _check_integrable(path: Path, motors: tuple[MotorParams, ...], joint_friction: list[float], tick_ns: int) -> None:
+    """Each motor's electrical and mechanical dynamics (armature R/L, back emf, the viscous losses at
+    the shaft on the rotor inertia alone: the fastest case, no link) must be integrable by the plant
+    at the current period: ``h |lambda|`` of the 2x2 system (I, w) below :data:`RK4_STABLE_H_LAMBDA`.
+    A file outside it (e.g. a rated torque that makes the gear loss huge) would make the plant's
+    state non-finite within a few ticks. The error names the section of the fastest term."""
+    h = tick_ns * 1e-9
+    for i, m in enumerate(motors):
+        j = m.inertia_kgm2
+        terms = {   # rate (1/s) of each part -> (section, what)
+            ("table3_motors", "armature R / L"): m.resistance_ohm / m.inductance_H,
+            ("table3_motors", "back emf sqrt(K_t K_b / (L J))"):
+                math.sqrt(m.kt_Nm_per_A * m.kb_V_s_per_rad / (m.inductance_H * j)),
+            ("table3_motors", "gear loss (1 - eta) tau_rated / w_rated over J"): m.gear_loss_Nms / j,
+            ("assumed", "motor viscous friction over J"): m.viscous_friction_Nms / j,
+            ("assumed", "joint viscous friction / n^2 over J"): float(joint_friction[i]) / m.gear_ratio**2 / j,
+        }
+        fm = m.viscous_friction_Nms + m.gear_loss_Nms + float(joint_friction[i]) / m.gear_ratio**2
+        a = np.array([[-m.resistance_ohm / m.inductance_H, -m.kb_V_s_per_rad / m.inductance_H],
+                      [m.kt_Nm_per_A / j, -fm / j]])
+        with np.errstate(all="ignore"):
+            lam = float(np.max(np.abs(np.linalg.eigvals(a)))) if np.isfinite(a).all() else math.inf
+        if not h * lam < RK4_STABLE_H_LAMBDA:
+            (section, what), rate = max(terms.items(), key=lambda kv: kv[1])
+            raise ParameterError(path, section,
+                                 f"axis {AXES[i]}: the motor's dynamics are too fast for the {h * 1e3:g} ms plant "
+                                 f"step (h |lambda| = {h * lam:.3g} > {RK4_STABLE_H_LAMBDA}; fastest part: {what} "
+                                 f"= {rate:.3g} /s)")
 
 
 def _table1_joints(t1: dict[str, Any], asm: dict[str, Any]) -> tuple[JointParams, ...]:
