@@ -96,11 +96,20 @@ for _cls in (_Loader, _Dumper):
     _cls.add_implicit_resolver("tag:yaml.org,2002:float", _EXP_FLOAT, list("-+0123456789."))
 
 
+_PLAIN_KEY = re.compile(r"[^\s:'\"\\]+")
+
+
 def field_name(where: tuple) -> str:
-    """``("motions", 2, "speed")`` -> ``motions[2].speed``; ``()`` -> ``<top>``."""
+    """``("motions", 2, "speed")`` -> ``motions[2].speed``; ``()`` -> ``<top>``. A key with a space,
+    colon or quote in it is quoted (``motions[0]['to:p1']``), so the error line stays unambiguous."""
     out = ""
     for k in where:
-        out += f"[{k}]" if isinstance(k, int) else (f".{k}" if out else str(k))
+        if isinstance(k, int) and not isinstance(k, bool):
+            out += f"[{k}]"
+        elif isinstance(k, str) and _PLAIN_KEY.fullmatch(k):
+            out += f".{k}" if out else k
+        else:
+            out += f"[{str(k)!r}]"
     return out or "<top>"
 
 
