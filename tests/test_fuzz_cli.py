@@ -74,7 +74,7 @@ random:
     motor.W: [paper_W_60W, alt_30W]
 """
 ERROR_LINE = re.compile(r"^error: (?:(?P<file>(?!--).+?)(?::(?P<line>\d+))?: )?"
-                        r"(?P<field>(?:[^:\s']|'[^']*')(?:[^:']|'[^']*')*): (?P<reason>\S.*)$")
+                        r'(?P<field>(?:[^:\s"]|"(?:[^"\\]|\\.)*")(?:[^:"]|"(?:[^"\\]|\\.)*")*): (?P<reason>\S.*)$')
 ROBOT_TEXT = DEFAULT_PATH.read_text()
 
 

@@ -39,7 +39,7 @@ settle: 0.06
 """
 # error: FILE[:LINE]: FIELD: REASON  (FILE may be absent for a pure option error)
 ERROR_LINE = re.compile(r"^error: (?:(?P<file>(?!--).+?)(?::(?P<line>\d+))?: )?"
-                        r"(?P<field>(?:[^:\s']|'[^']*')(?:[^:']|'[^']*')*): (?P<reason>\S.*)$")
+                        r'(?P<field>(?:[^:\s"]|"(?:[^"\\]|\\.)*")(?:[^:"]|"(?:[^"\\]|\\.)*")*): (?P<reason>\S.*)$')
 COMMANDS = {"simulate": simulate.main, "size": sizing.main, "sweep": sweep.main, "teach": teach.main,
             "report": report.main}
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import json
 import os
 import re
 import shutil
@@ -101,7 +102,8 @@ _PLAIN_KEY = re.compile(r"[^\s:'\"\\]+")
 
 def field_name(where: tuple) -> str:
     """``("motions", 2, "speed")`` -> ``motions[2].speed``; ``()`` -> ``<top>``. A key with a space,
-    colon or quote in it is quoted (``motions[0]['to:p1']``), so the error line stays unambiguous."""
+    colon or quote in it is quoted (``motions[0]["to:p1"]``, JSON string), so the error line stays
+    unambiguous."""
     out = ""
     for k in where:
         if isinstance(k, int) and not isinstance(k, bool):
@@ -109,7 +111,7 @@ def field_name(where: tuple) -> str:
         elif isinstance(k, str) and _PLAIN_KEY.fullmatch(k):
             out += f".{k}" if out else k
         else:
-            out += f"[{str(k)!r}]"
+            out += f"[{json.dumps(str(k), ensure_ascii=False)}]"
     return out or "<top>"
 
 
