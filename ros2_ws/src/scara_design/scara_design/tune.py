@@ -41,7 +41,6 @@ the same parameters and a finished run is not repeated: its row is read back fro
 
 from __future__ import annotations
 
-import argparse
 import copy
 import csv
 import hashlib
@@ -57,6 +56,7 @@ from typing import Any
 
 import yaml
 from scara_common import inputfile
+from scara_common.inputfile import InputError
 from scara_common.params import DEFAULT_PATH, load_robot
 
 from scara_design import sweep
@@ -601,7 +601,8 @@ def _short(v: str) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="scripts/tune", description="Automatic tuning with the in-process engine")
+    ap = inputfile.ArgumentParser(prog="scripts/tune", description="Automatic tuning with the in-process engine",
+                                  epilog=inputfile.exit_status_help("1 no feasible trial"))
     ap.add_argument("spec", help="tuning spec YAML (docs/design_tools.md)")
     ap.add_argument("--workers", type=int, default=None, help="parallel processes (default: number of cores)")
     ap.add_argument("--scheduler", default=None, help="dask.distributed scheduler address (e.g. tcp://host:8786)")
@@ -614,6 +615,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"error: --{opt}: must be >= 1, got {v}", file=sys.stderr)
             return 2
     out = Path(a.out) if a.out else Path(a.spec).resolve().parent / "out" / Path(a.spec).stem
+    try:   # the output location and the scheduler before anything is written
+        inputfile.check_output_dir(a.out if a.out is not None else out, "--out")
+        if a.scheduler is not None:
+            sweep.check_scheduler(a.scheduler)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     try:
         spec = load_tune_spec(a.spec)
         for f in (spec.job, spec.robot):
