@@ -294,7 +294,7 @@ def no_nodes(monkeypatch):
     ("job", "job: x\nrobot: null\npoints:\n  p0: {joints: [0, 0, 0, 0]\nstart: p0\n", [":5:", "not valid YAML"]),
     ("job", SHORT.read_text().replace("speed: 50", "speed: 150"), ["speed"]),
     ("job", SHORT.read_text().replace("start: p0", "start: p9"), ["start"]),
-    ("robot", "table1_specification: [1, 2\n", ["line 2", "not valid YAML"]),
+    ("robot", "table1_specification: [1, 2\n", ["yaml:2: <yaml>", "not valid YAML"]),
     ("robot", "table1_specification: 3\n", ["table1_specification", "must be a mapping"]),
 ], ids=["job-yaml", "job-speed", "job-start", "robot-yaml", "robot-key"])
 def test_bad_input_exits_2_before_anything_starts(no_nodes, tmp_path, capsys, engine, what, text, needles):
