@@ -83,6 +83,12 @@ def format_summary(s: dict[str, Any]) -> str:
         if k in s:
             lines.append(f"{k:<28} {_fmt(s[k])}")
     lines.append(f"{'faults':<28} {len(s.get('faults', []))}")
+    rt = s.get("realtime")
+    if isinstance(rt, dict):
+        lines.append(f"{'realtime rtf (asked, kept)':<28} {_fmt(rt.get('rtf_requested'))}, "
+                     f"{_fmt(rt.get('rtf_achieved'))}")
+        lines.append(f"{'deadline misses / due':<28} {rt.get('misses')} / {rt.get('due')} "
+                     f"(worst lateness {_fmt(rt.get('worst_lateness_us'))} us, overruns {rt.get('overruns')})")
     per_axis = [k for k, v in s.items() if isinstance(v, dict) and set(v) == set(AXES)]
     if per_axis:
         lines.append("")
@@ -112,6 +118,11 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--link-delay", action="append", default=[], metavar="BLOCK.INPUT=TICKS",
                     help="a fixed link delay, e.g. plant.pwm=2 or servo.speed_command=3: a command computed "
                          "from the samples of tick k takes effect at k + TICKS (any engine; repeatable)")
+    ap.add_argument("--realtime", action="store_true",
+                    help="ROS engine: run against the wall clock (the plant's process keeps time, late commands "
+                         "are deadline misses, reported in summary.json); give the links delays to meet them")
+    ap.add_argument("--rtf", type=float, default=None, metavar="R",
+                    help="with --realtime: the real-time factor of the wall clock (default 1.0; 0.5 = half speed)")
     ap.add_argument("--stall-timeout", type=float, default=None, metavar="S",
                     help="ROS engine: wall seconds without a recorded message that count as a stalled lockstep "
                          "(default 5)")
@@ -169,6 +180,13 @@ def main(argv: list[str] | None = None) -> int:
         delays = parse_delays(args.link_delay)
     except ValueError as exc:
         return _fail(f"--link-delay: {exc}")
+    if args.realtime and engine != "ros":
+        return _fail("--realtime: only with --engine ros")
+    if args.rtf is not None and not args.realtime:
+        return _fail("--rtf: only with --realtime")
+    rtf = 1.0 if args.rtf is None else args.rtf
+    if not (math.isfinite(rtf) and 0 < rtf <= 100):
+        return _fail(f"--rtf: must be a number in (0, 100], got {args.rtf}")
     if args.stall_timeout is not None and not args.stall_timeout > 0:
         return _fail(f"--stall-timeout: must be > 0 s, got {args.stall_timeout}")
     compose: list[tuple[str, ...]] = []
@@ -193,7 +211,9 @@ def main(argv: list[str] | None = None) -> int:
 
     progress = not args.no_progress
     if engine == "ros":
-        extra = {} if args.stall_timeout is None else {"stall_timeout_s": args.stall_timeout}
+        extra: dict[str, Any] = {} if args.stall_timeout is None else {"stall_timeout_s": args.stall_timeout}
+        if args.realtime:
+            extra.update(realtime=True, rtf=rtf)
         try:
             res = run_ros(job, args.robot, out, pwm_mode=args.pwm, external_plant=args.external_plant,
                           compose=compose, progress=progress, domain_id=domain_id, delays=delays, **extra)

@@ -10,13 +10,27 @@ the nodes that own them, those another process waits for first (the encoder coun
 the PWM for the plant), then the rest, each topic in its order. /diagnostics placeholders become
 the block's ``status()`` of the copied state. The lockstep, the recorded messages and their order
 per topic are those of the Python host and of the in-process engines (tests/test_ros_compose.py).
+
+Real time (node parameter ``realtime``, docs/ros.md "Real time"): the process hosting the plant is
+the time master: it runs tick k at ``t0 + k * 0.2 ms / rtf`` of the wall clock
+(scara_ros.deadlines.WallClock, paced by the wait set's timeout) and never waits for a command;
+the other processes run their ticks as their measurement (sensors, encoder) arrives. A command
+(PWM, speed command, setpoint, payload) that is not in when the tick needing it runs is a deadline
+miss: the runner holds the last value and logs it (scara_engine.compiled_loop.run), the host books
+it per link (scara_ros.deadlines.DeadlineBook), reports it in /diagnostics (``rt.*``) and, after
+``miss_budget`` misses in a row, trips the receiving node's protection (:meth:`BlockNode.on_deadline`).
 """
 
 from __future__ import annotations
 
+import json
+import os
+import time
+from pathlib import Path
 from typing import Any
 
 from scara_common.composition import TOPIC_DIAGNOSTICS, Diagnostics, LockstepError
+from scara_common.faults import Fault
 from scara_common.graph import BLOCKS, readers
 from scara_common.records import (
     TOPIC_ENCODER,
@@ -28,11 +42,12 @@ from scara_common.records import (
     TOPIC_SPEED_COMMAND,
 )
 from scara_common.schedule import sample_use
-from scara_common.timebase import TICK_NS
+from scara_common.timebase import TICK_NS, tick_s
 from scara_engine import compiled_loop as loop
 from scara_engine.compiled import CompiledRunner
 from scara_record.blockwriter import REC_HEADER, T
 from scara_ros import tickstats
+from scara_ros.deadlines import DeadlineBook, WallClock
 from scara_ros.host import BlockNode, Host
 from scara_ros.rclpy_msgs import cdr_stamp_tick, from_cdr
 
@@ -44,8 +59,19 @@ _RING_KIND = {TOPIC_SENSORS: "sensors", TOPIC_ENCODER: "encoder", TOPIC_SETPOINT
               TOPIC_SPEED_COMMAND: "command", TOPIC_PWM: "pwm"}
 
 
+#: the deadline inputs of the runner's event log (scara_engine.compiled_loop.EV_*): link name, topic
+DEADLINE_LINKS = {loop.EV_PWM: ("plant.pwm", TOPIC_PWM), loop.EV_CMD: ("servo.speed_command", TOPIC_SPEED_COMMAND),
+                  loop.EV_SETP: ("axis.setpoint", TOPIC_SETPOINT), loop.EV_PAY: ("plant.payload", TOPIC_PAYLOAD)}
+#: the links whose misses trip the receiving node after ``miss_budget`` in a row (the command links of
+#: the drive: bridges off); a late setpoint or payload is held and counted only (the axis stops at
+#: its last setpoint, the plant keeps its payload)
+TRIPPING = ("plant.pwm", "servo.speed_command")
+
+
 class CompiledHost(Host):
     """Run ``nodes`` (block nodes of one process) on the compiled runner; see the module docstring."""
+
+    REALTIME = True
 
     def make_runner(self) -> CompiledRunner:
         blocks = {n.block: n.core for n in self.nodes}
@@ -54,17 +80,37 @@ class CompiledHost(Host):
                             schedules={n.block: n.schedule for n in self.nodes})
         self._local = set(blocks)
         self.late: dict[str, int] = {}   # per topic: samples that came after the ticks reading them had run
+        p = self.nodes[0].p
+        self.realtime = bool(p["realtime"])
+        self.master = self.realtime and "plant" in blocks
+        self.clock: WallClock | None = None          # set when the master starts ticking
+        self.book: DeadlineBook | None = None
+        self._link_of_topic: dict[str, str] = {}
+        self._warming: set[str] = set()              # remote command topics not heard from yet
+        if self.realtime:
+            links = [(name, topic) for name, topic in DEADLINE_LINKS.values()
+                     if name.split(".")[0] in blocks and topic in self.external_topics_of(blocks)]
+            self.book = DeadlineBook([name for name, _ in links])
+            self._link_of_topic = {topic: name for name, topic in links}
+            self._warming = {topic for _, topic in links}
+            cr.log_events()             # the start-up in lockstep counts too: every use a hit
+            self._budget = int(p["miss_budget"])
+            self._tripped: set[str] = set()
+            self._trips: list[tuple[BlockNode, str, Fault]] = []
         return cr
 
-    def external_topics(self) -> list[str]:
-        local = self._local
+    def external_topics_of(self, local: set[str] | dict[str, Any]) -> list[str]:
+        """The topics the blocks ``local`` read from other processes."""
         out = []
-        for n in self.nodes:
-            for i in n.schedule.inputs:
+        for b in local:
+            for i in BLOCKS[b].inputs:
                 src = next((s.block for s in BLOCKS.values() if any(o.topic == i.topic for o in s.outputs)), None)
                 if src not in local and i.topic not in out:
                     out.append(i.topic)
         return out
+
+    def external_topics(self) -> list[str]:
+        return self.external_topics_of(self._local)
 
     def _critical(self) -> set[int]:
         """Record channels (template indices) another process waits for: published first."""
@@ -88,11 +134,15 @@ class CompiledHost(Host):
                  if n.schedule.input(name).topic == topic]
         st = self.stats
         late = self.late
+        link = self._link_of_topic.get(topic)
+        book = self.book if link is not None else None
 
         def on_raw(data: bytes) -> None:
             stamp = cdr_stamp_tick(data)
             if stamp is not None and stamp % grid:   # no local block reads this sample
                 return
+            if book is not None and stamp is not None:
+                book.arrived(link, stamp, time.monotonic())
             old = st.switch(tickstats.PHASE["decode"]) if st is not None else 0
             value = from_cdr(topic, data)
             # the lockstep rules of scara_common.composition.Runner.offer: a duplicate is an error, a
@@ -112,7 +162,12 @@ class CompiledHost(Host):
                 st.arrived(topic, value.tick)
             for wd in watch:
                 wd.arm()
-            self.pump()
+            if topic in self._warming:
+                self._warming.discard(topic)
+                if not self._warming:
+                    self._go_realtime()
+            if self.clock is None:    # the time master runs its ticks by the clock (on_wake), not on arrival
+                self.pump()
 
         return on_raw
 
@@ -121,19 +176,100 @@ class CompiledHost(Host):
     def pump(self) -> None:
         cr = self.runner
         st = self.stats
+        clock = self.clock
         while True:
             cr.rec.clear()
             old = st.switch(tickstats.PHASE["step"]) if st is not None else 0
-            code = cr.run()
+            first = cr.tick
+            if clock is None:
+                code = cr.run()
+            else:
+                code = cr.run(clock.until(time.monotonic()))
+                clock.ran(first, cr.tick, time.monotonic())
             if st is not None:
                 st.switch(old)
             self._publish_records()
+            if self.book is not None:
+                self._book_events()
             if st is not None:
                 st.close_ticks(cr.tick)
             if code != loop.FULL:
                 break
         self.tick = cr.tick
         self._watch()
+        if self.book is not None:
+            while self._trips:       # after the records are out: a protection may pump again
+                node, name, fault = self._trips.pop(0)
+                node.on_deadline(self, name, fault)
+
+    # ------------------------------------------------------------------ real time
+
+    def _book_events(self) -> None:
+        """The runner's deadline events into the book; a link over its miss budget trips its node."""
+        ev = self.runner.events.take()
+        if not len(ev):
+            return
+        book = self.book
+        now = time.monotonic()
+        for inp, tick, stamp, hit in ev.tolist():
+            name = DEADLINE_LINKS[inp][0]
+            n = book.used(name, stamp, bool(hit), now)
+            if self._budget and n >= self._budget and name in TRIPPING and name not in self._tripped:
+                self._tripped.add(name)
+                block, inp_name = name.split(".", 1)
+                node = next(x for x in self.nodes if x.block == block)
+                fault = Fault(int(tick), block, None, "deadline", (
+                    ("link", name), ("consecutive_misses", str(n)), ("miss_budget", str(self._budget))))
+                self._trips.append((node, inp_name, fault))
+
+    def _go_realtime(self) -> None:
+        """Every remote command input has delivered once (the other processes are in their loops):
+        from the current tick on, the runner holds what is late, and the master keeps time from now."""
+        cr = self.runner
+        cr.set_realtime()
+        if self.master:
+            rtf = float(self.nodes[0].p["rtf"])
+            now = time.monotonic()
+            self.clock = WallClock(now, tick_s(1), rtf)
+            self.clock.t0 = now - cr.tick * self.clock.period_s
+            self.nodes[0].get_logger().info(f"real time from tick {cr.tick}: time master at rtf {rtf:g}")
+
+    def _rt_status(self, node_name: str) -> dict[str, str]:
+        """The ``rt.*`` /diagnostics values of ``node_name`` (its links; the clock on the master's plant)."""
+        block = self._node_of_name[node_name].block
+        out: dict[str, str] = {}
+        for name, link in self.book.links.items():
+            if name.split(".")[0] == block:
+                out.update(link.status())
+        if self.clock is not None and block == "plant":
+            out.update(self.clock.status())
+        return out
+
+    def wake_deadline(self) -> float | None:
+        d = super().wake_deadline()
+        if self.clock is not None and not self.runner.done:
+            due = self.clock.due(self.runner.tick)
+            d = due if d is None else min(d, due)
+        return d
+
+    def on_wake(self) -> None:
+        super().on_wake()
+        if self.clock is not None and not self.runner.done:
+            self.pump()
+
+    def close(self) -> None:
+        """Real time: the process's deadline statistics to ``realtime_stats_dir``/<process>.json."""
+        d = self.nodes[0].p["realtime_stats_dir"]
+        if not self.realtime or not d:
+            return
+        doc = {"process": "+".join(n.block for n in self.nodes), "master": self.master,
+               "links": self.book.summary(), "clock": self.clock.summary() if self.clock is not None else None,
+               "last_tick": self.runner.tick, "late_samples": dict(self.late)}
+        path = Path(d) / f"{doc['process']}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(doc, indent=1) + "\n")
+        os.replace(tmp, path)
 
     def _publish_records(self) -> None:
         cr = self.runner
@@ -157,8 +293,7 @@ class CompiledHost(Host):
             for r in order:
                 c = cid[r]
                 if c >= loop.DIAG_CID:
-                    tick, node, status = cr.status(diag_at[r])
-                    self._emit(TOPIC_DIAGNOSTICS, tick, Diagnostics(tick, node, status))
+                    self._emit_status(diag_at[r])
                 else:
                     pub[c](bytes(buf[off[r] + REC_HEADER:ends[r]]))
             return
@@ -166,12 +301,17 @@ class CompiledHost(Host):
         for r in order:      # the same, through Host.publish_data (tick statistics per message)
             c = cid[r]
             if c >= loop.DIAG_CID:
-                tick, node, status = cr.status(diag_at[r])
-                self._emit(TOPIC_DIAGNOSTICS, tick, Diagnostics(tick, node, status))
+                self._emit_status(diag_at[r])
                 continue
             topic = _TOPIC_OF_CID[c]
             self.publish_data(self._node_of_topic[topic], topic, ts[r] // TICK_NS,
                               bytes(buf[off[r] + REC_HEADER:ends[r]]))
+
+    def _emit_status(self, event: int) -> None:
+        tick, node, status = self.runner.status(event)
+        if self.book is not None:
+            status = {**status, **self._rt_status(node)}
+        self._emit(TOPIC_DIAGNOSTICS, tick, Diagnostics(tick, node, status))
 
     @property
     def _critical_cids(self) -> set[int]:
@@ -235,12 +375,16 @@ class CompiledHost(Host):
 
     def start(self) -> None:
         """/robot_description (the plant's, latched; the compiled runner writes the per-tick messages), then
-        what needs no input yet."""
+        what needs no input yet. Real time: the process runs in lockstep until every command input
+        from another process has delivered its first sample (start-up: they are all in their loops),
+        then holds what is late; the master starts its clock there (:meth:`_go_realtime`)."""
         self.wait_all_subscribers()
         for n in self.nodes:
             n.get_logger().info("ready")
             if n.block == "plant":
                 self.publish(n, TOPIC_ROBOT_DESCRIPTION, 0, n.core.robot_description())
+        if self.realtime and not self._warming:   # nothing to hear from first
+            self._go_realtime()
         self.pump()
 
     def current_node(self) -> BlockNode:

@@ -47,7 +47,8 @@ from scara_main.controller import from_job_file
 from scara_main.job import load_job_params
 from scara_record.bag import recover_bag
 
-__all__ = ["RosRunResult", "RosRunError", "run_ros", "expected_counts", "stalled_node", "DomainLock", "stop_processes",
+__all__ = ["RosRunResult", "RosRunError", "run_ros", "realtime_summary", "expected_counts",
+           "stalled_node", "DomainLock", "stop_processes",
            "NODES", "STALL_TIMEOUT_S", "process_groups", "start_process"]
 
 NODES = ("main", "axis", "servo", "plant")
@@ -338,7 +339,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
             stall_timeout_s: float = STALL_TIMEOUT_S, handle_signals: bool = True,
             tick_stats: bool = False, node_params: Mapping[str, Mapping[str, Any]] | None = None,
             compose: Sequence[Sequence[str]] = (), host: str = "compiled",
-            delays: Mapping[str, int] | None = None) -> RosRunResult:
+            delays: Mapping[str, int] | None = None, realtime: bool = False, rtf: float = 1.0) -> RosRunResult:
     """Run ``job_path`` on the ROS graph into ``out_dir`` (``bag/``, ``logs/``, ``summary.json``).
 
     ``timeout_s`` (wall): default 60 s + 20x the simulated length. ``stop_tick``: end earlier
@@ -354,7 +355,10 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     ``host``: "compiled" (the block kernels run by the compiled runner, scara_bringup.compiled_host)
     or "python" (the blocks' Python faces, scara_ros.host, as ``ros2 run`` starts each node).
     ``delays``: link delays in ticks (``{"plant.pwm": 2}``, scara_common.graph.link_delays), set as
-    the receiving nodes' ``link_delay_ticks.<input>`` parameters.
+    the receiving nodes' ``link_delay_ticks.<input>`` parameters. ``realtime``: against the wall
+    clock at ``rtf`` (docs/ros.md, "Real time"; compiled host only): the process hosting the plant
+    keeps time, late commands are deadline misses (``summary["realtime"]``); a node whose primary
+    topic falls ``stall_timeout_s`` of wall time behind /clock is named as stopped.
     Returns :class:`RosRunResult`; never raises for a node failure (``returncode`` 1,
     ``failed_node``).
     """
@@ -363,12 +367,20 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     end_tick = from_job_file(job_path, params)[2].end_tick
     stop = end_tick if stop_tick is None else int(stop_tick)
     expected = expected_counts(stop, end_tick, external_plant=external_plant)
-    timeout = 60.0 + 20.0 * tick_s(stop) if timeout_s is None else float(timeout_s)
+    if realtime and host != "compiled":
+        raise ValueError("realtime: the compiled host only (the Python host runs in lockstep)")
+    if not (math.isfinite(rtf) and 0 < rtf <= 100):
+        raise ValueError(f"rtf must be a finite number in (0, 100], got {rtf}")
+    timeout = 60.0 + (max(20.0, 2.0 / rtf) if realtime else 20.0) * tick_s(stop) if timeout_s is None \
+        else float(timeout_s)
     if not stall_timeout_s > 0:
         raise ValueError(f"stall_timeout_s must be > 0, got {stall_timeout_s}")
     groups = process_groups(compose, external_plant=external_plant)
     run = _Run(Path(out_dir), groups, tick_stats, domain_id, host)
-    run.prepare(_node_parameters(job_path, robot_path, stop, pwm_mode, node_params, link_delays(delays)))
+    run.realtime_rtf = rtf if realtime else None
+    rt = {"realtime": True, "rtf": float(rtf), "realtime_stats_dir": str(run.realtime_dir.resolve())} \
+        if realtime else None
+    run.prepare(_node_parameters(job_path, robot_path, stop, pwm_mode, node_params, link_delays(delays), rt))
     bar = Progress(tick_s(stop), label="ros", enabled=progress)
     try:
         with _signals(handle_signals) as got_signal:
@@ -385,10 +397,11 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
 
 def _node_parameters(job: Path, robot: str | Path | None, stop: int, pwm_mode: str,
                      extra: Mapping[str, Mapping[str, Any]] | None, delays: Mapping[str, int] | None = None,
-                     ) -> dict[str, dict[str, Any]]:
-    """The parameters of every node of the run (docs/ros.md): the link delays as the receiving
-    nodes' ``link_delay_ticks.<input>``, then ``extra`` merged in."""
-    common: dict[str, Any] = {"record": True}
+                     realtime: Mapping[str, Any] | None = None) -> dict[str, dict[str, Any]]:
+    """The parameters of every node of the run (docs/ros.md): ``realtime`` (every node's real-time
+    parameters), the link delays as the receiving nodes' ``link_delay_ticks.<input>``, then ``extra``
+    merged in."""
+    common: dict[str, Any] = {"record": True, **(realtime or {})}
     if robot is not None:
         common["robot_file"] = str(Path(robot).resolve())
     j = str(job.resolve())
@@ -442,6 +455,8 @@ class _Run:
             raise RosRunError(f"{self.bag} already exists")
         self.logs = run_dir / "logs"
         self.logs.mkdir(exist_ok=True)
+        self.realtime_dir = run_dir / "realtime"      # the processes' deadline statistics (real time)
+        self.realtime_rtf: float | None = None
         self.progress_file = run_dir / "recorder_progress.json"
         self.progress_file.unlink(missing_ok=True)
         self.groups = groups
@@ -538,6 +553,8 @@ class _Run:
                 elif all(counts.get(k, 0) > 0 for k in CONTROL_TOPICS) and now - t_change > stall_timeout_s:
                     self._stalled(prog, stall_timeout_s)
                     return
+                elif self.realtime_rtf is not None and self._lagging(prog, stall_timeout_s):
+                    return
             if now > deadline:
                 self.interrupted, self.kind = True, "timeout"
                 self.message = f"timeout after {timeout:.0f} s at simulated tick {self.last_tick}"
@@ -556,6 +573,25 @@ class _Run:
             who = self._process_of(block)
         self._fail(who, "stalled", f"lockstep stalled: no message for {stall_timeout_s:g} s at simulated tick "
                    f"{self.last_tick}; waiting for node {who}: {why}")
+
+    def _lagging(self, prog: dict[str, Any], stall_timeout_s: float) -> bool:
+        """Real time: a node whose primary topic is ``stall_timeout_s`` of wall time behind /clock
+        stopped working (the time master runs on without it); fail naming it (or a stopped process)."""
+        last = prog.get("last", {})
+        clock = last.get(c.TOPIC_CLOCK, -1)
+        lag = round(stall_timeout_s * self.realtime_rtf / tick_s(1))
+        for s in GRAPH:
+            if self._process_of(s.block) not in self.procs or s.primary not in last:
+                continue
+            if clock - last[s.primary] > lag:
+                who = self._process_of(s.block)
+                stopped = [n for n, p in self.procs.items() if _proc_state(p.pid) in ("T", "t")]
+                why = "its process is stopped (SIGSTOP)" if who in stopped else \
+                    f"its {s.primary} stopped at tick {last[s.primary]}"
+                self._fail(who, "lagging", f"real time: node {who} fell {stall_timeout_s:g} s behind the time "
+                           f"master at simulated tick {clock}: {why}")
+                return True
+        return False
 
     def _ticking_wall(self) -> float:
         """Wall s from the first /clock to the last message of the last tick, as the recorder saw them
@@ -623,6 +659,35 @@ def _summary(result: RosRunResult, run: _Run, job_path: Path, params: RobotParam
         tick = max(run.last_tick, 0)
         faults = [{"tick": tick, "time_s": tick_s(tick), "unit": run.failed or "launcher", "axis": None,
                    "kind": run.kind, "values": {}, "message": run.message}]
-    extra = {"failure": {"node": run.failed, "kind": run.kind, "message": run.message}} if run.kind else None
+    extra: dict[str, Any] = {"failure": {"node": run.failed, "kind": run.kind, "message": run.message}} \
+        if run.kind else {}
+    if run.realtime_rtf is not None:
+        extra["realtime"] = realtime_summary(run.realtime_dir, run.realtime_rtf, result)
     return summarize(run.run_dir, "ros", job_path, result.wall_time_s, params=params, robot_file=robot_path,
-                     pwm_mode=pwm_mode, interrupted=result.interrupted, faults=faults, extra=extra)
+                     pwm_mode=pwm_mode, interrupted=result.interrupted, faults=faults, extra=extra or None)
+
+
+def realtime_summary(stats_dir: Path, rtf: float, result: RosRunResult) -> dict[str, Any]:
+    """summary.json ``realtime``: the requested and achieved RTF (the master's clock, and simulated over
+    the recorder's ticking wall), the master's overruns, every link of every process (misses, worst
+    lateness, slack percentiles and histogram) and the totals (``miss_ratio`` = missed / due)."""
+    procs = {}
+    for f in sorted(stats_dir.glob("*.json")):
+        try:
+            procs[f.stem] = json.loads(f.read_text())
+        except (OSError, ValueError) as exc:
+            procs[f.stem] = {"error": f"unreadable: {exc}"}
+    links = {name: link for d in procs.values() for name, link in (d.get("links") or {}).items()}
+    master = next((d for d in procs.values() if d.get("master")), None)
+    clock = (master or {}).get("clock") or {}
+    due = sum(x["due"] for x in links.values())
+    misses = sum(x["misses"] for x in links.values())
+    sim = tick_s(result.end_tick)
+    wall = result.ticking_wall_s
+    return {"rtf_requested": rtf, "rtf_achieved": clock.get("rtf_achieved"),
+            "rtf_recorded": round(sim / wall, 5) if math.isfinite(wall) and wall > 0 else None,
+            "master": None if master is None else master.get("process"),
+            "overruns": clock.get("overruns"), "worst_overrun_us": clock.get("worst_overrun_us"),
+            "due": due, "misses": misses, "miss_ratio": misses / due if due else 0.0,
+            "worst_lateness_us": max((x["worst_lateness_us"] for x in links.values()), default=0.0),
+            "links": links, "processes": sorted(procs)}

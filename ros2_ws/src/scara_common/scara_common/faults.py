@@ -10,9 +10,9 @@ unit         protections                    safe state
              measured joint position)
 ``axis``     following_error                zero speed command from then on; the composer
                                             disables the servo (``ServoDriver.disable``)
-``servo``    overcurrent, i2t, watchdog     PWM off: every bridge freewheels (state 0) on
-                                            every motor (dynamic braking through the low side)
-``plant``    watchdog (node)                PWM off (``Plant.trip``): bridges freewheel
+``servo``    overcurrent, i2t, watchdog,    PWM off: every bridge freewheels (state 0) on
+             deadline (node, real time)     every motor (dynamic braking through the low side)
+``plant``    watchdog, deadline (node)      PWM off (``Plant.trip``): bridges freewheel
 ============ ============================== ==================================================
 
 ``status()`` of a core merges :meth:`KernelFaults.fault_status`: ``level`` (0 OK, 2 ERROR; the
@@ -52,7 +52,7 @@ __all__ = [
 ]
 
 UNITS = ("main", "axis", "servo", "plant")
-KINDS = ("following_error", "overcurrent", "i2t", "soft_limit", "watchdog")
+KINDS = ("following_error", "overcurrent", "i2t", "soft_limit", "watchdog", "deadline")
 LEVEL_OK, LEVEL_ERROR = 0, 2   # diagnostic_msgs/DiagnosticStatus OK, ERROR
 
 

@@ -78,6 +78,9 @@ class CompiledRunner:
         #: the local blocks' schedules (their link delays; default: the declared ones)
         self.schedules = {b: (schedules or {}).get(b, BLOCKS[b]) for b in blocks}
         self.dly = loop.delays_of(self.schedules)
+        #: real time (:meth:`set_realtime`): deadline inputs held when missing, their events logged
+        self.rt = np.array([0, -1, -1, -1, -1, -1, 0], np.int64)
+        self.events = loop.Events()
         self.loc = np.array([b in blocks for b in self.NAMES] + [0], np.int64)   # [4]: speed command dropped
         main = blocks.get("main")
         if end_tick is None:
@@ -125,6 +128,16 @@ class CompiledRunner:
     def done(self) -> bool:
         return int(self.cur[1]) >= 5
 
+    def set_realtime(self, on: bool = True) -> None:
+        """Real time: the remote deadline inputs (PWM, speed command, setpoint, payload) are held when
+        missing instead of waited for; their first uses go to ``events`` (scara_engine.compiled_loop.run)."""
+        self.rt[loop.RT_ON] = 1 if on else 0
+        self.rt[loop.RT_LOG] = 1 if on else self.rt[loop.RT_LOG]
+
+    def log_events(self) -> None:
+        """Log every use of a remote deadline input in ``events`` (in lockstep: all hits)."""
+        self.rt[loop.RT_LOG] = 1
+
     def drop_speed_command(self) -> None:
         """The servo runs on without speed commands (its watchdog gave up on the stream)."""
         self.loc[4] = 1
@@ -136,7 +149,8 @@ class CompiledRunner:
                                            self.records[6], self.records[7], self.records[0], self.records[1])
         code = loop.run(
             self.cur, self.end, 2 ** 62 if until is None else until, self.block_ticks, self.loc, self.marks, self.hold,
-            self.dly, TICK_NS, loop.PERIODS, loop.DIAG_TICKS, mp, ms, *self.table, self.kdyn, ap, as_, sp, ss, pp, ps,
+            self.dly, self.rt, self.events.ev, TICK_NS, loop.PERIODS, loop.DIAG_TICKS, mp, ms, *self.table,
+            self.kdyn, ap, as_, sp, ss, pp, ps,
             *self.rings.args(), self.tm, self.cids, ROW_FLOATS, *self.rec.args(), *self.snaps.args())
         if code < 0:
             raise FloatingPointError(f"{loop.ERRORS[code]} at tick {self.tick}")

@@ -47,7 +47,8 @@ from scara_record.blockwriter import (
 from scara_servo import kernel as servo_k
 
 __all__ = ["run", "check_order", "Rings", "Records", "Snapshots", "PLANT", "MAIN", "AXIS", "SERVO", "DIAG_CID",
-           "DONE", "WAIT", "FULL", "UNTIL", "ERRORS", "RING", "N_SLOTS", "DLY_PWM", "DLY_CMD", "delays_of"]
+           "DONE", "WAIT", "FULL", "UNTIL", "ERRORS", "RING", "N_SLOTS", "DLY_PWM", "DLY_CMD", "delays_of",
+           "Events", "RT_ON", "RT_LOG", "EV_PWM", "EV_CMD", "EV_SETP", "EV_PAY"]
 
 #: block indices of ``loc``, ``marks`` and the diagnostics placeholders
 PLANT, MAIN, AXIS, SERVO = 0, 1, 2, 3
@@ -62,6 +63,11 @@ ERRORS = {-1: "plant state became non-finite", -2: "a servo loop error became no
 RING = 128
 #: indices of the link delays (``dly``): the plant's PWM, the servo's speed command
 DLY_PWM, DLY_CMD = 0, 1
+#: ``rt`` layout: [real time on (hold what is late), last stamp logged per EV_* input (4), ring slot of
+#: the PWM held, log the deadline inputs' uses]
+RT_ON, RT_LOG = 0, 6
+#: the deadline inputs of the events log (real time)
+EV_PWM, EV_CMD, EV_SETP, EV_PAY = 0, 1, 2, 3
 #: row code of every bridge in freewheel (the PWM-off schedule, scara_common.faults.pwm_off_schedule)
 OFF_ROW = ROW_INDEX[(0, 0, 0, 0)]
 #: the records one tick can write at most (sensors, encoder, 3 joint-state topics, 3 main topics,
@@ -187,6 +193,20 @@ class Rings:
         self.pwm_duty[i] = s.duty
 
 
+class Events:
+    """The deadline events of a real-time run (:func:`run`'s ``ev``): row 0 holds the count, rows
+    1.. (input, tick, stamp, hit); :meth:`take` returns and clears them."""
+
+    def __init__(self, n: int = 4096) -> None:
+        self.ev = np.zeros((n + 1, 4), np.int64)
+
+    def take(self) -> np.ndarray:
+        n = int(self.ev[0, 0])
+        out = self.ev[1:n + 1].copy()
+        self.ev[0, 0] = 0
+        return out
+
+
 class Records:
     """The output buffer of :func:`run`: MCAP message records back to back, their offsets, channels,
     log times; ``io`` = [bytes used, records, diagnostics events]."""
@@ -227,6 +247,18 @@ class Snapshots:
 
 
 @numba.njit(cache=True)
+def _event(rt, ev, inp, tick, stamp, hit):  # pragma: no cover - compiled
+    """Log the first use of sample ``stamp`` of deadline input ``inp`` at ``tick`` (real time only)."""
+    if rt[RT_LOG] == 0 or rt[1 + inp] == stamp:
+        return
+    rt[1 + inp] = stamp
+    n = ev[0, 0]
+    if n + 1 < ev.shape[0]:
+        ev[n + 1, 0], ev[n + 1, 1], ev[n + 1, 2], ev[n + 1, 3] = inp, tick, stamp, hit
+        ev[0, 0] = n + 1
+
+
+@numba.njit(cache=True)
 def _placeholder(buf, off, cid, ts, io, block, tick, tick_ns):  # pragma: no cover - compiled
     pos, nr = io[0], io[1]
     off[nr], cid[nr], ts[nr] = pos, DIAG_CID + block, tick * tick_ns
@@ -246,7 +278,7 @@ def _record(buf, off, cid_arr, ts_arr, io, t, cids, ts, tm, vals, fbuf, fbytes):
 
 
 @numba.njit(cache=True)
-def run(cur, end, until, max_ticks, loc, marks, hold, dly, tick_ns, periods, diag_ticks,
+def run(cur, end, until, max_ticks, loc, marks, hold, dly, rt, ev, tick_ns, periods, diag_ticks,
         main_p, main_s, sp_counts, sp_q_next, sp_q_des, sp_qd_des, sp_payload, kdyn,
         axis_p, axis_s, servo_p, servo_s, plant_p, plant_s,
         r_sens, r_enc, r_setp, r_pay_stamp, r_pay, r_cmd_stamp, r_cmd, r_pwm_meta, r_pwm_starts, r_pwm_codes,
@@ -265,7 +297,13 @@ def run(cur, end, until, max_ticks, loc, marks, hold, dly, tick_ns, periods, dia
     the link delays (ticks) of the plant's PWM and the servo's speed command (:data:`DLY_PWM`,
     :data:`DLY_CMD`): both are read from their rings at the stamp in force (local producers write
     there too), and before the first sample the plant's bridges are off and the servo holds its
-    initial command. Returns DONE, WAIT, FULL, UNTIL or a negative error (ERRORS).
+    initial command. ``rt`` int64 (7,): 1 in :data:`RT_ON` for real time, where the deadline
+    inputs of remote producers (:data:`EV_PWM`, :data:`EV_CMD`, :data:`EV_SETP`, :data:`EV_PAY`) are
+    never waited for: a missing one is held (the last PWM schedule applied, the servo's last
+    command, the previous setpoint, the current payload) and each sample's first use is logged in
+    ``ev`` (:class:`Events`: input, tick, stamp, 1 hit / 0 miss) while ``rt[RT_LOG]`` is set (also in
+    lockstep, where every use is a hit); ``rt[1:5]`` hold the last stamp logged per input.
+    Returns DONE, WAIT, FULL, UNTIL or a negative error (ERRORS).
     """
     p_main, p_axis, p_cc, p_enc, p_js = periods[0], periods[1], periods[2], periods[3], periods[4]
     d_plant, d_main, d_axis, d_servo = diag_ticks[0], diag_ticks[1], diag_ticks[2], diag_ticks[3]
@@ -278,6 +316,7 @@ def run(cur, end, until, max_ticks, loc, marks, hold, dly, tick_ns, periods, dia
     out_qd = np.zeros(4)
     vrow = np.zeros((1, 12))
     cmd = np.zeros(5)
+    held_pwm = rt[5:6]                 # ring slot of the last PWM schedule applied (-1: none yet)
     off_starts = np.zeros(17, np.int64)
     off_codes = np.full(17, OFF_ROW, np.int64)
     fbuf = np.empty(1)
@@ -354,10 +393,14 @@ def run(cur, end, until, max_ticks, loc, marks, hold, dly, tick_ns, periods, dia
                         return WAIT
                 if loc[1] == 0 and k % p_main == 0:
                     j = (k // p_main) % RING
-                    if r_setp[j, 0] != k:
+                    if r_setp[j, 0] == k:
+                        for i in range(4):
+                            sp[i] = r_setp[j, 1 + i]
+                        _event(rt, ev, EV_SETP, k, k, 1)
+                    elif rt[RT_ON] != 0:       # held: the previous setpoint again (the axis stops at it)
+                        _event(rt, ev, EV_SETP, k, k, 0)
+                    else:
                         return WAIT
-                    for i in range(4):
-                        sp[i] = r_setp[j, 1 + i]
                 if loc[0] == 0:
                     for i in range(4):
                         counts[i] = r_enc[(k // p_enc) % RING, 1 + i]
@@ -394,10 +437,16 @@ def run(cur, end, until, max_ticks, loc, marks, hold, dly, tick_ns, periods, dia
                     need_cmd = False    # the stream was given up (watchdog): the held command stays
                 if need_cmd:
                     j = (c // p_axis) % RING
-                    if r_cmd_stamp[j] != c:
+                    if r_cmd_stamp[j] == c:
+                        for i in range(5):
+                            cmd[i] = r_cmd[j, i]
+                        if loc[2] == 0:
+                            _event(rt, ev, EV_CMD, k, c, 1)
+                    elif rt[RT_ON] != 0 and loc[2] == 0:   # held: the servo keeps its last command
+                        _event(rt, ev, EV_CMD, k, c, 0)
+                        need_cmd = False
+                    else:
                         return WAIT
-                    for i in range(5):
-                        cmd[i] = r_cmd[j, i]
                 if loc[0] == 0:
                     for i in range(4):
                         counts[i], codes[i] = r_sens[k % RING, 1 + i], r_sens[k % RING, 5 + i]
@@ -438,13 +487,17 @@ def run(cur, end, until, max_ticks, loc, marks, hold, dly, tick_ns, periods, dia
             # ---- plant update: the payload of the period, then [t_k, t_k+1) with the PWM of k
             if loc[0] != 0:
                 pay_j = (k // p_main) % RING
-                if k % p_main == 0 and loc[1] == 0 and r_pay_stamp[pay_j] != k:
+                have_pay = k % p_main == 0 and (loc[1] != 0 or r_pay_stamp[pay_j] == k)
+                if k % p_main == 0 and loc[1] == 0 and not have_pay and rt[RT_ON] == 0:
                     return WAIT
                 kp = k - dly[DLY_PWM]          # the schedule in force was computed at kp
                 pw_j = kp % RING
-                if k < end and kp >= 0 and r_pwm_meta[pw_j, 0] != kp:
+                have_pwm = kp >= 0 and r_pwm_meta[pw_j, 0] == kp
+                if k < end and kp >= 0 and not have_pwm and rt[RT_ON] == 0:
                     return WAIT
-                if k % p_main == 0:
+                if k % p_main == 0 and loc[1] == 0:
+                    _event(rt, ev, EV_PAY, k, k, 1 if have_pay else 0)
+                if have_pay:
                     if loc[1] != 0:
                         row = k // p_main
                         plant_k.set_constants(plant_p, plant_s, kdyn[row], sp_payload[row])
@@ -459,11 +512,21 @@ def run(cur, end, until, max_ticks, loc, marks, hold, dly, tick_ns, periods, dia
                 if k >= end:
                     cur[1] = 5
                     return DONE
+                if kp >= 0 and loc[3] == 0:
+                    _event(rt, ev, EV_PWM, k, kp, 1 if have_pwm else 0)
                 if kp < 0:                     # no schedule yet: every bridge off
                     ok = plant_k.advance(plant_p, plant_s, 1, off_starts, off_codes)
-                else:
+                elif have_pwm:
                     ok = plant_k.advance(plant_p, plant_s, r_pwm_meta[pw_j, 1], r_pwm_starts[pw_j],
                                          r_pwm_codes[pw_j])
+                    held_pwm[0] = pw_j         # kept for a later miss (real time)
+                else:                          # real time, missed: the last schedule applied again
+                    hj = held_pwm[0]
+                    if hj < 0:
+                        ok = plant_k.advance(plant_p, plant_s, 1, off_starts, off_codes)
+                    else:
+                        ok = plant_k.advance(plant_p, plant_s, r_pwm_meta[hj, 1], r_pwm_starts[hj],
+                                             r_pwm_codes[hj])
                 if ok != plant_k.OK:
                     return -1
             elif k >= end:

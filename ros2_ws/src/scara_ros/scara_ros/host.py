@@ -21,6 +21,7 @@ power stage and keeps waiting).
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -56,6 +57,24 @@ def _delay_check(v: int) -> str | None:
     return None if 0 <= v <= MAX_LINK_DELAY else f"must be 0..{MAX_LINK_DELAY} ticks, got {v}"
 
 
+def _rtf_check(v: float) -> str | None:
+    return None if math.isfinite(v) and 0 < v <= 100 else f"must be a finite number in (0, 100], got {v}"
+
+
+#: the real-time parameters every block node takes (docs/ros.md, "Real time"); the compiled host
+#: (scara_bringup.compiled_host) runs them, the Python host refuses ``realtime``
+REALTIME_PARAMS = [
+    Param("realtime", False, "run against the wall clock: the process hosting the plant is the time master, "
+          "the others act on arrival; command inputs are held when late (deadline misses)"),
+    Param("rtf", 1.0, "real-time factor of the wall clock: one 0.2 ms tick per 0.2 ms / rtf of wall time",
+          _rtf_check),
+    Param("miss_budget", 20, "deadline misses in a row on one command link before the receiving node's "
+          "protection trips (bridges off; 0: never)", lambda v: None if v >= 0 else f"must be >= 0, got {v}"),
+    Param("realtime_stats_dir", "", "directory the process writes its deadline statistics to at exit "
+          "(<process>.json; empty: none)"),
+]
+
+
 def _decoder(topic: str) -> Callable[[bytes], Any]:
     """CDR -> the value a block takes (scara_ros.rclpy_msgs.from_cdr)."""
     return lambda data: from_cdr(topic, data)
@@ -80,7 +99,7 @@ class BlockNode(Node):
                   lambda v: None if v > 0 else "must be > 0"),
         ] + [Param(f"link_delay_ticks.{i}", 0, f"ticks from the {i} computed at tick k to the tick it takes "
                    f"effect at, k + d (scara_common.graph.DELAYABLE)", _delay_check)
-             for i in DELAYABLE.get(self.block, ())]
+             for i in DELAYABLE.get(self.block, ())] + REALTIME_PARAMS
         self.p = declare_params(self, common + specs)
         self.robot = load_robot_param(self, self.p["robot_file"])
         self.core: Any = None
@@ -105,6 +124,12 @@ class BlockNode(Node):
     def on_watchdog(self, host: Host, name: str, fault: Fault) -> None:
         """A watchdog on input ``name`` expired (default: nothing)."""
 
+    def on_deadline(self, host: Host, name: str, fault: Fault) -> None:
+        """Input ``name`` missed its deadline ``miss_budget`` times in a row (real time): the same
+        protection as its watchdog (default: :meth:`on_watchdog`)."""
+        self.get_logger().error(f"{fault.message}: too many deadline misses in a row")
+        self.on_watchdog(host, name, fault)
+
     def fault(self, tick: int, exc: BaseException, publish: Callable[[str, Any], None]) -> None:
         """Report a fault on /diagnostics (level ERROR), best effort, before the process dies."""
         try:
@@ -117,8 +142,18 @@ class BlockNode(Node):
 class Host:
     """Run ``nodes`` (block nodes of one process) on their schedules; see the module docstring."""
 
+    #: whether this host can run against the wall clock (the ``realtime`` parameter)
+    REALTIME = False
+
     def __init__(self, nodes: Sequence[BlockNode], *, stats: tickstats.TickStats | None = None) -> None:
         self.nodes = list(nodes)
+        rt = [n for n in self.nodes if n.p["realtime"]]
+        if rt and not self.REALTIME:
+            raise NodeParameterError(rt[0].get_name(), "realtime", f"{type(self).__name__} runs in lockstep only "
+                                     "(real time needs the compiled host, scara_bringup.compose)")
+        if rt and len(rt) != len(self.nodes):
+            raise NodeParameterError(self.nodes[0].get_name(), "realtime", "must be the same for every node of "
+                                     "a process")
         self.stats = stats
         lasts = [n.last_tick for n in self.nodes if n.last_tick is not None]
         self.last = min(lasts) if lasts else None
@@ -320,6 +355,9 @@ class Host:
                 self.wait_subscribers(self._node_of_name[name], topic)
                 self._gated.add((name, topic))
 
+    def close(self) -> None:
+        """At process exit, before the ROS teardown (default: nothing)."""
+
     def start(self) -> None:
         """Once every output is matched, run what needs no input yet (tick 0 of the blocks, the
         plant's first outputs)."""
@@ -383,6 +421,11 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
             print(f"[FATAL] {type(exc).__name__}: {exc}", file=sys.stderr)
             code = 1
     finally:
+        if host is not None:
+            try:
+                host.close()
+            except Exception as exc:  # noqa: BLE001 - still close the nodes
+                print(f"[ERROR] host close: {exc}", file=sys.stderr)
         if stats is not None:
             stats.dump()
         if prof is not None:

@@ -38,7 +38,7 @@ class ServoNode(BlockNode):
         self.core.disable(fault)
         self.get_logger().error(f"{fault.message}: driver disabled (PWM off), running on without speed commands")
         host.drop_input("servo", "speed_command")
-        del self.watchdogs["speed_command"]
+        self.watchdogs.pop("speed_command", None)
         host.pump()
 
 
