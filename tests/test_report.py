@@ -16,9 +16,10 @@ from scara_common.kinematics import joint_to_counts
 from scara_common.params import AXES, load_robot
 from scara_common.records import PwmSchedule, Sensors, Setpoint, SpeedCommand
 from scara_common.timebase import TICK_NS
-from scara_design import report, rundata
+from scara_design import figures, report, rundata
 from scara_record import fastcdr
 from scara_record.bag import BagWriter
+from scara_ros.deadlines import DeadlineBook
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -358,3 +359,21 @@ def test_paper_case_is_recognised_by_the_job_content(tmp_path):
     edited = (jobs / "fig8.yaml").read_text().replace("speed: 90", "speed: 80")
     (tmp_path / "job.yaml").write_text(edited)
     assert report.paper_case(tmp_path, {}) is None
+
+
+def test_a_real_time_run_gets_its_deadline_slack_histogram_per_link(tmp_path):
+    """figures.deadline_slack draws summary.json ``realtime``: one panel per link, its bins and its misses."""
+    book = DeadlineBook(["servo.speed_command", "plant.pwm"])
+    for stamp in range(0, 800, 8):
+        book.arrived("servo.speed_command", stamp, t=stamp * 1e-4)
+        book.used("servo.speed_command", stamp, True, t_exec=stamp * 1e-4 + 300e-6)
+    book.used("plant.pwm", 5, False, t_exec=1.0)
+    rt = {"rtf_requested": 1.0, "rtf_achieved": 0.999, "misses": 1, "due": 101, "links": book.summary()}
+    path = tmp_path / "deadline_slack.png"
+    pyplot = figures.plt()
+    figures.deadline_slack(pyplot, rt, path)
+    pyplot.close("all")
+    data = path.read_bytes()
+    assert data[:8] == PNG_MAGIC and b"misses 1 / 101" in data     # the title is the PNG's text
+    hist = rt["links"]["servo.speed_command"]["slack_hist"]["counts"]
+    assert sum(hist) == 100 and hist[5] == 100                     # all in [200, 400) us

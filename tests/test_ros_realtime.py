@@ -3,8 +3,9 @@
 - With every deadline met, the control path of a real-time run is the lockstep run's with the same
   link delays, message for message (here against the compiled engine, which the lockstep graph
   equals: test_ros_compose.py), for the composed drive (servo+plant keeps time) and for separate
-  processes (the plant keeps time). The delays are generous and the clock slow, so a loaded CI
-  machine still meets every deadline; the deadline statistics are in summary.json and /diagnostics.
+  processes (the plant keeps time). The delays are the largest (16 ms) and the clock slow (64 and
+  160 ms of slack per command), so a loaded CI machine still meets every deadline; the deadline
+  statistics are in summary.json and /diagnostics.
 - A controller stopped in real time: the time master runs on, its misses trip the servo after the
   miss budget (a ``deadline`` fault in the bag), and the launcher names the stopped node.
 """
@@ -44,8 +45,8 @@ def _statuses(bag) -> list[tuple[str, dict[str, str]]]:
 
 
 @pytest.mark.parametrize(("compose", "delays", "rtf"), [
-    ([("servo", "plant")], {"servo.speed_command": 40}, 0.25),
-    ([], {"servo.speed_command": 40, "plant.pwm": 20}, 0.1),
+    ([("servo", "plant")], {"servo.speed_command": 80}, 0.25),
+    ([], {"servo.speed_command": 80, "plant.pwm": 80}, 0.1),
 ], ids=["servo+plant", "separate"])
 def test_a_real_time_run_that_meets_its_deadlines_records_the_lockstep_control_path(tmp_path, compose, delays, rtf):
     ref = _by_topic(run_compiled(JOB, out_dir=tmp_path / "ref", progress=False, end_tick=STOP, delays=delays).bag)

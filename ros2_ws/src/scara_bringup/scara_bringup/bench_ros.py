@@ -1,11 +1,12 @@
 """The ROS measurements of ``scripts/bench``: scara_design.bench (ROS-free) runs this as a process.
 
     python -m scara_bringup.bench_ros graph --job JOB --out DIR --result FILE [--stop-tick N] [--tick-stats]
+        [--compose NODES]... [--link-delay BLOCK.INPUT=TICKS]... [--realtime-rtf R]
     python -m scara_bringup.bench_ros hop --n N --result FILE
 
 ``graph``: one :func:`scara_bringup.launcher.run_ros` run of JOB (switched PWM, no summary) into DIR
 while the peak RSS (VmHWM, MB) of the launcher's child processes is polled every 0.2 s; writes
-``{returncode, message, wall_time_s, end_tick, ticking_wall_s, cpu_s, rss_mb: {node: MB}}`` and, with
+``{returncode, message, wall_time_s, end_tick, ticking_wall_s, cpu_s, rss_mb: {node: MB}, realtime}`` and, with
 ``--tick-stats``, ``tickstats`` (every process's :mod:`scara_ros.tickstats` summary, by node).
 ``hop``: :func:`scara_ros.bench_hop.round_trips` (WaitSetLoop, CONTROL QoS, 3 extra idle subscribers,
 the readers of /scara/sensors) on a domain of its own (:class:`~scara_bringup.launcher.DomainLock`);
@@ -88,16 +89,20 @@ class RssWatch:
 
 
 def graph_run(job: Path, out: Path, stop_tick: int | None, tick_stats: bool = False,
-              compose: list[tuple[str, ...]] | None = None) -> dict[str, Any]:
-    """One ROS graph run of ``job`` (switched PWM; ``compose``: groups of nodes sharing a process) and
-    the peak RSS of its processes."""
+              compose: list[tuple[str, ...]] | None = None, delays: dict[str, int] | None = None,
+              rtf: float | None = None) -> dict[str, Any]:
+    """One ROS graph run of ``job`` (switched PWM; ``compose``: groups of nodes sharing a process;
+    ``delays``: link delays; ``rtf``: real time at that factor, None: lockstep) and the peak RSS of its
+    processes."""
+    rt = {} if rtf is None else {"realtime": True, "rtf": rtf}
     with RssWatch() as watch:
         r = run_ros(job, None, out, "switched", progress=False, stop_tick=stop_tick, summarize=False,
-                    tick_stats=tick_stats, compose=compose or ())
+                    tick_stats=tick_stats, compose=compose or (), delays=delays, **rt)
     res: dict[str, Any] = {
         "returncode": r.returncode, "message": r.message, "wall_time_s": r.wall_time_s, "end_tick": r.end_tick,
         "ticking_wall_s": r.ticking_wall_s if math.isfinite(r.ticking_wall_s) else None, "cpu_s": r.cpu_s,
         "ticking_cpu_s": r.ticking_cpu_s, "rss_mb": {k: round(v, 1) for k, v in watch.peak.items()},
+        "realtime": r.realtime,
     }
     if tick_stats:
         res["tickstats"] = tickstats.load_dir(out / "tickstats")
@@ -124,13 +129,16 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--tick-stats", action="store_true")
     g.add_argument("--compose", action="append", default=[], type=parse_group, metavar="NODES",
                    help="nodes sharing a process (servo+plant); repeatable")
+    g.add_argument("--link-delay", action="append", default=[], metavar="BLOCK.INPUT=TICKS")
+    g.add_argument("--realtime-rtf", type=float, default=None, metavar="R", help="real time at this factor")
     h = sub.add_parser("hop", help="hop latency between two processes")
     h.add_argument("--n", type=int, required=True)
     for p in (g, h):
         p.add_argument("--result", required=True, type=Path, help="JSON result file")
     a = ap.parse_args(argv)
     if a.what == "graph":
-        res = graph_run(a.job, a.out, a.stop_tick, a.tick_stats, a.compose)
+        delays = {k: int(v) for k, _, v in (d.partition("=") for d in a.link_delay)}
+        res = graph_run(a.job, a.out, a.stop_tick, a.tick_stats, a.compose, delays, a.realtime_rtf)
     else:
         res = {"rtt_us": hop_round_trips(a.n)}
     a.result.write_text(json.dumps(res) + "\n")

@@ -23,6 +23,7 @@ it per link (scara_ros.deadlines.DeadlineBook), reports it in /diagnostics (``rt
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import time
@@ -222,6 +223,24 @@ class CompiledHost(Host):
                     ("link", name), ("consecutive_misses", str(n)), ("miss_budget", str(self._budget))))
                 self._trips.append((node, inp_name, fault))
 
+    def _realtime_scheduling(self) -> str:
+        """Every thread of the process on SCHED_FIFO at ``realtime_priority`` (the middleware's too: they
+        deliver the samples), the garbage collector's pauses out of the way (the objects of the start-up
+        frozen, collections rare); returns what was applied."""
+        gc.collect()
+        gc.freeze()
+        gc.set_threshold(100_000, 50, 100)
+        prio = int(self.nodes[0].p["realtime_priority"])
+        if not prio:
+            return "normal"
+        try:
+            for tid in os.listdir("/proc/self/task"):
+                os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(prio))
+        except (OSError, AttributeError) as exc:
+            self.nodes[0].get_logger().warning(f"real time without SCHED_FIFO priority {prio}: {exc}")
+            return f"normal (SCHED_FIFO {prio} refused: {exc})"
+        return f"SCHED_FIFO {prio}"
+
     def _go_realtime(self) -> None:
         """Every remote command input has delivered once (the other processes are in their loops):
         from the current tick on, the runner holds what is late, and the master keeps time from now."""
@@ -263,6 +282,7 @@ class CompiledHost(Host):
         if not self.realtime or not d:
             return
         doc = {"process": "+".join(n.block for n in self.nodes), "master": self.master,
+               "scheduling": getattr(self, "scheduling", None),
                "links": self.book.summary(), "clock": self.clock.summary() if self.clock is not None else None,
                "last_tick": self.runner.tick, "late_samples": dict(self.late)}
         path = Path(d) / f"{doc['process']}.json"
@@ -383,8 +403,10 @@ class CompiledHost(Host):
             n.get_logger().info("ready")
             if n.block == "plant":
                 self.publish(n, TOPIC_ROBOT_DESCRIPTION, 0, n.core.robot_description())
-        if self.realtime and not self._warming:   # nothing to hear from first
-            self._go_realtime()
+        if self.realtime:
+            self.scheduling = self._realtime_scheduling()
+            if not self._warming:      # nothing to hear from first
+                self._go_realtime()
         self.pump()
 
     def current_node(self) -> BlockNode:

@@ -89,6 +89,7 @@ class RosRunResult:
     ticking_wall_s: float = math.nan      # wall from the first /clock to the last message of the last tick (recorder)
     ticking_cpu_s: dict[str, float] = field(default_factory=dict)   # CPU per process from the first /clock on
     groups: dict[str, tuple[str, ...]] = field(default_factory=dict)   # process name -> the nodes it hosts
+    realtime: dict[str, Any] | None = None  # real time: the deadline statistics (:func:`realtime_summary`)
 
 
 def expected_counts(stop_tick: int, end_tick: int, *, external_plant: bool = False) -> dict[str, int]:
@@ -339,7 +340,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
             stall_timeout_s: float = STALL_TIMEOUT_S, handle_signals: bool = True,
             tick_stats: bool = False, node_params: Mapping[str, Mapping[str, Any]] | None = None,
             compose: Sequence[Sequence[str]] = (), host: str = "compiled",
-            delays: Mapping[str, int] | None = None, realtime: bool = False, rtf: float = 1.0) -> RosRunResult:
+            delays: Mapping[str, int] | None = None, realtime: bool = False, rtf: float = 1.0,
+            realtime_priority: int = 10) -> RosRunResult:
     """Run ``job_path`` on the ROS graph into ``out_dir`` (``bag/``, ``logs/``, ``summary.json``).
 
     ``timeout_s`` (wall): default 60 s + 20x the simulated length. ``stop_tick``: end earlier
@@ -358,7 +360,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     the receiving nodes' ``link_delay_ticks.<input>`` parameters. ``realtime``: against the wall
     clock at ``rtf`` (docs/ros.md, "Real time"; compiled host only): the process hosting the plant
     keeps time, late commands are deadline misses (``summary["realtime"]``); a node whose primary
-    topic falls ``stall_timeout_s`` of wall time behind /clock is named as stopped.
+    topic falls ``stall_timeout_s`` of wall time behind /clock is named as stopped;
+    ``realtime_priority``: the node processes' SCHED_FIFO priority (0: the normal scheduler).
     Returns :class:`RosRunResult`; never raises for a node failure (``returncode`` 1,
     ``failed_node``).
     """
@@ -378,8 +381,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     groups = process_groups(compose, external_plant=external_plant)
     run = _Run(Path(out_dir), groups, tick_stats, domain_id, host)
     run.realtime_rtf = rtf if realtime else None
-    rt = {"realtime": True, "rtf": float(rtf), "realtime_stats_dir": str(run.realtime_dir.resolve())} \
-        if realtime else None
+    rt = {"realtime": True, "rtf": float(rtf), "realtime_stats_dir": str(run.realtime_dir.resolve()),
+          "realtime_priority": int(realtime_priority)} if realtime else None
     run.prepare(_node_parameters(job_path, robot_path, stop, pwm_mode, node_params, link_delays(delays), rt))
     bar = Progress(tick_s(stop), label="ros", enabled=progress)
     try:
@@ -390,6 +393,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
         run.stop()
         bar.close(tick_s(max(run.last_tick, 0)))
     result = run.result(stop)
+    if realtime:
+        result.realtime = realtime_summary(run.realtime_dir, rtf, result)
     if summarize and (run.bag / "metadata.yaml").exists():
         result.summary = _summary(result, run, job_path, params, robot_path, pwm_mode)
     return result
@@ -661,8 +666,8 @@ def _summary(result: RosRunResult, run: _Run, job_path: Path, params: RobotParam
                    "kind": run.kind, "values": {}, "message": run.message}]
     extra: dict[str, Any] = {"failure": {"node": run.failed, "kind": run.kind, "message": run.message}} \
         if run.kind else {}
-    if run.realtime_rtf is not None:
-        extra["realtime"] = realtime_summary(run.realtime_dir, run.realtime_rtf, result)
+    if result.realtime is not None:
+        extra["realtime"] = result.realtime
     return summarize(run.run_dir, "ros", job_path, result.wall_time_s, params=params, robot_file=robot_path,
                      pwm_mode=pwm_mode, interrupted=result.interrupted, faults=faults, extra=extra or None)
 
@@ -690,4 +695,5 @@ def realtime_summary(stats_dir: Path, rtf: float, result: RosRunResult) -> dict[
             "overruns": clock.get("overruns"), "worst_overrun_us": clock.get("worst_overrun_us"),
             "due": due, "misses": misses, "miss_ratio": misses / due if due else 0.0,
             "worst_lateness_us": max((x["worst_lateness_us"] for x in links.values()), default=0.0),
-            "links": links, "processes": sorted(procs)}
+            "links": links, "processes": sorted(procs),
+            "scheduling": {n: d.get("scheduling") for n, d in procs.items()}}

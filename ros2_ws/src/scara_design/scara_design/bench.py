@@ -29,6 +29,7 @@ numbers in docs/performance.md). RTF = simulated s / wall s.
                                             least disturbed (min) of 3 interleaved child runs of each
 ``peak_rss_mb``                             {"inprocess": MB of the child process that ran the long job,
                                             "ros": {node: VmHWM MB}} (ROS: /proc of the launcher's children)
+``realtime_*``                              the graph against the wall clock (scara_design.bench_realtime)
 ``machine``                                 cores, CPU model, Python, numpy, numba, rclpy, rosbags versions
 =========================================== ===================================================================
 
@@ -70,6 +71,7 @@ from scara_plant.plant import Plant
 from scara_record.bag import BagWriter
 from scara_servo.pwm import PwmGenerator
 
+from scara_design import bench_realtime
 from scara_design.sweep import run_sweep
 
 __all__ = ["KEYS", "run_bench", "profile_table", "ros_profile", "print_ros_profile", "main"]
@@ -92,6 +94,7 @@ KEYS = (
     "sweep_speedup",
     "cost_per_sim_s_ratio_long_vs_short",
     "peak_rss_mb",
+    *bench_realtime.KEYS,
     "machine",
 )
 
@@ -589,6 +592,7 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True, profile: bool
             except Exception as exc:
                 res["ros_switched_rtf_reason"] = f"{type(exc).__name__}: {exc}"
             _floor(res)
+            res.update(bench_realtime.measure(_ros_child, tmp, quick))
         else:
             res["ros_switched_rtf_reason"] = res["ros_hop_latency_us_reason"] = "skipped (--no-ros)"
         if res["ros_startup_s"] is None:   # the start-up run is part of the graph measurement

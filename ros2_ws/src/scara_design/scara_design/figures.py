@@ -34,7 +34,7 @@ from scara_design.traces import Traces
 from scara_design.verdicts import TCP_SPEC_MM
 
 __all__ = ["PLOTS", "MAX_PLOT_POINTS", "plt", "unit", "decimate", "own_scale", "mark_faults", "axes_grid", "finish",
-           "plot_run"]
+           "plot_run", "deadline_slack"]
 
 #: the report's plots, one PNG each (described in scara_design.report)
 PLOTS = (
@@ -156,8 +156,32 @@ def plot_run(run: RunData, traces: Traces, out: Path, case: str | None = None, p
     _motor_current(pyplot, run, paths["motor_current"])
     _supply_voltage(pyplot, run, paths["supply_voltage"])
     _speed_command(pyplot, run, paths["speed_command"])
+    rt = run.summary.get("realtime")
+    if isinstance(rt, dict) and rt.get("links"):
+        paths["deadline_slack"] = out / "deadline_slack.png"
+        deadline_slack(pyplot, rt, paths["deadline_slack"])
     pyplot.close("all")
     return paths
+
+
+def deadline_slack(pyplot, rt: dict[str, Any], path: Path) -> None:
+    """Real-time runs: per command link the histogram of slack (the tick's execution minus the sample's
+    arrival, us; summary.json ``realtime.links.<link>.slack_hist``) and the misses beside it."""
+    links = rt["links"]
+    fig, axs = axes_grid(pyplot, len(links), f"Deadline slack per link (real time at rtf {rt.get('rtf_requested')}, "
+                         f"kept {rt.get('rtf_achieved')}; misses {rt.get('misses')} / {rt.get('due')})")
+    for ax, (name, link) in zip(axs, sorted(links.items()), strict=True):
+        edges = link["slack_hist"]["edges_us"]
+        counts = link["slack_hist"]["counts"]
+        labels = [f"<{edges[0]}"] + [f"{a}-{b}" for a, b in zip(edges, edges[1:], strict=False)] + [f">={edges[-1]}"]
+        x = np.arange(len(counts))
+        ax.bar(x, counts, color="tab:blue", label="in time (slack bin, us)")
+        ax.bar([len(counts)], [link["misses"]], color="tab:red", label="missed (held the last value)")
+        ax.set_xticks(list(x) + [len(counts)], labels + ["missed"], fontsize=7, rotation=30)
+        ax.set_ylabel("samples")
+        ax.set_title(f"{name}: due {link['due']}, missed {link['misses']}, worst lateness "
+                     f"{link['worst_lateness_us']:.0f} us, slack p1 {link['slack_us']['p1']} us", fontsize=9)
+    finish(fig, axs, path, xlabel="slack (us)")
 
 
 def _motor_torque(pyplot, run: RunData, case: str | None, path: Path) -> None:

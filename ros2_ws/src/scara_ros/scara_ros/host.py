@@ -70,6 +70,9 @@ REALTIME_PARAMS = [
           _rtf_check),
     Param("miss_budget", 20, "deadline misses in a row on one command link before the receiving node's "
           "protection trips (bridges off; 0: never)", lambda v: None if v >= 0 else f"must be >= 0, got {v}"),
+    Param("realtime_priority", 0, "real time: SCHED_FIFO priority of every thread of the process (1..99; 0: the "
+          "normal scheduler), as a drive's control task runs; refused by the OS without CAP_SYS_NICE (then a warning)",
+          lambda v: None if 0 <= v <= 99 else f"must be 0..99, got {v}"),
     Param("realtime_stats_dir", "", "directory the process writes its deadline statistics to at exit "
           "(<process>.json; empty: none)"),
 ]

@@ -1,0 +1,142 @@
+"""The real-time measurements of ``scripts/bench`` (docs/ros.md, "Real time"; docs/performance.md).
+
+=========================================== ===================================================================
+``realtime_rtf_achieved``                   composed drive (servo+plant one process, main and axis separate) in
+                                            real time at rtf 1.0 on :data:`JOB` (the Fig. 8 move there and back,
+                                            0.5 s dwell at each end, >= 30 s simulated): the time master's clock
+                                            (simulated / wall from its first real-time tick to its last)
+``realtime_miss_ratio``                     missed / due over every command link of that run
+``realtime_worst_lateness_us``              the latest arrival of a missed sample (us after the tick needing it)
+``realtime_tcp_after_moves_mm``             the largest TCP error at the end of each dwell (after each move, mm)
+``realtime_min_delay_ticks_separate``       separate processes, rtf 1.0, the Fig. 8 job: the smallest PWM link
+                                            delay (servo -> plant, ticks; the speed command delayed 8) at which
+                                            the misses stay <= 0.1 % (``realtime_separate``: every delay tried)
+=========================================== ===================================================================
+
+``--quick`` runs one motion at rtf 0.1 and only the largest PWM delay: it checks that every figure
+is measured, not the machine. The runs are children (``python -m scara_bringup.bench_ros graph
+--realtime-rtf``), started through the ``child`` callable of scara_design.bench (its JSON result);
+this module imports no ROS.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scara_common.params import load_robot
+from scara_main import jobs_dir
+from scara_main.controller import from_job_file
+
+from scara_design.rundata import load_run, tcp_error_norm_mm
+
+__all__ = ["KEYS", "JOB", "job_text", "tcp_after_moves", "measure", "MISS_BUDGET_RATIO", "SEPARATE_DELAYS"]
+
+KEYS = ("realtime_rtf_achieved", "realtime_miss_ratio", "realtime_worst_lateness_us", "realtime_tcp_after_moves_mm",
+        "realtime_min_delay_ticks_separate")
+#: the real-time job: the Fig. 8 move (A 0 -> 100 deg) there and back, a dwell at each end
+JOB = """job: bench_realtime
+robot: null
+points:
+  home: {joints: [0.0, 0.0, 0.0, 0.0]}
+  a100: {joints: [100.0, 0.0, 0.0, 0.0]}
+start: home
+motions:
+{motions}settle: 0.3
+"""
+MOVE = "  - {{type: ptp, to: {to}, speed: 90, accel: 100, payload: 0.0, dwell: 0.5}}\n"
+#: motions of the full run (~1.4 s each: >= 30 s simulated) and of ``--quick``
+MOTIONS, QUICK_MOTIONS = 22, 1
+#: the real-time factor of the runs, and of ``--quick`` (a check that every figure is measured, on any machine)
+RTF, QUICK_RTF = 1.0, 0.1
+#: the miss ratio a delay must keep to count as met
+MISS_BUDGET_RATIO = 0.001
+#: the speed command's delay in every run (one axis period: the axis answers the encoder of tick k)
+CMD_DELAY = 8
+#: the PWM delays tried for the separate graph, in order (ticks)
+SEPARATE_DELAYS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 80)
+
+Child = Callable[[list[str], Path, float], dict[str, Any]]
+
+
+def job_text(motions: int) -> str:
+    moves = "".join(MOVE.format(to="a100" if i % 2 == 0 else "home") for i in range(motions))
+    return JOB.replace("{motions}", moves)
+
+
+def tcp_after_moves(run_dir: Path, job: Path) -> list[float]:
+    """|TCP error| (mm) at the last joint state of each motion's dwell (scara_design.rundata)."""
+    params = load_robot()
+    _, plan, _ = from_job_file(job, params)
+    run = load_run(run_dir, params)
+    err = tcp_error_norm_mm(run, plan)
+    t = np.asarray(run.t_joint)
+    out = []
+    for _, _, end in plan.segment_bounds():
+        i = int(np.searchsorted(t, end * 2e-4, side="right")) - 1
+        if 0 <= i < len(err):
+            out.append(float(err[i]))
+    return out
+
+
+def _run(child: Child, job: Path, out: Path, rtf: float, compose: str | None, delays: dict[str, int],
+         timeout_s: float) -> dict[str, Any]:
+    args = ["graph", "--job", str(job), "--out", str(out), "--realtime-rtf", str(rtf)]
+    if compose:
+        args += ["--compose", compose]
+    for k, v in delays.items():
+        args += ["--link-delay", f"{k}={v}"]
+    return child(args, out.with_name(out.name + ".json"), timeout_s)
+
+
+def measure(child: Child, tmp: Path, quick: bool) -> dict[str, Any]:
+    """Every key of :data:`KEYS` (None with a ``<key>_reason`` where a run failed) and the details."""
+    res: dict[str, Any] = {}
+    job = tmp / "realtime_job.yaml"
+    job.write_text(job_text(QUICK_MOTIONS if quick else MOTIONS))
+    sim_s = from_job_file(job, None)[2].end_tick * 2e-4
+    rtf = QUICK_RTF if quick else RTF
+    try:
+        r = _run(child, job, tmp / "rt_drive", rtf, "servo+plant", {"servo.speed_command": CMD_DELAY},
+                 120.0 + 3.0 * sim_s / rtf)
+        rt = r.get("realtime") or {}
+        if r["returncode"] != 0:
+            raise RuntimeError(r["message"])
+        tcp = tcp_after_moves(tmp / "rt_drive", job)
+        res.update(realtime_rtf_achieved=rt.get("rtf_achieved"), realtime_miss_ratio=rt.get("miss_ratio"),
+                   realtime_worst_lateness_us=rt.get("worst_lateness_us"),
+                   realtime_tcp_after_moves_mm=max(tcp) if tcp else None)
+        res["realtime"] = {"sim_s": sim_s, "delays": {"servo.speed_command": CMD_DELAY}, "tcp_after_moves_mm": tcp,
+                           **{k: v for k, v in rt.items() if k != "links"},
+                           "links": {n: {k: v for k, v in x.items() if k != "slack_hist"}
+                                     for n, x in (rt.get("links") or {}).items()}}
+    except Exception as exc:  # noqa: BLE001 - report, keep measuring
+        for k in KEYS[:4]:
+            res[k], res[f"{k}_reason"] = None, f"{type(exc).__name__}: {exc}"
+    res.update(_min_delay_separate(child, tmp, quick))
+    return res
+
+
+def _min_delay_separate(child: Child, tmp: Path, quick: bool) -> dict[str, Any]:
+    job = jobs_dir() / "fig8.yaml"
+    tried = []
+    for d in SEPARATE_DELAYS[-1:] if quick else SEPARATE_DELAYS:
+        try:
+            r = _run(child, job, tmp / f"rt_separate_{d}", QUICK_RTF if quick else RTF, None,
+                     {"plant.pwm": d, "servo.speed_command": max(CMD_DELAY, d)}, 120.0)
+        except Exception as exc:  # noqa: BLE001
+            tried.append({"pwm_delay_ticks": d, "error": f"{type(exc).__name__}: {exc}"})
+            continue
+        rt = r.get("realtime") or {}
+        ok = r["returncode"] == 0 and rt.get("miss_ratio") is not None and rt["miss_ratio"] <= MISS_BUDGET_RATIO
+        tried.append({"pwm_delay_ticks": d, "ok": ok, "returncode": r["returncode"], "message": r["message"],
+                      "miss_ratio": rt.get("miss_ratio"),
+                      "rtf_achieved": rt.get("rtf_achieved"), "overruns": rt.get("overruns"),
+                      "pwm_slack_us": ((rt.get("links") or {}).get("plant.pwm") or {}).get("slack_us")})
+        if ok:
+            return {"realtime_min_delay_ticks_separate": d, "realtime_separate": tried}
+    return {"realtime_min_delay_ticks_separate": None, "realtime_separate": tried,
+            "realtime_min_delay_ticks_separate_reason": "no delay tried kept the misses <= 0.1 % (see "
+                                                        "realtime_separate: the master's overruns and the PWM slack)"}
