@@ -1,14 +1,16 @@
 """``scripts/simulate``: run a job on the ROS graph or in-process, write bag, summary.json, report.
 
     scripts/simulate [JOB.yaml] [--engine ros|inprocess] [--out DIR] [--pwm switched|averaged]
-                     [--robot FILE] [--no-report] [--external-plant] [--compose NODES ...]
+                     [--robot FILE] [--no-report] [--external-plant | --external-drive] [--compose NODES ...]
                      [--no-progress] [--fast] [--stall-timeout S]
 
 Default job: the shipped Fig. 8 job (scara_main/jobs/fig8.yaml). Default out:
 ``runs/<job>-<engine>-<UTC timestamp>``. Default engine: ``ros`` when
 ``scara_bringup.launcher.run_ros`` exists, else ``inprocess``. ``--external-plant``: the graph
 joins the running driver's domain, ``ROS_DOMAIN_ID`` (required; every other ROS run takes a free
-domain of its own). The robot file and the job are
+domain of its own, printed on stderr and written to ``RUN_DIR/boundary.json``). ``--external-drive``:
+the same for a hardware drive that replaces servo and plant (docs/interfaces.md, "The drive
+boundary"): only main, axis and the recorder start. The robot file and the job are
 validated (and the job planned) before anything starts: on error the CLI prints
 ``error: <file>: <line/key>: <reason>``, exits 2 and leaves no run directory.
 Exit status: 0 complete (also when a protection tripped: summary.json lists the faults),
@@ -103,6 +105,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--robot", help="robot parameter file (default: the job's robot, else the paper's SCARA)")
     ap.add_argument("--no-report", action="store_true", help="skip the HTML/PNG report")
     ap.add_argument("--external-plant", action="store_true", help="ROS engine: a driver stands in for the plant")
+    ap.add_argument("--external-drive", action="store_true",
+                    help="ROS engine: a hardware drive stands in for servo and plant (speed command in, encoder out)")
     ap.add_argument("--compose", action="append", default=[], metavar="NODES",
                     help="ROS engine: run these nodes in one process, e.g. servo,plant or all (repeatable: one "
                          "process per --compose); the others each in their own")
@@ -156,13 +160,16 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.fast and engine != "inprocess":
         return _fail("--fast: only with --engine inprocess")
-    if args.external_plant and engine != "ros":
-        return _fail("--external-plant: only with --engine ros")
+    external = "--external-drive" if args.external_drive else "--external-plant" if args.external_plant else None
+    if args.external_plant and args.external_drive:
+        return _fail("--external-plant, --external-drive: give one (a drive replaces the plant too)")
+    if external and engine != "ros":
+        return _fail(f"{external}: only with --engine ros")
     domain_id = None
-    if args.external_plant:   # the driver is already running: the graph joins its domain
+    if external:   # the driver is already running: the graph joins its domain
         raw = os.environ.get("ROS_DOMAIN_ID", "")
         if not raw.strip().isdigit() or not 0 <= int(raw) <= 232:
-            return _fail("--external-plant: set ROS_DOMAIN_ID (0..232) to the domain of the running driver, "
+            return _fail(f"{external}: set ROS_DOMAIN_ID (0..232) to the domain of the running driver, "
                          f"got {raw!r}")
         domain_id = int(raw)
     try:
@@ -177,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
             return _fail("--compose: only with --engine ros")
         try:
             compose = [parse_group(g) for g in args.compose]
-            process_groups(compose, external_plant=args.external_plant)
+            process_groups(compose, external_plant=args.external_plant, external_drive=args.external_drive)
         except ValueError as exc:
             return _fail(f"--compose: {exc}")
     if engine == "ros" and not ros_available():
@@ -196,7 +203,8 @@ def main(argv: list[str] | None = None) -> int:
         extra = {} if args.stall_timeout is None else {"stall_timeout_s": args.stall_timeout}
         try:
             res = run_ros(job, args.robot, out, pwm_mode=args.pwm, external_plant=args.external_plant,
-                          compose=compose, progress=progress, domain_id=domain_id, delays=delays, **extra)
+                          compose=compose, progress=progress, domain_id=domain_id, delays=delays,
+                          external_drive=args.external_drive, **extra)
         except RosRunError as exc:   # nothing ran: e.g. the driver's domain is locked by another run
             print(f"error: ROS run failed: {exc}", file=sys.stderr)
             return 1

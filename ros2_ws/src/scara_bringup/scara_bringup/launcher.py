@@ -38,7 +38,7 @@ from typing import IO, Any
 import yaml
 from scara_common import records as c
 from scara_common import schedule
-from scara_common.graph import BLOCKS, GRAPH, link_delays
+from scara_common.graph import BLOCKS, DRIVE_GRAPH, DRIVE_REPLACES, GRAPH, link_delays
 from scara_common.params import RobotParams, load_robot
 from scara_common.timebase import tick_s
 from scara_design.summary import summarize
@@ -46,6 +46,8 @@ from scara_engine.progress import Progress
 from scara_main.controller import from_job_file
 from scara_main.job import load_job_params
 from scara_record.bag import recover_bag
+
+from scara_bringup.boundary import BOUNDARY_FILE, boundary_info
 
 __all__ = ["RosRunResult", "RosRunError", "run_ros", "expected_counts", "stalled_node", "DomainLock", "stop_processes",
            "NODES", "STALL_TIMEOUT_S", "process_groups", "start_process"]
@@ -56,7 +58,8 @@ MODULES = {"main": "scara_main.node", "axis": "scara_axis.node", "servo": "scara
 GRACE_S = 1.5          # SIGINT -> SIGKILL grace per stop stage (nodes, then the recorder)
 POLL_S = 0.05
 STALL_TIMEOUT_S = 5.0  # wall seconds without a recorded message (after the first /clock) = stalled
-CONTROL_TOPICS = (c.TOPIC_SENSORS, c.TOPIC_PWM, c.TOPIC_SPEED_COMMAND, c.TOPIC_SETPOINT, c.TOPIC_PAYLOAD)
+CONTROL_TOPICS = (c.TOPIC_SENSORS, c.TOPIC_ENCODER, c.TOPIC_PWM, c.TOPIC_SPEED_COMMAND, c.TOPIC_SETPOINT,
+                  c.TOPIC_PAYLOAD)
 PIDS_FILE = "pids.json"  # {process: pid} of the run, written once every process is started
 QUIET_S = 0.3          # all expected messages in: wait this long without new ones (fault diagnostics)
 
@@ -90,14 +93,21 @@ class RosRunResult:
     groups: dict[str, tuple[str, ...]] = field(default_factory=dict)   # process name -> the nodes it hosts
 
 
-def expected_counts(stop_tick: int, end_tick: int, *, external_plant: bool = False) -> dict[str, int]:
+def expected_counts(stop_tick: int, end_tick: int, *, external_plant: bool = False,
+                    external_drive: bool = False) -> dict[str, int]:
     """Messages per topic of a complete run that ends at ``stop_tick`` (plan end ``end_tick``).
 
     Every block runs at each tick of its grid in [0, stop_tick] (scara_common.schedule.expected_counts
     of the graph's declared schedules). External plant: the plant's topics are not counted.
+    External drive: the graph main, axis and the drive boundary (scara_common.graph.DRIVE_GRAPH:
+    the driver's encoder counts and /clock count, its optional topics do not).
     """
     if not 0 <= stop_tick <= end_tick:
         raise ValueError(f"stop_tick must be in [0, {end_tick}], got {stop_tick}")
+    if external_plant and external_drive:
+        raise ValueError("external_plant and external_drive exclude each other")
+    if external_drive:
+        return schedule.expected_counts(DRIVE_GRAPH, stop_tick)
     blocks = [s.block for s in GRAPH if not (external_plant and s.block == "plant")]
     out = schedule.expected_counts(GRAPH, stop_tick, blocks=blocks)
     if external_plant:   # the driver's own: its sensors count (the lockstep needs them), the rest is its affair
@@ -106,10 +116,11 @@ def expected_counts(stop_tick: int, end_tick: int, *, external_plant: bool = Fal
     return out
 
 
-def stalled_node(last: dict[str, int]) -> tuple[str, str]:
+def stalled_node(last: dict[str, int], graph: Sequence[schedule.Schedule] = GRAPH) -> tuple[str, str]:
     """(node, reason): which node a stalled lockstep waits for, from the highest recorded tick per topic
-    (scara_common.schedule.stalled_block of the graph's declared schedules)."""
-    return schedule.stalled_block(GRAPH, last)
+    (scara_common.schedule.stalled_block of the graph's declared schedules; ``DRIVE_GRAPH`` with an
+    external drive, whose block is named "drive")."""
+    return schedule.stalled_block(graph, last)
 
 
 def _proc_cpu_s(pid: int) -> float:
@@ -224,12 +235,20 @@ def start_process(group: tuple[str, ...], params_file: Path, env: dict[str, str]
                             start_new_session=True, preexec_fn=_die_with_launcher(os.getpid()))
 
 
-def process_groups(compose: Sequence[Sequence[str]] = (), *, external_plant: bool = False
-                   ) -> dict[str, tuple[str, ...]]:
+def process_groups(compose: Sequence[Sequence[str]] = (), *, external_plant: bool = False,
+                   external_drive: bool = False) -> dict[str, tuple[str, ...]]:
     """Process name -> the blocks it hosts: every composed group as one process (named by its nodes,
-    ``"servo+plant"``), every other node alone; without the plant when a driver stands in for it."""
+    ``"servo+plant"``), every other node alone; without the plant when a driver stands in for it,
+    without the servo and the plant when a drive does (scara_common.graph.DRIVE_REPLACES)."""
     groups: list[tuple[str, ...]] = []
     taken: set[str] = set()
+    if external_drive:
+        if external_plant:
+            raise ValueError("--external-plant and --external-drive exclude each other")
+        inside = sorted({n for g in compose for n in g} & set(DRIVE_REPLACES))
+        if inside:
+            raise ValueError(f"compose: {inside} external (--external-drive replaces {' and '.join(DRIVE_REPLACES)})")
+        taken = set(DRIVE_REPLACES)   # not started here
     for g in compose:
         blocks = tuple(n for n in NODES if n in set(g))
         unknown = set(g) - set(NODES)
@@ -338,7 +357,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
             stall_timeout_s: float = STALL_TIMEOUT_S, handle_signals: bool = True,
             tick_stats: bool = False, node_params: Mapping[str, Mapping[str, Any]] | None = None,
             compose: Sequence[Sequence[str]] = (), host: str = "compiled",
-            delays: Mapping[str, int] | None = None) -> RosRunResult:
+            delays: Mapping[str, int] | None = None, external_drive: bool = False) -> RosRunResult:
     """Run ``job_path`` on the ROS graph into ``out_dir`` (``bag/``, ``logs/``, ``summary.json``).
 
     ``timeout_s`` (wall): default 60 s + 20x the simulated length. ``stop_tick``: end earlier
@@ -354,7 +373,10 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     ``host``: "compiled" (the block kernels run by the compiled runner, scara_bringup.compiled_host)
     or "python" (the blocks' Python faces, scara_ros.host, as ``ros2 run`` starts each node).
     ``delays``: link delays in ticks (``{"plant.pwm": 2}``, scara_common.graph.link_delays), set as
-    the receiving nodes' ``link_delay_ticks.<input>`` parameters.
+    the receiving nodes' ``link_delay_ticks.<input>`` parameters. ``external_drive``: start main and
+    axis only and wait for a hardware drive on the drive boundary (scara_common.graph.DRIVE;
+    docs/interfaces.md). Either external mode: pass the driver's ``domain_id``; every run prints
+    the ROS domain it took and writes ``out_dir/boundary.json`` (scara_bringup.boundary).
     Returns :class:`RosRunResult`; never raises for a node failure (``returncode`` 1,
     ``failed_node``).
     """
@@ -362,12 +384,14 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     params: RobotParams = load_robot(robot_path) if robot_path is not None else load_job_params(job_path)
     end_tick = from_job_file(job_path, params)[2].end_tick
     stop = end_tick if stop_tick is None else int(stop_tick)
-    expected = expected_counts(stop, end_tick, external_plant=external_plant)
+    expected = expected_counts(stop, end_tick, external_plant=external_plant, external_drive=external_drive)
     timeout = 60.0 + 20.0 * tick_s(stop) if timeout_s is None else float(timeout_s)
     if not stall_timeout_s > 0:
         raise ValueError(f"stall_timeout_s must be > 0, got {stall_timeout_s}")
-    groups = process_groups(compose, external_plant=external_plant)
+    groups = process_groups(compose, external_plant=external_plant, external_drive=external_drive)
     run = _Run(Path(out_dir), groups, tick_stats, domain_id, host)
+    run.graph = DRIVE_GRAPH if external_drive else GRAPH
+    _announce(run, boundary_info(job_path, robot_path, stop_tick=stop, params=params))
     run.prepare(_node_parameters(job_path, robot_path, stop, pwm_mode, node_params, link_delays(delays)))
     bar = Progress(tick_s(stop), label="ros", enabled=progress)
     try:
@@ -381,6 +405,16 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     if summarize and (run.bag / "metadata.yaml").exists():
         result.summary = _summary(result, run, job_path, params, robot_path, pwm_mode)
     return result
+
+
+def _announce(run: _Run, info: dict[str, Any]) -> None:
+    """Tell an external driver where the graph runs: the ROS domain on stderr, and
+    ``RUN_DIR/boundary.json`` (scara_bringup.boundary plus ``ros_domain_id``, ``discovery_range``)."""
+    env = run.env
+    info = {**info, "ros_domain_id": run.lock.id, "discovery_range": env["ROS_AUTOMATIC_DISCOVERY_RANGE"]}
+    (run.run_dir / BOUNDARY_FILE).write_text(json.dumps(info, indent=2) + "\n")
+    print(f"[run_ros] ROS_DOMAIN_ID={run.lock.id} ROS_AUTOMATIC_DISCOVERY_RANGE={info['discovery_range']} "
+          f"(driver facts: {run.run_dir / BOUNDARY_FILE})", file=sys.stderr)
 
 
 def _node_parameters(job: Path, robot: str | Path | None, stop: int, pwm_mode: str,
@@ -445,6 +479,7 @@ class _Run:
         self.progress_file = run_dir / "recorder_progress.json"
         self.progress_file.unlink(missing_ok=True)
         self.groups = groups
+        self.graph: Sequence[schedule.Schedule] = GRAPH   # the declared graph of the run (stall diagnosis)
         self.lock = DomainLock(domain_id)
         self.env = ros_env(self.lock.id)
         if tick_stats:
@@ -506,6 +541,7 @@ class _Run:
         lockstep stalls, the timeout passes or a signal arrives."""
         deadline = time.monotonic() + timeout
         total, t_change, t_done = -1, time.monotonic(), None
+        control = [t for t in CONTROL_TOPICS if t in expected]   # the start-up gate of this graph
         while True:
             now = time.monotonic()
             if got_signal["sig"] is not None:
@@ -535,7 +571,7 @@ class _Run:
                     t_done = now if t_done is None or t_change > t_done else t_done
                     if now - t_done >= QUIET_S:   # every expected message in, and nothing more coming
                         return
-                elif all(counts.get(k, 0) > 0 for k in CONTROL_TOPICS) and now - t_change > stall_timeout_s:
+                elif all(counts.get(k, 0) > 0 for k in control) and now - t_change > stall_timeout_s:
                     self._stalled(prog, stall_timeout_s)
                     return
             if now > deadline:
@@ -552,7 +588,7 @@ class _Run:
         if stopped:
             who, why = stopped[0], "its process is stopped (SIGSTOP)"
         else:
-            block, why = stalled_node(prog.get("last", {}))
+            block, why = stalled_node(prog.get("last", {}), self.graph)
             who = self._process_of(block)
         self._fail(who, "stalled", f"lockstep stalled: no message for {stall_timeout_s:g} s at simulated tick "
                    f"{self.last_tick}; waiting for node {who}: {why}")

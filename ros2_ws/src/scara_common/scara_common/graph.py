@@ -32,7 +32,7 @@ from scara_common.schedule import Input, Output, Schedule, update_order
 from scara_common.timebase import CURRENT_TICKS, JOINT_STATE_TICKS, MAIN_TICKS, POSITION_TICKS, SPEED_TICKS
 
 __all__ = ["MAIN", "AXIS", "SERVO", "PLANT", "GRAPH", "ORDER", "BLOCKS", "readers", "DELAYABLE", "MAX_LINK_DELAY",
-           "link_delays", "with_link_delays"]
+           "link_delays", "with_link_delays", "DRIVE", "DRIVE_GRAPH", "DRIVE_REPLACES", "DRIVE_OPTIONAL"]
 
 #: the main controller's schedule: every 16 ms, one period ahead of the measurement it checks (the
 #: encoder counts of the previous setpoint tick, a delay of 80 ticks), so it is never on the
@@ -83,6 +83,26 @@ GRAPH = (PLANT, MAIN, AXIS, SERVO)
 ORDER = update_order(GRAPH)
 #: block name -> its schedule
 BLOCKS = {s.block: s for s in GRAPH}
+
+
+#: the drive boundary (docs/interfaces.md, "The drive boundary"): a hardware drive (the paper's
+#: commercial servo amplifier next to the motor) stands in for the servo AND the plant. It takes the
+#: axis controller's speed command of tick k (volts and drive enable, hold 8) for [t_k, t_k+8) and
+#: returns the encoder counts at the axis period and /clock; the composed servo+plant
+#: (``--compose servo,plant``) is the emulated drive behind the same topics. /scara/payload is
+#: information only (subscribed, never waited for); what else it may publish: DRIVE_OPTIONAL.
+DRIVE = Schedule(
+    block="drive", node="scara_drive", period=CURRENT_TICKS,
+    inputs=(Input("speed_command", TOPIC_SPEED_COMMAND, hold=POSITION_TICKS, when=(POSITION_TICKS,)),),
+    outputs=(Output(TOPIC_ENCODER, POSITION_TICKS), Output(TOPIC_CLOCK, JOINT_STATE_TICKS)),
+    primary=TOPIC_ENCODER, feedthrough=False, diagnostics=False,
+)
+#: the blocks a drive replaces
+DRIVE_REPLACES = ("servo", "plant")
+#: what a drive may publish besides DRIVE's outputs (summary.json and the report use them when present)
+DRIVE_OPTIONAL = (TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_ROBOT_DESCRIPTION)
+#: the graph of a run against an external drive (expected counts, stall diagnosis)
+DRIVE_GRAPH = (DRIVE, MAIN, AXIS)
 
 
 def readers(topic: str, *, besides: tuple[str, ...] = ()) -> tuple[str, ...]:

@@ -28,7 +28,17 @@ faults                          list of fault objects {tick, time_s, unit, axis,
                                 sorted by tick (stable); then graph failures given by the caller
 tripped                         bool: a protection tripped (``faults`` from the bag not empty)
 message_counts                  topic -> number of messages in the bag
+degraded                        only when an optional topic is missing (a run against an external
+                                drive): {topic: what the summary does without it}
 =============================== ===================================================================
+
+Required topics (:data:`REQUIRED`): /scara/position_setpoint, /scara/desired_joint_states (the main
+controller's) and the encoder counts, from /scara/sensors or else /scara/encoder (a drive at the
+drive boundary publishes no sensors). Optional (:data:`OPTIONAL`): /scara/sensors (sim_time_s and
+end_tick then come from /scara/encoder: the last 1.6 ms sample), /scara/joint_states (without it the
+final errors come from the last encoder counts, exact to one count, and peak_joint_speed is null),
+/scara/motor_states (without it the motor torques are null). Each missing one is named in
+``degraded``.
 """
 
 from __future__ import annotations
@@ -43,11 +53,12 @@ import numpy as np
 from rosbags.rosbag2 import Reader
 from scara_common.converters import round_half_away_div
 from scara_common.faults import faults_from_status
-from scara_common.kinematics import forward_kinematics, joint_to_counts
+from scara_common.kinematics import counts_to_joint, forward_kinematics, joint_to_counts
 from scara_common.params import AXES, RobotParams, load_robot
 from scara_common.records import (
     TOPIC_DESIRED,
     TOPIC_DIAGNOSTICS,
+    TOPIC_ENCODER,
     TOPIC_JOINT_STATES,
     TOPIC_MOTOR_STATES,
     TOPIC_SENSORS,
@@ -58,11 +69,20 @@ from scara_record import cdr as messages
 
 __all__ = ["summarize", "summarize_run", "strict_json", "per_axis", "following_error_series", "following_error_pulses",
            "faults_from_diagnostics",
-           "SUMMARY_FILE", "NODE_ORDER"]
+           "SUMMARY_FILE", "NODE_ORDER", "REQUIRED", "OPTIONAL"]
 
 SUMMARY_FILE = "summary.json"
 NODE_ORDER = ("scara_main", "scara_axis", "scara_servo", "scara_plant")
 _RAD_TO_DEG = 180.0 / math.pi
+#: topics summary.json cannot do without (the encoder counts: /scara/sensors or /scara/encoder)
+REQUIRED = (TOPIC_SETPOINT, TOPIC_DESIRED)
+#: optional topics -> what the summary does without them (``degraded``)
+OPTIONAL = {
+    TOPIC_SENSORS: "sim_time_s, end_tick and the following error from /scara/encoder (1.6 ms samples)",
+    TOPIC_JOINT_STATES: "final_tcp_error_mm and final_joint_error from the last /scara/encoder counts "
+                        "(to one count); peak_joint_speed null",
+    TOPIC_MOTOR_STATES: "peak_motor_torque_nm and rms_motor_torque_nm null (no measured current)",
+}
 
 
 def per_axis(values: Sequence[float] | np.ndarray, ndigits: int | None = None) -> dict[str, Any]:
@@ -138,6 +158,8 @@ def _read(bag: Path) -> dict[str, Any]:
     sens_t: list[int] = []
     sens_axis_t: list[int] = []
     sens_axis_c: list[Any] = []
+    enc_t: list[int] = []
+    enc_c: list[Any] = []
     setpoints: dict[int, tuple[int, ...]] = {}
     js_q: list[Any] = []
     js_qd: list[Any] = []
@@ -150,6 +172,8 @@ def _read(bag: Path) -> dict[str, Any]:
             counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
         wanted = {TOPIC_SENSORS, TOPIC_SETPOINT, TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DESIRED,
                   TOPIC_DIAGNOSTICS}
+        if not counts.get(TOPIC_SENSORS):   # a drive at the drive boundary: its encoder counts instead
+            wanted.add(TOPIC_ENCODER)
         conns = [c for c in reader.connections if c.topic in wanted]
         for conn, t, raw in reader.messages(connections=conns):
             topic = conn.topic
@@ -161,7 +185,10 @@ def _read(bag: Path) -> dict[str, Any]:
                     sens_axis_c.append(m.position)
                 continue
             m = ts.deserialize_cdr(raw, conn.msgtype)
-            if topic == TOPIC_SETPOINT:
+            if topic == TOPIC_ENCODER:
+                enc_t.append(t // TICK_NS)
+                enc_c.append(m.position)
+            elif topic == TOPIC_SETPOINT:
                 setpoints[t // TICK_NS] = tuple(int(x) for x in m.position)
             elif topic == TOPIC_JOINT_STATES:
                 js_q.append(m.position)
@@ -176,6 +203,8 @@ def _read(bag: Path) -> dict[str, Any]:
                         last_status[st.name] = (t, kv)
             else:
                 desired.append(m.position)
+    if not sens_t and enc_t:   # the encoder counts are the axis samples of the sensors
+        sens_t, sens_axis_t, sens_axis_c = [k * TICK_NS for k in enc_t], enc_t, enc_c
     return {
         "last_sensor_ns": max(sens_t) if sens_t else 0,
         "axis_ticks": sens_axis_t,
@@ -213,7 +242,11 @@ def summarize(
     sim_s = d["last_sensor_ns"] / 1e9
     rated = [m.rated_torque_Nm for m in params.motors]
     peak, rms = _torque_stats(d["tau_m"])
-    tcp_mm, joint_err = _final_errors(params, d["q"], d["q_des"])
+    degraded = {t: why for t, why in OPTIONAL.items() if not d["counts"].get(t)}
+    q = d["q"]
+    if not len(q) and len(d["axis_counts"]):   # no joint states: the joints of the last encoder counts
+        q = counts_to_joint(params, [int(x) for x in d["axis_counts"][-1]]).reshape(1, 4)
+    tcp_mm, joint_err = _final_errors(params, q, d["q_des"])
     s_minus_1 = joint_to_counts(params, d["q_des"][0], rounding="nearest") if len(d["q_des"]) else None
     fe = following_error_pulses(d["axis_ticks"], d["axis_counts"], d["setpoints"], s_minus_1)
     peak_speed = _display_units(np.abs(d["qd"]).max(axis=0)) if len(d["qd"]) else np.full(4, math.nan)
@@ -239,6 +272,8 @@ def summarize(
         "tripped": bool(d["faults"]),
         "message_counts": d["counts"],
     }
+    if degraded and len(d["axis_ticks"]):   # a complete graph run has all of them: no key
+        summary["degraded"] = degraded
     if extra:
         summary.update(extra)
     if write:
