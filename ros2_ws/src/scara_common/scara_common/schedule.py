@@ -337,7 +337,7 @@ def stalled_block(graph: Sequence[Schedule], last: Mapping[str, int]) -> tuple[s
         need = [(i, i.stamp_for(k)) for i in s.inputs if i.needed_at(k)]
         missing = [(i, t) for i, t in need if int(last.get(i.topic, -1)) < t]
         if not missing:
-            out = f"{s.primary} {k + 1 if not s.feedthrough else k}"
+            out = f"{s.primary} {k + s.output(s.primary).period if not s.feedthrough else k}"
             have = ", ".join(f"{i.topic} {t}" for i, t in need) or "all it needs"
             return s.block, f"has {have} but published no {out}"
         i, t = missing[0]

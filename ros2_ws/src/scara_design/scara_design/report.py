@@ -132,6 +132,20 @@ CAPTIONS = {
 }
 
 
+def _degraded_html(run: RunData) -> list[str]:
+    """The notice of a run whose bag lacks optional topics (an external drive): what is missing, what
+    the summary and the plots did instead (summary ``degraded``, :attr:`RunData.derived`); [] if none."""
+    esc = html.escape
+    missing = run.summary.get("degraded") or {}
+    if not missing and not run.derived:
+        return []
+    rows = [f"<li><b>{esc(t)}</b> missing: {esc(str(why))}</li>" for t, why in missing.items()]
+    rows += [f"<li>plotted <b>{esc(k)}</b> from {esc(how)}</li>" for k, how in run.derived.items()]
+    return ["<h2>Degraded: topics missing from the bag</h2>",
+            "<p class='cap'>The driver did not publish these optional topics (docs/interfaces.md, "
+            "\"The drive boundary\"); plots of what they carry are empty.</p>", "<ul>", *rows, "</ul>"]
+
+
 def _html(run: RunData, run_dir: Path, pngs: dict[str, Path], case: str | None) -> str:
     esc = html.escape
     s = run.summary
@@ -152,8 +166,9 @@ def _html(run: RunData, run_dir: Path, pngs: dict[str, Path], case: str | None) 
         f"<p>job <b>{esc(str(job))}</b>{esc(case_text)}, robot <b>{esc(str(robot))}</b>, engine "
         f"{esc(str(s.get('engine', '-')))}, PWM {esc(str(s.get('pwm_mode', '-')))}; {dur:.4f} s simulated"
         f"{', <b>interrupted</b>' if s.get('interrupted') else ''}.</p>",
-        "<h2>Verdicts</h2>",
     ]
+    parts += _degraded_html(run)
+    parts.append("<h2>Verdicts</h2>")
     q_final = run.q[-1] if len(run.q) else None
     parts.append(verdicts_html(verdicts(s, run.params, q_final)) if s else "<p>(no summary.json)</p>")
     parts.append("<h2>The arm in motion</h2>")

@@ -18,8 +18,16 @@ from typing import Any
 
 import numpy as np
 from scara_common import msgfields as wire
+from scara_common.kinematics import counts_to_joint
 from scara_common.params import RobotParams, load_robot
-from scara_common.records import TOPIC_DESIRED, TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_PWM, TOPIC_SPEED_COMMAND
+from scara_common.records import (
+    TOPIC_DESIRED,
+    TOPIC_ENCODER,
+    TOPIC_JOINT_STATES,
+    TOPIC_MOTOR_STATES,
+    TOPIC_PWM,
+    TOPIC_SPEED_COMMAND,
+)
 from scara_common.timebase import TICK_NS
 from scara_main.job import load_job
 from scara_main.planner import Plan
@@ -51,6 +59,9 @@ class RunData:
     duty: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))     # commanded duty
     v_mean: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))   # mean applied voltage, V
     summary: dict[str, Any] = field(default_factory=dict)
+    #: series derived from other topics because the bag lacks their own (a run against an external
+    #: drive): name -> how, e.g. {"q": "/scara/encoder counts (1.6 ms)"}
+    derived: dict[str, str] = field(default_factory=dict)
 
     @property
     def faults(self) -> list[dict[str, Any]]:
@@ -94,9 +105,15 @@ def load_run(run_dir: str | Path, params: RobotParams | None = None) -> RunData:
             duty.append(s.duty)
             vm.append(averaged_voltage(s, dcv, TICK_NS))
 
-    js = multi_joint_state_arrays(run_dir / "bag", [TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DESIRED],
+    js = multi_joint_state_arrays(run_dir / "bag", [TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DESIRED,
+                                                    TOPIC_ENCODER],
                                   [TOPIC_SPEED_COMMAND, TOPIC_PWM], other, raw_others=[TOPIC_PWM])
     tj, qj, qdj, _ = js[TOPIC_JOINT_STATES]
+    derived: dict[str, str] = {}
+    if not len(tj) and len(js[TOPIC_ENCODER][0]):   # no joint states (an external drive): from the encoder
+        tj, qj, qdj = _joints_from_encoder(params, js[TOPIC_ENCODER][0], js[TOPIC_ENCODER][1])
+        derived = {"q": f"{TOPIC_ENCODER} counts (1.6 ms, one count resolution)",
+                   "qd": f"difference of consecutive {TOPIC_ENCODER} samples"}
     tm, _, wm, taum = js[TOPIC_MOTOR_STATES]
     tdes, qdes, qddes, _ = js[TOPIC_DESIRED]
     return RunData(
@@ -106,8 +123,18 @@ def load_run(run_dir: str | Path, params: RobotParams | None = None) -> RunData:
         t_cmd=np.asarray(t_cmd), cmd_volts=np.asarray(volts, float).reshape(-1, 4),
         t_pwm=np.asarray(t_pwm), duty=np.asarray(duty, float).reshape(-1, 4),
         v_mean=np.asarray(vm, float).reshape(-1, 4),
-        summary=summary,
+        summary=summary, derived=derived,
     )
+
+
+def _joints_from_encoder(params: RobotParams, t: np.ndarray, counts: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, q, qd) from encoder samples: q of the counts, qd the backward difference (0 at the first)."""
+    q = np.array([counts_to_joint(params, [int(x) for x in row]) for row in counts]).reshape(-1, 4)
+    qd = np.zeros_like(q)
+    if len(t) > 1:
+        qd[1:] = np.diff(q, axis=0) / np.diff(t)[:, None]
+    return t, q, qd
 
 
 def run_plan(run_dir: Path, summary: dict[str, Any], params: RobotParams) -> Plan | None:

@@ -9,6 +9,9 @@ in one pass and returns
   summary.json's ``max_following_error_pulses``;
 - the sensed armature current (A/D codes times LSB, A) at every tick, and its ripple
   (:func:`current_ripple`).
+
+Without /scara/sensors (a run against an external drive) the following error comes from
+/scara/encoder (the same counts at the axis ticks) and the current is NaN (not measured) at its stamps.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import numpy as np
 from scara_common.converters import current_adc
 from scara_common.kinematics import joint_to_counts
 from scara_common.params import RobotParams
-from scara_common.records import TOPIC_DESIRED, TOPIC_SENSORS, TOPIC_SETPOINT
+from scara_common.records import TOPIC_DESIRED, TOPIC_ENCODER, TOPIC_SENSORS, TOPIC_SETPOINT
 from scara_common.timebase import POSITION_TICKS, TICK_NS
 from scara_record.bag import multi_joint_state_arrays
 
@@ -44,8 +47,11 @@ class Traces:
 
 def load_traces(bag: str | Path, params: RobotParams) -> Traces:
     """:class:`Traces` of ``bag`` (a run's ``bag/`` directory) for robot ``params``."""
-    js = multi_joint_state_arrays(bag, [TOPIC_SENSORS, TOPIC_SETPOINT, TOPIC_DESIRED])
+    js = multi_joint_state_arrays(bag, [TOPIC_SENSORS, TOPIC_SETPOINT, TOPIC_DESIRED, TOPIC_ENCODER])
     ts, counts, _, codes = js[TOPIC_SENSORS]
+    if not len(ts):   # no sensors (an external drive): the encoder counts are the axis samples, no current
+        ts, counts, _, _ = js[TOPIC_ENCODER]
+        codes = np.full((len(ts), 4), np.nan)   # not measured
     tsp, sp, _, _ = js[TOPIC_SETPOINT]
     _, q_des, _, _ = js[TOPIC_DESIRED]
     ticks = np.rint(ts * 1e9 / TICK_NS).astype(np.int64)
