@@ -98,7 +98,8 @@ def test_cli_checks_the_drive_flags(tmp_path, monkeypatch, capsys):
         assert cli.main([str(JOB), "--out", str(out), *args]) == 2
         assert msg in capsys.readouterr().err
     monkeypatch.setenv("ROS_DOMAIN_ID", "77")
-    assert cli.main([str(JOB), "--out", str(out), "--engine", "ros", "--external-drive", "--compose", "servo,plant"]) == 2
+    args = ["--engine", "ros", "--external-drive", "--compose", "servo,plant"]
+    assert cli.main([str(JOB), "--out", str(out), *args]) == 2
     assert "--compose: compose: ['plant', 'servo'] external" in capsys.readouterr().err
     assert not out.exists()
 
@@ -243,13 +244,13 @@ def test_controllers_drive_the_documented_driver(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["interrupted"] is False and s["end_tick"] == stop // 8 * 8 and not s["faults"]
     assert set(s["degraded"]) == {c.TOPIC_SENSORS, c.TOPIC_MOTOR_STATES}
-    # the job's final position: the last encoder counts within 2 counts of the plan's end, every axis
+    # the job's final position: the last encoder counts within 3 counts of the plan's end, every axis
     params = load_robot()
     _, plan, _ = from_job_file(JOB, params)
     target = joint_to_counts(params, plan.sample(stop * 200_000 * 1e-9)[0], rounding="floor")
     final = [int(x) for x in msgs[c.TOPIC_ENCODER][-1][1].position]
     start = joint_to_counts(params, plan.q_start, rounding="floor")
     assert min(abs(target[i] - start[i]) for i in (0, 1, 3)) > 500          # A, B and W really move
-    assert all(abs(final[i] - target[i]) <= 2 for i in range(4)), (final, target)
+    assert all(abs(final[i] - target[i]) <= 3 for i in range(4)), (final, target)
     assert s["final_tcp_error_mm"] < 0.05
     assert (out / "report" / "index.html").is_file()

@@ -329,7 +329,7 @@ def _speed_command(pyplot, run: RunData, path: Path) -> None:
         left.plot(tm, wm[:, i], lw=0.8, color="tab:blue", label="motor speed (1 ms)")
         own_scale(left, [cmd, wm[:, i]], [(wmax[i], "max speed (D/A full scale)", "tab:red")], "rad/s")
         left.set_ylabel(f"{AXES[i]} (rad/s motor)")
-        if len(run.t_cmd):
+        if len(run.t_cmd) and len(tm):   # no motor states (an external drive): no difference to plot
             j = np.clip(np.searchsorted(run.t_cmd, tm, side="right") - 1, 0, len(cmd) - 1)
             diff = cmd[j] - wm[:, i]
             right.plot(tm, diff, lw=0.8, color="tab:purple",
