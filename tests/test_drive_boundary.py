@@ -4,7 +4,8 @@
 - the launcher's counts, process set and stall diagnosis of a run against a drive; the CLI's checks;
 - summary.json and the report degrade, naming what is missing, on a bag with only a drive's topics;
 - the driver template of docs/interfaces.md is tests/drive_driver_from_docs.py's, verbatim;
-- (ROS) ``scripts/simulate --engine ros --external-drive`` runs the controllers against that driver.
+- (ROS) ``scripts/simulate --engine ros --external-drive`` runs the controllers against that driver, and
+  the composed servo+plant started by hand as the external drive records the in-process bag.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -21,7 +23,15 @@ import pytest
 from rosbags.rosbag2 import Reader
 from scara_bringup import cli
 from scara_bringup.boundary import boundary_info
-from scara_bringup.launcher import DomainLock, expected_counts, process_groups, ros_env, stalled_node
+from scara_bringup.launcher import (
+    DomainLock,
+    expected_counts,
+    process_groups,
+    ros_env,
+    run_ros,
+    stalled_node,
+    start_process,
+)
 from scara_common import records as c
 from scara_common import schedule
 from scara_common.graph import DRIVE, DRIVE_GRAPH, DRIVE_OPTIONAL, DRIVE_REPLACES, PLANT, SERVO
@@ -254,3 +264,46 @@ def test_controllers_drive_the_documented_driver(tmp_path):
     assert all(abs(final[i] - target[i]) <= 3 for i in range(4)), (final, target)
     assert s["final_tcp_error_mm"] < 0.05
     assert (out / "report" / "index.html").is_file()
+
+
+@pytest.mark.ros
+def test_composed_servo_plant_started_as_the_external_drive_records_the_in_process_bag(tmp_path):
+    """The emulated drive behind the drive boundary: servo+plant started by hand (as a vendor starts a
+    driver) in domain N, ``run_ros(external_drive=True)`` in N starts main and axis; the bag is the
+    in-process engine's, topic by topic, byte for byte."""
+    ref = run_inprocess(JOB, out_dir=tmp_path / "inproc", progress=False, end_tick=STOP)
+    params = tmp_path / "drive_params.yaml"
+    params.write_text(json.dumps({"/scara_servo": {"ros__parameters": {"record": True}},
+                                  "/scara_plant": {"ros__parameters": {"record": True, "job": str(JOB.resolve()),
+                                                                       "stop_tick": STOP}}}))
+    probe = DomainLock()
+    domain = probe.id
+    probe.release()
+    log = tmp_path / "drive.log"
+    drive = start_process(("servo", "plant"), params, ros_env(domain), log.open("wb"))
+    try:
+        r = run_ros(JOB, None, tmp_path / "run", progress=False, stop_tick=STOP, timeout_s=120, domain_id=domain,
+                    external_drive=True)
+        assert r.returncode == 0, r.message + log.read_text()[-2000:]
+        assert set(r.groups) == {"main", "axis"} and drive.poll() is None
+    finally:
+        if drive.poll() is None:
+            drive.send_signal(signal.SIGINT)
+        try:
+            drive.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            drive.kill()
+            drive.wait()
+    got, want = _by_topic(r.bag), _by_topic(ref.bag)
+    assert sorted(got) == sorted(want)
+    for topic in want:
+        assert got[topic] == want[topic], topic
+
+
+def _by_topic(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
+    out: dict[str, list[tuple[int, bytes]]] = {}
+    with Reader(bag) as r:
+        for conn, t, data in r.messages():
+            out.setdefault(conn.topic, []).append((t, bytes(data)))
+    out[c.TOPIC_DIAGNOSTICS] = sorted(out.get(c.TOPIC_DIAGNOSTICS, []))   # nodes publish them independently
+    return out
