@@ -1,4 +1,4 @@
-"""The drive boundary (docs/interfaces.md, "The drive boundary"): a hardware drive replaces servo and plant.
+"""The drive boundary (docs/interfaces.md, "Hardware drivers"): a hardware drive replaces servo and plant.
 
 - the composed servo+plant is the emulated drive behind the same topics (scara_common.graph.DRIVE);
 - the launcher's counts, process set and stall diagnosis of a run against a drive; the CLI's checks;

@@ -85,7 +85,7 @@ ORDER = update_order(GRAPH)
 BLOCKS = {s.block: s for s in GRAPH}
 
 
-#: the drive boundary (docs/interfaces.md, "The drive boundary"): a hardware drive (the paper's
+#: the drive boundary (docs/interfaces.md, "Hardware drivers"): a hardware drive (the paper's
 #: commercial servo amplifier next to the motor) stands in for the servo AND the plant. It takes the
 #: axis controller's speed command of tick k (volts and drive enable, hold 8) for [t_k, t_k+8) and
 #: returns the encoder counts at the axis period and /clock; the composed servo+plant

@@ -143,7 +143,7 @@ def _degraded_html(run: RunData) -> list[str]:
     rows += [f"<li>plotted <b>{esc(k)}</b> from {esc(how)}</li>" for k, how in run.derived.items()]
     return ["<h2>Degraded: topics missing from the bag</h2>",
             "<p class='cap'>The driver did not publish these optional topics (docs/interfaces.md, "
-            "\"The drive boundary\"); plots of what they carry are empty.</p>", "<ul>", *rows, "</ul>"]
+            "\"Hardware drivers\"); plots of what they carry are empty.</p>", "<ul>", *rows, "</ul>"]
 
 
 def _html(run: RunData, run_dir: Path, pngs: dict[str, Path], case: str | None) -> str:
