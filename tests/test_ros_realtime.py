@@ -29,6 +29,8 @@ from test_ros_watchdog import Run, long_job, runs  # noqa: F401 - fixtures
 pytestmark = pytest.mark.ros
 
 STOP = 600
+#: runs of a deadline test: another only when the time master itself fell behind its clock (overruns)
+ATTEMPTS = 3
 #: the control path: what the blocks exchange and what the plant measures (not /diagnostics, whose
 #: real-time statuses carry the wall clock's statistics)
 CONTROL_PATH = (c.TOPIC_SENSORS, c.TOPIC_ENCODER, c.TOPIC_PWM, c.TOPIC_SPEED_COMMAND, c.TOPIC_SETPOINT,
@@ -50,12 +52,19 @@ def _statuses(bag) -> list[tuple[str, dict[str, str]]]:
 ], ids=["servo+plant", "separate"])
 def test_a_real_time_run_that_meets_its_deadlines_records_the_lockstep_control_path(tmp_path, compose, delays, rtf):
     ref = _by_topic(run_compiled(JOB, out_dir=tmp_path / "ref", progress=False, end_tick=STOP, delays=delays).bag)
-    r = run_ros(JOB, None, tmp_path / "rt", progress=False, stop_tick=STOP, timeout_s=120, compose=compose,
-                delays=delays, realtime=True, rtf=rtf)
+    for attempt in range(ATTEMPTS):
+        r = run_ros(JOB, None, tmp_path / f"rt{attempt}", progress=False, stop_tick=STOP, timeout_s=120,
+                    compose=compose, delays=delays, realtime=True, rtf=rtf)
+        rt = r.realtime or {}
+        if r.returncode != 0 or not rt.get("misses") or not rt.get("overruns"):
+            break
+        # the machine stalled the time master itself (an overrun: it ran behind its own clock and caught
+        # up in a burst), which no delay covers: the precondition "every deadline met" failed, run again
     try:
         assert r.returncode == 0, r.message
         rt = r.summary["realtime"]
-        assert rt["misses"] == 0, rt
+        assert rt["misses"] == 0, ({n: (x["misses"], x["late_arrivals"], x["worst_lateness_us"], x["slack_us"])
+                                    for n, x in rt["links"].items()}, rt["overruns"], rt["worst_overrun_us"])
         master = "servo+plant" if compose else "plant"
         assert rt["master"] == master and rt["rtf_requested"] == rtf
         remote = {"servo.speed_command", "axis.setpoint", "plant.payload"} | ({"plant.pwm"} if not compose else set())

@@ -182,8 +182,8 @@ class CompiledHost(Host):
             cr.rec.clear()
             old = st.switch(tickstats.PHASE["step"]) if st is not None else 0
             first = cr.tick
-            if clock is None:
-                code = cr.run()
+            if clock is None:          # lockstep; a real-time master not started yet runs tick 0 only
+                code = cr.run(1 if self.master else None)
             else:
                 code = cr.run(clock.until(time.monotonic()))
                 clock.ran(first, cr.tick, time.monotonic())
@@ -242,15 +242,16 @@ class CompiledHost(Host):
         return f"SCHED_FIFO {prio}"
 
     def _go_realtime(self) -> None:
-        """Every remote command input has delivered once (the other processes are in their loops):
-        from the current tick on, the runner holds what is late, and the master keeps time from now."""
+        """Every remote command input has delivered its first sample (each is computed from tick 0's
+        measurements: the other processes are in their loops): from here on the runner holds what
+        is late, and the master, which ran tick 0 only, keeps time from now (tick 1 due)."""
         cr = self.runner
         cr.set_realtime()
         if self.master:
             rtf = float(self.nodes[0].p["rtf"])
             now = time.monotonic()
             self.clock = WallClock(now, tick_s(1), rtf)
-            self.clock.t0 = now - cr.tick * self.clock.period_s
+            self.clock.t0 = now - self.clock.period_s
             self.nodes[0].get_logger().info(f"real time from tick {cr.tick}: time master at rtf {rtf:g}")
 
     def _rt_status(self, node_name: str) -> dict[str, str]:
@@ -396,8 +397,9 @@ class CompiledHost(Host):
     def start(self) -> None:
         """/robot_description (the plant's, latched; the compiled runner writes the per-tick messages), then
         what needs no input yet. Real time: the process runs in lockstep until every command input
-        from another process has delivered its first sample (start-up: they are all in their loops),
-        then holds what is late; the master starts its clock there (:meth:`_go_realtime`)."""
+        from another process has delivered its first sample (start-up: they are all in their loops;
+        the master runs tick 0 only meanwhile), then holds what is late; the master starts its clock
+        there (:meth:`_go_realtime`)."""
         self.wait_all_subscribers()
         for n in self.nodes:
             n.get_logger().info("ready")

@@ -144,6 +144,18 @@ def _proc_state(pid: int) -> str:
     return stat[stat.rfind(")") + 2:][:1]
 
 
+def _fifo(pid: int, priority: int) -> str:
+    """Every thread of ``pid`` on SCHED_FIFO ``priority`` (real time: the recorder keeps up with the
+    nodes, whose writers would otherwise block on its full history); what was applied."""
+    try:
+        for tid in os.listdir(f"/proc/{pid}/task"):
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        print(f"[run_ros] warning: the recorder runs without SCHED_FIFO {priority}: {exc}", file=sys.stderr)
+        return f"normal ({exc})"
+    return f"SCHED_FIFO {priority}"
+
+
 class DomainLock:
     """Exclusive ROS_DOMAIN_ID: flock on ``/tmp/scara_ros_domains/<id>.lock`` (held while the object lives).
 
@@ -406,6 +418,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     run.graph = DRIVE_GRAPH if external_drive else GRAPH
     _announce(run, boundary_info(job_path, robot_path, stop_tick=stop, params=params))
     run.realtime_rtf = rtf if realtime else None
+    run.recorder_priority = max(0, int(realtime_priority) - 1) if realtime else 0
     rt = {"realtime": True, "rtf": float(rtf), "realtime_stats_dir": str(run.realtime_dir.resolve()),
           "realtime_priority": int(realtime_priority)} if realtime else None
     run.prepare(_node_parameters(job_path, robot_path, stop, pwm_mode, node_params, link_delays(delays), rt))
@@ -497,6 +510,7 @@ class _Run:
         self.logs.mkdir(exist_ok=True)
         self.realtime_dir = run_dir / "realtime"      # the processes' deadline statistics (real time)
         self.realtime_rtf: float | None = None
+        self.recorder_priority = 0    # real time: the recorder's SCHED_FIFO priority (below the nodes')
         self.progress_file = run_dir / "recorder_progress.json"
         self.progress_file.unlink(missing_ok=True)
         self.groups = groups
@@ -542,6 +556,8 @@ class _Run:
             if self.procs["recorder"].poll() is not None or time.monotonic() > deadline:
                 raise RosRunError("the recorder did not start (see logs/recorder.log)")
             time.sleep(POLL_S)
+        if self.recorder_priority:
+            _fifo(self.procs["recorder"].pid, self.recorder_priority)
         if got_signal["sig"] is None:
             for name, group in self.groups.items():
                 self._launch(name, lambda f, g=group, n=name: start_process(g, self.param_files[n], self.env, f,
