@@ -592,6 +592,7 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True, profile: bool
             except Exception as exc:
                 res["ros_switched_rtf_reason"] = f"{type(exc).__name__}: {exc}"
             _floor(res)
+            _composed_floors(res)
             res.update(bench_realtime.measure(_ros_child, tmp, quick))
         else:
             res["ros_switched_rtf_reason"] = res["ros_hop_latency_us_reason"] = "skipped (--no-ros)"
@@ -618,6 +619,32 @@ def _floor(res: dict[str, Any]) -> None:
                         "formula": "0.2 ms / (2 x one-way hop + compiled cores per tick)"}
     rtf = res.get("ros_switched_rtf")
     res["ros_floor_ratio"] = rtf / res["ros_floor_rtf"] if rtf is not None else None
+
+
+def _composed_floors(res: dict[str, Any]) -> None:
+    """``ros_composed_floor``: what the composed layouts' measured costs allow (RTF).
+
+    Composed drive, lockstep: every 8 ticks the servo waits for the axis (encoder -> axis -> speed
+    command: two hops and the axis's turn), and the drive process computes and publishes 8 ticks:
+    1.6 ms / (2 hops + axis CPU per its tick + 8 x the drive process's CPU per tick). All composed:
+    no hop, the process's CPU per tick (the recorder on the other core): 0.2 ms / that.
+    """
+    hop = (res.get("ros_hop_latency_us") or {}).get("median")
+    drive = (res.get("ros_composed_drive") or {}).get("cpu_us_per_tick") or {}
+    allc = (res.get("ros_composed_all") or {}).get("cpu_us_per_tick") or {}
+    out: dict[str, Any] = {}
+    if hop is not None and "servo+plant" in drive and "axis" in drive:
+        per8 = 2.0 * hop + 8.0 * drive["axis"] + 8.0 * drive["servo+plant"]
+        out["drive_rtf"] = 8 * TICK_S * 1e6 / per8
+        out["drive_us_per_8_ticks"] = {"hops": 2.0 * hop, "axis_cpu": 8.0 * drive["axis"],
+                                       "drive_cpu": 8.0 * drive["servo+plant"]}
+    key = "+".join(("main", "axis", "servo", "plant"))
+    if key in allc:
+        out["all_rtf"] = TICK_S * 1e6 / allc[key]
+        out["all_us_per_tick"] = {"process_cpu": allc[key], "recorder_cpu": allc.get("recorder")}
+    out["formula"] = ("drive: 1.6 ms / (2 x hop + 8 x axis CPU/tick + 8 x drive CPU/tick); "
+                      "all: 0.2 ms / CPU per tick of the composed process")
+    res["ros_composed_floor"] = out
 
 
 def _fmt(v: Any) -> str:
