@@ -125,3 +125,19 @@ def test_ros_measurements_come_from_the_child_processes(quick: tuple[dict, str])
     assert res["ros_hop_latency_us"]["samples"] > 0
     assert set(res["peak_rss_mb"]["ros"]) == {"plant", "servo", "axis", "main", "recorder"}
     assert res["ros"]["tick_wall_s"] > 0 and res["ros"]["sim_s"] == pytest.approx(100 * 2e-4)
+
+
+@pytest.mark.ros
+def test_real_time_figures_come_from_the_real_time_runs(quick: tuple[dict, str]) -> None:
+    res, _ = quick
+    rt = res["realtime"]
+    # the composed drive at the quick rtf, the speed command delayed one axis period
+    assert rt["master"] == "servo+plant" and rt["rtf_requested"] == 0.25
+    assert rt["delays"] == {"servo.speed_command": 8} and set(rt["links"]) >= {"servo.speed_command"}
+    assert res["realtime_miss_ratio"] == rt["miss_ratio"] == (rt["misses"] / rt["due"]) and rt["due"] > 0
+    assert res["realtime_rtf_achieved"] == rt["rtf_achieved"] and _positive(rt["rtf_achieved"])
+    assert res["realtime_tcp_after_moves_mm"] == max(rt["tcp_after_moves_mm"]) and len(rt["tcp_after_moves_mm"]) == 1
+    # the smallest PWM delay tried that kept the misses at or below 0.1 %
+    tried = res["realtime_separate"]
+    assert tried[-1]["ok"] and tried[-1]["pwm_delay_ticks"] == res["realtime_min_delay_ticks_separate"]
+    assert tried[-1]["miss_ratio"] <= 0.001 and not any(t.get("ok") for t in tried[:-1])

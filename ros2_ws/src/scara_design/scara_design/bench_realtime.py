@@ -13,7 +13,7 @@
                                             the misses stay <= 0.1 % (``realtime_separate``: every delay tried)
 =========================================== ===================================================================
 
-``--quick`` runs one motion at rtf 0.1 and only the largest PWM delay: it checks that every figure
+``--quick`` runs one short motion at rtf 0.25 and only the largest PWM delay: it checks that every figure
 is measured, not the machine. The runs are children (``python -m scara_bringup.bench_ros graph
 --realtime-rtf``), started through the ``child`` callable of scara_design.bench (its JSON result);
 this module imports no ROS.
@@ -47,10 +47,10 @@ motions:
 {motions}settle: 0.3
 """
 MOVE = "  - {{type: ptp, to: {to}, speed: 90, accel: 100, payload: 0.0, dwell: 0.5}}\n"
-#: motions of the full run (~1.4 s each: >= 30 s simulated) and of ``--quick``
-MOTIONS, QUICK_MOTIONS = 22, 1
+#: motions of the full run (~1.4 s each: >= 30 s simulated)
+MOTIONS = 22
 #: the real-time factor of the runs, and of ``--quick`` (a check that every figure is measured, on any machine)
-RTF, QUICK_RTF = 1.0, 0.1
+RTF, QUICK_RTF = 1.0, 0.25
 #: the miss ratio a delay must keep to count as met
 MISS_BUDGET_RATIO = 0.001
 #: the speed command's delay in every run (one axis period: the axis answers the encoder of tick k)
@@ -61,7 +61,11 @@ SEPARATE_DELAYS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 80)
 Child = Callable[[list[str], Path, float], dict[str, Any]]
 
 
-def job_text(motions: int) -> str:
+def job_text(motions: int, quick: bool = False) -> str:
+    """The real-time job; ``quick``: one 10 deg move with a 0.1 s dwell (~0.6 s simulated)."""
+    if quick:
+        return JOB.replace("a100: {joints: [100.0", "a100: {joints: [10.0").replace(
+            "{motions}", MOVE.format(to="a100").replace("dwell: 0.5", "dwell: 0.1"))
     moves = "".join(MOVE.format(to="a100" if i % 2 == 0 else "home") for i in range(motions))
     return JOB.replace("{motions}", moves)
 
@@ -95,7 +99,7 @@ def measure(child: Child, tmp: Path, quick: bool) -> dict[str, Any]:
     """Every key of :data:`KEYS` (None with a ``<key>_reason`` where a run failed) and the details."""
     res: dict[str, Any] = {}
     job = tmp / "realtime_job.yaml"
-    job.write_text(job_text(QUICK_MOTIONS if quick else MOTIONS))
+    job.write_text(job_text(MOTIONS, quick))
     sim_s = from_job_file(job, None)[2].end_tick * 2e-4
     rtf = QUICK_RTF if quick else RTF
     try:
@@ -120,7 +124,7 @@ def measure(child: Child, tmp: Path, quick: bool) -> dict[str, Any]:
 
 
 def _min_delay_separate(child: Child, tmp: Path, quick: bool) -> dict[str, Any]:
-    job = jobs_dir() / "fig8.yaml"
+    job = tmp / "realtime_job.yaml" if quick else jobs_dir() / "fig8.yaml"
     tried = []
     for d in SEPARATE_DELAYS[-1:] if quick else SEPARATE_DELAYS:
         try:
