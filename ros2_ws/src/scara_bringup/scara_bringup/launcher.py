@@ -322,7 +322,11 @@ def stop_processes(procs: dict[str, subprocess.Popen], grace_s: float = GRACE_S,
     for p in procs.values():
         if not _reap(p, cpu):
             p.kill()
-            p.wait()
+            t_end = time.monotonic() + 5.0
+            while not _reap(p, cpu) and time.monotonic() < t_end:   # reaped with its CPU time, like the others
+                time.sleep(0.005)
+            if p.returncode is None:
+                p.wait()
     return {name: p.returncode for name, p in procs.items()}
 
 
