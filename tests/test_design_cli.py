@@ -138,8 +138,9 @@ def test_sweep_metrics_hand_derived(tmp_path):
     settling_time_s: the TCP error of a pure A offset D is 2 r sin(D / 2), r = |(x, y)| of the tool
     (66 um > the 50 um band): it leaves the band after the last offset sample, so settling = that
     sample's stamp + 1 ms - t_end. overshoot_pct = D / |q1 - q0| * 100 (the lag is below the target).
-    energy_J = sum_periods (V_A I_A + V_B I_B) 0.2 ms with V_A = 0.25 DCV, I_A = 0.5 / Kt_A,
-    V_B = -0.5 DCV, I_B = 0.2 / Kt_B (regeneration negative). Torque ratios: the torques / rated.
+    energy_J = (R_A I_A^2 + K_b,A w_A I_A + R_B I_B^2 + K_b,B w_B I_B) T over the motor samples' span T, with
+    I_A = 0.5 / Kt_A, w_A = 10 rad/s, I_B = 0.2 / Kt_B, w_B = -40 rad/s (B's back-EMF term regenerates:
+    negative); the currents are constant, so no L_a term. Torque ratios: the torques / rated.
     """
     p = load_robot()
     job = tmp_path / "tiny.yaml"
@@ -167,7 +168,7 @@ def test_sweep_metrics_hand_derived(tmp_path):
                     q[0] += over
                     offsets.append(t)
                 bw.write(wire.encode_joint_states(k, q, qd, (0.0,) * 4))
-                bw.write(wire.encode_motor_states(k, (0.0,) * 4, (0.0,) * 4, (0.5, 0.2, 0.0, 0.0)))
+                bw.write(wire.encode_motor_states(k, (0.0,) * 4, (10.0, -40.0, 0.0, 0.0), (0.5, 0.2, 0.0, 0.0)))
             bw.write(wire.encode_pwm(PwmSchedule(k, (0, 50_000, 100_000), ((1, -1, 0, 0), (0, -1, 0, 0), (0, 0, 0, 0)),
                                                  (0.25, -0.5, 0.0, 0.0))))
     (run_dir / "summary.json").write_text(json.dumps({"final_tcp_error_mm": 0.001, "faults": [],
@@ -181,10 +182,12 @@ def test_sweep_metrics_hand_derived(tmp_path):
     assert m["settling_time_s"] == pytest.approx(offsets[-1] + 1e-3 - t_end, abs=1e-12)
     dq = abs(q1[0] - plan.q_start[0])
     assert m["overshoot_pct"] == pytest.approx(over / dq * 100, rel=1e-9)
-    dcv = p.drive.bus_voltage_V
-    kt = p.motor_array("kt_Nm_per_A")
-    per_period = (0.25 * dcv * 0.5 / kt[0] - 0.5 * dcv * 0.2 / kt[1]) * TICK_S
-    assert m["energy_J"] == pytest.approx((n_ticks + 1) * per_period, rel=1e-9)
+    kt, r, kb = (p.motor_array(a) for a in ("kt_Nm_per_A", "resistance_ohm", "kb_V_s_per_rad"))
+    i_a, i_b = 0.5 / kt[0], 0.2 / kt[1]
+    power = r[0] * i_a**2 + kb[0] * 10.0 * i_a + r[1] * i_b**2 + kb[1] * -40.0 * i_b
+    assert kb[1] * -40.0 * i_b < 0.0                               # the regenerating term counts negative
+    span = (n_ticks // 5) * 5 * TICK_S                              # first to last motor sample
+    assert m["energy_J"] == pytest.approx(power * span, rel=1e-9)
     rated = p.motor_array("rated_torque_Nm")
     assert m["peak_torque_ratio"] == pytest.approx(max(0.5 / rated[0], 0.2 / rated[1]), rel=1e-12)
     assert m["rms_torque_ratio"] == pytest.approx(max(0.5 / rated[0], 0.2 / rated[1]), rel=1e-12)

@@ -3,14 +3,23 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import os
 from pathlib import Path
 
 import pytest
 import yaml
+from rosbags.rosbag2 import Reader
+from scara_common import records
 from scara_common.params import KGF_CM_TO_NM, RPM_TO_RAD_S, V_PER_KRPM_TO_V_S_PER_RAD, load_robot
 from scara_design import catalog, sweep
+from scara_design.summary import summarize_run
+from scara_engine.compiled import run_compiled
+from scara_main import jobs_dir
+from scara_main.controller import MainController
+from scara_main.job import load_job
+from scara_main.planner import Plan
 
 TINY_JOB = """\
 job: tiny
@@ -105,6 +114,45 @@ def test_sweep_csv_columns_and_rows(first_sweep, spec_path):
         assert (out / f"plot_{m}.png").read_bytes()[:4] == b"\x89PNG"
     best = res["best"]
     assert best["energy_J"]["value"] == min(float(r["energy_J"]) for r in rows.values())
+
+
+@pytest.mark.parametrize("mode", ["averaged", "switched"])
+def test_observation_bag_gives_the_full_bags_numbers(tmp_path, mode):
+    """A sweep run records only OBSERVE_TOPICS (no 5 kHz topic); its summary and metrics are those of
+    the full bag of the same run (the Fig. 8 job)."""
+    p = load_robot()
+    plan = Plan(p, load_job(jobs_dir() / "fig8.yaml", p))
+    runs = {}
+    for name, topics in (("full", None), ("observe", sweep.OBSERVE_TOPICS)):
+        r = run_compiled(plan, out_dir=tmp_path / name, mode=mode, progress=False, topics=topics)
+        runs[name] = (summarize_run(r), sweep.run_metrics(r.run_dir, p, plan))
+        with Reader(r.bag) as reader:
+            runs[name] += ({c.topic for c in reader.connections},)
+    full, obs = runs["full"], runs["observe"]
+    assert obs[2] == {*sweep.OBSERVE_TOPICS, records.TOPIC_DIAGNOSTICS, records.TOPIC_ROBOT_DESCRIPTION}
+    assert records.TOPIC_SENSORS in full[2] and records.TOPIC_PWM in full[2]
+    same = {k for k in full[0] if k not in ("bag", "wall_time_s", "real_time_factor", "message_counts")}
+    assert {k: obs[0][k] for k in same} == {k: full[0][k] for k in same}
+    assert full[0]["max_following_error_pulses"]["A"] > 0 and full[0]["end_tick"] == MainController(p, plan).end_tick
+    assert {k: obs[0]["message_counts"][k] for k in obs[2]} == {k: full[0]["message_counts"][k] for k in obs[2]}
+    assert obs[1] == full[1] and all(math.isfinite(v) for v in full[1].values())
+
+
+def test_a_run_records_the_full_bag_only_when_kept(tmp_path, monkeypatch):
+    """execute_run asks the engine for OBSERVE_TOPICS, or every topic (None) with keep_bags."""
+    asked = []
+
+    def engine(plan, run_dir, mode, topics=None):
+        asked.append(topics)
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(sweep, "_engine_run", engine)
+    spec = sweep.RunSpec("s.yaml", str(jobs_dir() / "fig8.yaml"), str(sweep.DEFAULT_PATH), "averaged", 0.05, False)
+    for keep in (False, True):
+        (tmp_path / str(keep)).mkdir()
+        row = sweep.execute_run(sweep.make_task(dataclasses.replace(spec, keep_bags=keep), {}, tmp_path / str(keep)))
+        assert row["status"] == "error" and "stop here" in row["error"]
+    assert asked == [sweep.OBSERVE_TOPICS, None]
 
 
 def test_resume_runs_nothing_twice(first_sweep, spec_path):

@@ -7,13 +7,17 @@ Keys (documented in docs/interfaces.md, "summary.json"). Per-axis values are obj
 engine, job, robot_file, bag    strings (paths as given)
 pwm_mode                        "switched" | "averaged"
 interrupted                     bool: the run stopped before its planned end tick
-sim_time_s                      stamp of the last /scara/sensors sample (s)
+sim_time_s                      stamp of the last /scara/sensors sample (s); a bag without them (a
+                                sweep's observation bag, scara_design.sweep.OBSERVE_TOPICS): the last
+                                /scara/joint_states stamp, the same tick at a plan's end (a multiple
+                                of 80 ticks, every topic publishes there)
 end_tick                        its tick
 wall_time_s, real_time_factor   wall time of the run (s), sim_time_s / wall_time_s
 final_tcp_error_mm              |P(q_final) - P(q_target)| (Eq. 1, x y z) in mm: q_final = the last
                                 /scara/joint_states, q_target = the last /scara/desired_joint_states
 final_joint_error               per axis, q_target - q_final (deg; Z mm)
-max_following_error_pulses      per axis, max |r_k - counts(k)| over the axis samples (k % 8 == 0):
+max_following_error_pulses      per axis, max |r_k - counts(k)| over the axis samples (k % 8 == 0; the
+                                /scara/sensors of those ticks, else /scara/encoder: the same counts):
                                 r_k re-derived from the recorded setpoints with the axis
                                 controller's interpolation rule (docs/architecture.md, step 3),
                                 S_-1 = the start position (first desired state) in counts
@@ -48,6 +52,7 @@ from scara_common.params import AXES, RobotParams, load_robot
 from scara_common.records import (
     TOPIC_DESIRED,
     TOPIC_DIAGNOSTICS,
+    TOPIC_ENCODER,
     TOPIC_JOINT_STATES,
     TOPIC_MOTOR_STATES,
     TOPIC_SENSORS,
@@ -138,6 +143,9 @@ def _read(bag: Path) -> dict[str, Any]:
     sens_t: list[int] = []
     sens_axis_t: list[int] = []
     sens_axis_c: list[Any] = []
+    enc_t: list[int] = []
+    enc_c: list[Any] = []
+    js_t: list[int] = []
     setpoints: dict[int, tuple[int, ...]] = {}
     js_q: list[Any] = []
     js_qd: list[Any] = []
@@ -150,6 +158,8 @@ def _read(bag: Path) -> dict[str, Any]:
             counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
         wanted = {TOPIC_SENSORS, TOPIC_SETPOINT, TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DESIRED,
                   TOPIC_DIAGNOSTICS}
+        if not any(c.topic == TOPIC_SENSORS for c in reader.connections):
+            wanted.add(TOPIC_ENCODER)   # an observation bag: the axis samples from the encoder topic
         conns = [c for c in reader.connections if c.topic in wanted]
         for conn, t, raw in reader.messages(connections=conns):
             topic = conn.topic
@@ -164,10 +174,14 @@ def _read(bag: Path) -> dict[str, Any]:
             if topic == TOPIC_SETPOINT:
                 setpoints[t // TICK_NS] = tuple(int(x) for x in m.position)
             elif topic == TOPIC_JOINT_STATES:
+                js_t.append(t)
                 js_q.append(m.position)
                 js_qd.append(m.velocity)
             elif topic == TOPIC_MOTOR_STATES:
                 ms_tau.append(m.effort)
+            elif topic == TOPIC_ENCODER:
+                enc_t.append(t // TICK_NS)
+                enc_c.append(m.position)
             elif topic == TOPIC_DIAGNOSTICS:
                 for st in m.status:   # a core status (has "faults"; not a dying node's last word)
                     kv = [(v.key, v.value) for v in st.values]
@@ -176,6 +190,9 @@ def _read(bag: Path) -> dict[str, Any]:
                         last_status[st.name] = (t, kv)
             else:
                 desired.append(m.position)
+    if not sens_t:   # no /scara/sensors (an observation bag): the encoder's samples, the joint states' end
+        sens_axis_t, sens_axis_c = enc_t, enc_c
+        sens_t = js_t
     return {
         "last_sensor_ns": max(sens_t) if sens_t else 0,
         "axis_ticks": sens_axis_t,

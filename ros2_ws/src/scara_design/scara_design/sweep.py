@@ -14,7 +14,11 @@ anything else                a dotted key of the robot file, e.g. ``gains_si.spe
 =========================== =========================================================================
 
 Each run gets its own robot file (``OUT/runs/<run_id>/robot.yaml``, validated by ``load_robot``),
-runs the engine (``averaged`` PWM by default) and yields one CSV row (:data:`METRICS`). The
+runs the engine (``averaged`` PWM by default) and yields one CSV row (:data:`METRICS`). A run
+records only what its summary and metrics read, :data:`OBSERVE_TOPICS` (plus /diagnostics and
+/robot_description): the 5 kHz topics (/scara/sensors, /scara/pwm) and the other observation
+topics are computed and not written, unless the spec keeps the bags (``keep_bags: true``: the
+full bag, for scripts/report); the numbers are the same either way. The
 ``run_id`` is a hash of the run's parameters, the base files' contents and the options, so a
 sweep restarted on the same ``OUT`` skips every row already in ``OUT/results.csv``. Every executed
 run also appends its id to ``OUT/executions.log``. Runs go to a ``ProcessPoolExecutor``
@@ -36,9 +40,10 @@ overshoot_pct                   max over moving axes of max(0, max_t s (q(t) - q
 peak_torque_ratio               max over axes of peak |K_t I_a| / rated torque
 peak_capacity_ratio             max over axes of peak |K_t I_a| / peak capacity (current limit x K_t)
 rms_torque_ratio                max over axes of RMS K_t I_a / rated torque (over the run)
-energy_J                        sum over axes of the integral of V_mean I dt: V_mean = mean voltage of each
-                                0.2 ms PWM schedule, I = K_t I_a / K_t interpolated to the period centre
-                                (net electrical input; regeneration counts negative)
+energy_J                        sum over axes of the electrical input int V_a I_a dt from the motor
+                                equation V_a = R_a I_a + L_a dI_a/dt + K_b w (Eq. 15) on /scara/motor_states
+                                (1 kHz: I_a = effort / K_t, w = velocity): int (R_a I_a^2 + K_b w I_a) dt
+                                (trapezoid) + L_a (I_a,end^2 - I_a,0^2) / 2 (net; regeneration negative)
 faults                          number of faults in summary.json
 =============================== =========================================================================
 """
@@ -68,6 +73,7 @@ from typing import Any
 import numpy as np
 import yaml
 from scara_common.params import DEFAULT_PATH
+from scara_common.records import TOPIC_DESIRED, TOPIC_ENCODER, TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_SETPOINT
 from scara_common.timebase import TICK_NS
 from scara_engine.compiled import run_compiled, warm_up
 from scara_main.job import load_job
@@ -81,6 +87,7 @@ from scara_design.summary import summarize_run
 
 __all__ = [
     "METRICS",
+    "OBSERVE_TOPICS",
     "JOB_KEYS",
     "RunSpec",
     "SweepSpec",
@@ -107,6 +114,9 @@ METRICS = (
     "energy_J",
     "faults",
 )
+#: what a run's summary and metrics read (scara_design.summary, :func:`run_metrics`): a run that does not
+#: keep its bag records only these (plus /diagnostics and /robot_description, always recorded)
+OBSERVE_TOPICS = (TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DESIRED, TOPIC_SETPOINT, TOPIC_ENCODER)
 STATUS_COLUMNS = ("status", "error", "sim_time_s", "wall_time_s")
 JOB_KEYS = ("speed_pct", "accel_pct", "payload_kg")
 MOTOR_PREFIX = "motor."
@@ -299,19 +309,29 @@ def run_metrics(run_dir: str | Path, params, plan, band_mm: float = DEFAULT_BAND
         m["rms_torque_ratio"] = float(np.max(np.sqrt(np.mean(tau**2, axis=0)) / rated))
     else:
         m["peak_torque_ratio"] = m["peak_capacity_ratio"] = m["rms_torque_ratio"] = math.nan
-    if len(run.t_pwm) and len(run.t_motor):
-        tc = run.t_pwm + 0.5 * tick_s
-        cur = np.column_stack([np.interp(tc, run.t_motor, tau[:, i] / kt[i]) for i in range(4)])
-        m["energy_J"] = float(np.sum(run.v_mean * cur) * tick_s)
-    else:
-        m["energy_J"] = math.nan
+    m["energy_J"] = electrical_energy(params, run.t_motor, run.motor_speed, tau)
     m["faults"] = float(len(run.faults))
     return m
 
 
-def _engine_run(plan, run_dir: Path, mode: str) -> None:
-    # the compiled twin of the in-process engine: byte-identical bags (scara_engine.compiled)
-    summarize_run(run_compiled(plan, out_dir=run_dir, mode=mode, progress=False))
+def electrical_energy(params, t: np.ndarray, w: np.ndarray, tau: np.ndarray) -> float:
+    """The ``energy_J`` metric: sum over axes of int V_a I_a dt with V_a = R_a I_a + L_a dI_a/dt + K_b w,
+    from motor samples (stamps ``t`` s, motor speeds ``w`` rad/s, torques ``tau`` = K_t I_a N m, (N, 4));
+    NaN without two samples."""
+    if len(t) < 2:
+        return math.nan
+    cur = tau / params.motor_array("kt_Nm_per_A")
+    p = params.motor_array("resistance_ohm") * cur * cur + params.motor_array("kb_V_s_per_rad") * w * cur
+    dt = np.diff(t)[:, None]
+    ohmic_emf = np.sum(0.5 * (p[1:] + p[:-1]) * dt)
+    magnetic = np.sum(0.5 * params.motor_array("inductance_H") * (cur[-1] ** 2 - cur[0] ** 2))
+    return float(ohmic_emf + magnetic)
+
+
+def _engine_run(plan, run_dir: Path, mode: str, topics: Sequence[str] | None = None) -> None:
+    # the compiled twin of the in-process engine: byte-identical bags (scara_engine.compiled);
+    # ``topics``: the recorded subset (None: the full bag)
+    summarize_run(run_compiled(plan, out_dir=run_dir, mode=mode, progress=False, topics=topics))
 
 
 def execute_run(task: dict[str, Any], engine: Callable[..., None] | None = None) -> dict[str, Any]:
@@ -331,7 +351,10 @@ def execute_run(task: dict[str, Any], engine: Callable[..., None] | None = None)
         params = write_robot_file(run_dir / "sweep_robot.yaml", task["robot"], overrides, motors)
         job = job_with(load_job(task["job"], params), **job_changes)
         plan = Plan(params, job)
-        (engine or _engine_run)(plan, run_dir, task["mode"])
+        if engine is None:   # the full bag only when it is kept
+            _engine_run(plan, run_dir, task["mode"], None if task.get("keep_bag") else OBSERVE_TOPICS)
+        else:
+            engine(plan, run_dir, task["mode"])
         row.update(run_metrics(run_dir, params, plan, task["band_mm"]))
         summary = json.loads((run_dir / "summary.json").read_text())
         row.update(status="ok", error="", sim_time_s=summary.get("sim_time_s", math.nan))
