@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 from scara_common.timebase import TICK_NS
-from scara_design import bench
+from scara_design import bench, sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 TICK_S = TICK_NS * 1e-9
@@ -63,6 +63,10 @@ def test_in_process_figures_come_from_the_runs_they_name(quick) -> None:
             assert r["sim_s"] == pytest.approx(QUICK_INPROCESS_TICKS * TICK_S), key   # ran to the asked tick
             assert _positive(r["wall_s"]) and res[f"{key}_rtf"] == pytest.approx(r["sim_s"] / r["wall_s"])
         assert len(res[f"inprocess_{mode}"]["rtf_samples"]) == 1          # --quick: one repeat
+    obs = res["inprocess_averaged_observe"]                               # a sweep run's recording
+    assert obs["sim_s"] == pytest.approx(QUICK_INPROCESS_TICKS * TICK_S) and len(obs["rtf_samples"]) == 1
+    assert res["inprocess_averaged_observe_rtf"] == pytest.approx(obs["sim_s"] / obs["wall_s"])
+    assert obs["topics"] == list(sweep.OBSERVE_TOPICS)
     assert _positive(res["plant_period_us"]) and _positive(res["reference_numpy_rtf"])
     lvs = res["long_vs_short"]
     assert [r["ticks"] for r in lvs["short"]] == [QUICK_SHORT] and [r["ticks"] for r in lvs["long"]] == [QUICK_LONG]
@@ -72,6 +76,8 @@ def test_in_process_figures_come_from_the_runs_they_name(quick) -> None:
     sw = res["sweep"]                                                     # a sweep can always be measured
     assert sw["runs"] == 8 and _positive(sw["wall_1_worker_s"]) and _positive(sw["wall_2_workers_s"])
     assert res["sweep_speedup"] == pytest.approx(sw["wall_1_worker_s"] / sw["wall_2_workers_s"])
+    assert sw["spec"] == str(bench.BENCH_SWEEP) and len(sweep.load_spec(bench.BENCH_SWEEP).runs) == 8
+    assert res["sweep_runs_per_min"] == pytest.approx(8 * 60.0 / sw["wall_2_workers_s"])
 
 
 @pytest.mark.ros

@@ -9,6 +9,8 @@ numbers in docs/performance.md). RTF = simulated s / wall s.
 ``inprocess_averaged_rtf``                  the same with averaged PWM; both the median of REPEATS = 3 runs
                                             (both: the compiled engine ``compiled.run_compiled``, byte-identical bags;
                                             ``inprocess_reference_*_rtf``: the Python cores, ``run_inprocess``)
+``inprocess_averaged_observe_rtf``          the compiled engine, averaged PWM, recording only a sweep run's topics
+                                            (``scara_design.sweep.OBSERVE_TOPICS``: no 5 kHz topic); median of 3
 ``ros_switched_rtf``                        the same job on the ROS graph (``launcher.run_ros``), wall from first
                                             tick to last (``RosRunResult.ticking_wall_s``, ``ros_timing_method``)
 ``ros_floor_rtf``                           0.2 ms / (2 x ``ros_hop_latency_us`` median + the compiled cores' time
@@ -23,7 +25,10 @@ numbers in docs/performance.md). RTF = simulated s / wall s.
                                             3 extra idle subscribers (the readers of /scara/sensors)
 ``plant_period_us``                         one ``Plant.advance`` of a 17-FTI schedule (validation + numba kernel)
 ``reference_numpy_rtf``                     plant alone, numpy reference (scara_plant.model), same schedules
-``sweep_speedup``                           wall(8-run sweep, 1 worker) / wall(same sweep, 2 workers), averaged
+``sweep_speedup``                           wall(8-run sweep, 1 worker) / wall(same sweep, 2 workers): the shipped
+                                            ``sweeps/bench.yaml`` (Fig. 8 move, averaged PWM; --quick: a 2 deg move)
+``sweep_runs_per_min``                      8 runs x 60 / wall of that sweep on 2 workers (``run_sweep``: the pool,
+                                            the runs, their summaries and metrics, the CSV and the plots)
 ``cost_per_sim_s_ratio_long_vs_short``      wall per simulated s of a 4x longer job (21 fig8 moves, 19.5 s simulated)
                                             / that of the short job (5 moves); compiled engine, bag written; the
                                             least disturbed (min) of 3 interleaved child runs of each
@@ -45,6 +50,7 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import dataclasses
 import importlib.metadata
 import json
 import math
@@ -70,13 +76,14 @@ from scara_plant.plant import Plant
 from scara_record.bag import BagWriter
 from scara_servo.pwm import PwmGenerator
 
-from scara_design.sweep import run_sweep
+from scara_design.sweep import OBSERVE_TOPICS, load_spec, run_sweep
 
 __all__ = ["KEYS", "run_bench", "profile_table", "ros_profile", "print_ros_profile", "main"]
 
 KEYS = (
     "inprocess_switched_rtf",
     "inprocess_averaged_rtf",
+    "inprocess_averaged_observe_rtf",
     "inprocess_reference_switched_rtf",
     "inprocess_reference_averaged_rtf",
     "ros_switched_rtf",
@@ -90,12 +97,15 @@ KEYS = (
     "plant_period_us",
     "reference_numpy_rtf",
     "sweep_speedup",
+    "sweep_runs_per_min",
     "cost_per_sim_s_ratio_long_vs_short",
     "peak_rss_mb",
     "machine",
 )
 
 DEFAULT_JOB = jobs_dir() / "fig8.yaml"
+#: the shipped 8-run sweep of sweep_speedup and sweep_runs_per_min
+BENCH_SWEEP = Path(__file__).resolve().parents[4] / "sweeps" / "bench.yaml"
 TICK_S = 2e-4
 
 # Fig. 8 move there and back twice (4 motions): about 4x the simulated length of fig8.yaml
@@ -184,11 +194,15 @@ def _child_main(job: str, out: str, mode: str, end_tick: int) -> int:
     return 0
 
 
-def _inprocess_rtf(job: Path, out: Path, mode: str, end_tick: int | None, impl: str = "fast") -> dict[str, Any]:
-    """RTF of the compiled engine (``impl="fast"``, scara_engine.compiled) or the core composition."""
-    run = run_compiled if impl == "fast" else run_inprocess
+def _inprocess_rtf(job: Path, out: Path, mode: str, end_tick: int | None, impl: str = "fast",
+                   topics: Any = None) -> dict[str, Any]:
+    """RTF of the compiled engine (``impl="fast"``, scara_engine.compiled; ``topics``: the recorded
+    subset) or the core composition."""
     t0 = time.perf_counter()
-    r = run(str(job), out_dir=out, mode=mode, progress=False, end_tick=end_tick)
+    if impl == "fast":
+        r = run_compiled(str(job), out_dir=out, mode=mode, progress=False, end_tick=end_tick, topics=topics)
+    else:
+        r = run_inprocess(str(job), out_dir=out, mode=mode, progress=False, end_tick=end_tick)
     total = time.perf_counter() - t0
     sim = r.last_tick * TICK_S
     out = {"rtf": sim / r.wall_time_s, "sim_s": sim, "wall_s": r.wall_time_s, "total_wall_s": total,
@@ -330,13 +344,13 @@ def _ros(job: Path, out: Path, stop_tick: int | None, profile: bool = False) -> 
 
 
 def _sweep_speedup(tmp: Path, quick: bool) -> dict[str, Any]:
-    job = tmp / "sweep_job.yaml"
-    deg, settle = ("2.0", "0.0") if quick else ("100.0", "0.3")   # full run: the fig8 move
-    job.write_text(_SHORT_SWEEP_JOB.replace("{deg}", deg).replace("{settle}", settle))
-    spec = tmp / "sweep.yaml"
-    spec.write_text(f"job: {job}\nrobot: null\nmode: averaged\nkeep_bags: false\n"
-                    "grid:\n  gains_si.speed_kp_A_s_per_rad[0]: [0.6, 0.7, 0.84, 1.0]\n  speed_pct: [60, 90]\n")
-    walls = {}
+    """The shipped BENCH_SWEEP on 1 and 2 workers (--quick: its runs on a 2 deg move)."""
+    spec = load_spec(BENCH_SWEEP)
+    if quick:
+        job = tmp / "sweep_job.yaml"
+        job.write_text(_SHORT_SWEEP_JOB.replace("{deg}", "2.0").replace("{settle}", "0.0"))
+        spec = dataclasses.replace(spec, job=str(job))
+    walls, sims = {}, {}
     for w in (1, 2):
         t0 = time.perf_counter()
         res = run_sweep(spec, tmp / f"sweep_w{w}", workers=w, progress=False)
@@ -344,7 +358,11 @@ def _sweep_speedup(tmp: Path, quick: bool) -> dict[str, Any]:
         bad = [r for r in res["rows"] if r["status"] != "ok"]
         if bad:
             raise RuntimeError(f"sweep run failed: {bad[0]['error']}")
-    return {"speedup": walls[1] / walls[2], "wall_1_worker_s": walls[1], "wall_2_workers_s": walls[2], "runs": 8}
+        sims[w] = sum(float(r["sim_time_s"]) for r in res["rows"])
+    n = len(spec.runs)
+    return {"speedup": walls[1] / walls[2], "wall_1_worker_s": walls[1], "wall_2_workers_s": walls[2], "runs": n,
+            "runs_per_min_2_workers": n * 60.0 / walls[2], "sim_s": sims[2], "spec": str(BENCH_SWEEP),
+            "job": spec.job}
 
 
 # --------------------------------------------------------------------------- profile
@@ -513,6 +531,14 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True, profile: bool
             r = _inprocess_rtf(DEFAULT_JOB, tmp / f"inproc_ref_{mode}", mode, end, "reference")
             res[f"inprocess_reference_{mode}_rtf"] = r["rtf"]
             res[f"inprocess_reference_{mode}"] = r
+        # a sweep run's recording: the observation topics only (median of REPEATS, as above)
+        runs = [_inprocess_rtf(DEFAULT_JOB, tmp / f"inproc_observe_{i}", "averaged", end, "fast", OBSERVE_TOPICS)
+                for i in range(reps)]
+        r = sorted(runs, key=lambda x: x["rtf"])[len(runs) // 2]
+        r["rtf_samples"] = [x["rtf"] for x in runs]
+        r["topics"] = list(OBSERVE_TOPICS)
+        res["inprocess_averaged_observe_rtf"] = r["rtf"]
+        res["inprocess_averaged_observe"] = r
 
         pc = _plant_costs(200 if quick else 5000)
         res["plant_period_us"] = pc["fast"]["us_per_period"]
@@ -547,13 +573,14 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True, profile: bool
                                 "long_wall_per_sim_s": cost(longs), "statistic": f"min of {reps}",
                                 "ratio_of_medians": cost(longs, _med) / cost(shorts, _med)}
 
-        res["sweep_speedup"] = None
+        res["sweep_speedup"] = res["sweep_runs_per_min"] = None
         try:
             sw = _sweep_speedup(tmp, quick)
             res["sweep_speedup"] = sw["speedup"]
+            res["sweep_runs_per_min"] = sw["runs_per_min_2_workers"]
             res["sweep"] = sw
         except Exception as exc:  # report, keep measuring
-            res["sweep_speedup_reason"] = f"{type(exc).__name__}: {exc}"
+            res["sweep_speedup_reason"] = res["sweep_runs_per_min_reason"] = f"{type(exc).__name__}: {exc}"
 
         res["peak_rss_mb"] = {"inprocess": long["peak_rss_mb"], "inprocess_short_job": short["peak_rss_mb"],
                               "ros": None}
