@@ -108,6 +108,11 @@ def test_direct_cdr_alignment_with_varied_lengths(n_points):
     assert messages.wire_to_cdr(m) == bytes(ts.serialize_cdr(messages.to_rosbags(m), m.msgtype))
     d = wire.encode_diagnostics(0, [wire.DiagStatus("x" * k, values=(("k" * k, "v"),)) for k in range(1, 6)])
     assert messages.wire_to_cdr(d) == bytes(ts.serialize_cdr(messages.to_rosbags(d), d.msgtype))
+    # the DiagnosticArray writer: levels, messages, empty values, non-ASCII, every string length mod 4
+    d = wire.encode_diagnostics(80, [wire.DiagStatus("n" * k, k % 3, "m" * (k % 5), "h" * (k % 4),
+                                                     tuple((f"k{j}" * (j % 3), "\u00b5" * (k + j)) for j in range(k % 4)))
+                                     for k in range(8)])
+    assert messages.wire_to_cdr(d) == bytes(ts.serialize_cdr(messages.to_rosbags(d), d.msgtype))
 
 
 def test_write_raw_passthrough_and_log_time_from_cdr(tmp_path):
@@ -188,3 +193,28 @@ def test_memory_flat_chunks_written_while_running(tmp_path):
     w.close()
     assert sizes[0] > 0 and all(b > a for a, b in zip(sizes, sizes[1:], strict=False))
     assert pending < 2**20 + 1024  # at most one 1 MiB chunk in memory
+
+
+def test_metadata_yaml_is_pyyaml_text(written, tmp_path):
+    """The bag's YAML (metadata.yaml, the rosbag2 metadata record, the QoS channel metadata) is written
+    directly where it can be: the text is PyYAML's ``dump(default_flow_style=False)``, byte for byte;
+    values it does not write plain (floats, spaces, '=', YAML 1.1 keywords) go to PyYAML itself."""
+    import yaml
+
+    path, _ = written
+    text = (path / "metadata.yaml").read_text()
+    info = yaml.safe_load(text)
+    assert text == yaml.dump(info, default_flow_style=False)
+    assert bag._yaml_dump(info["rosbag2_bagfile_information"]) == yaml.dump(info["rosbag2_bagfile_information"],
+                                                                            default_flow_style=False)
+    with pytest.raises(bag._NotPlain):
+        bag._block_yaml({"a": [1, 2]})
+    odd = {"delays": "plant.pwm=2,servo.speed_command=3", "f": 1.5, "s": "two words", "t": "true", "n": "12",
+           "e": "", "z": None, "b": False, "l": [], "d": {}, "k": [{"x": {"y": "/a/b"}, "w": -3}], "dash": "-x"}
+    for k, v in odd.items():
+        doc = {"top": {k: v, "name": "RIHS01_ab12"}}
+        assert bag._yaml_dump(doc) == yaml.dump(doc, default_flow_style=False), k
+    w = bag.BagWriter(tmp_path / "b", custom_data={"link_delay_ticks": "plant.pwm=2", "engine": "inprocess"})
+    w.close()
+    text = (tmp_path / "b" / "metadata.yaml").read_text()
+    assert text == yaml.dump(yaml.safe_load(text), default_flow_style=False)

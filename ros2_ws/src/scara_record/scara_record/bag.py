@@ -20,6 +20,8 @@ a readable bag from the complete chunks (at most the last ~1 MiB of messages is 
 
 from __future__ import annotations
 
+import functools
+import re
 import struct
 import zlib
 from collections.abc import Iterable, Iterator, Mapping
@@ -99,7 +101,85 @@ _SCHEMAS: dict[str, tuple[str, str, str]] = {}   # msgtype -> (encoding, definit
 
 
 def _yaml_dump(obj: Any) -> str:
-    return yaml.dump(obj, Dumper=_DUMPER, default_flow_style=False)
+    """``yaml.dump(obj, default_flow_style=False)``: by :func:`_block_yaml` (the same text, ~20x faster
+    than PyYAML's Python representer) where it applies, else by PyYAML."""
+    try:
+        return _block_yaml(obj)
+    except _NotPlain:
+        return yaml.dump(obj, Dumper=_DUMPER, default_flow_style=False)
+
+
+class _NotPlain(Exception):
+    """A value :func:`_block_yaml` does not write: PyYAML does."""
+
+
+_PLAIN = re.compile(r"[A-Za-z_/][A-Za-z0-9_/.\-]*")
+_YAML_RESOLVER = yaml.resolver.Resolver()
+_STR_TAG = "tag:yaml.org,2002:str"
+
+
+@functools.cache
+def _plain(s: str) -> str:
+    """A string PyYAML writes plain (unquoted): a name, path or hash that no YAML 1.1 rule reads as
+    anything but a string; '' for the empty string; any other string is :class:`_NotPlain`."""
+    if s == "":
+        return "''"
+    if _PLAIN.fullmatch(s) and _YAML_RESOLVER.resolve(yaml.ScalarNode, s, (True, False)) == _STR_TAG:
+        return s
+    raise _NotPlain(s)
+
+
+def _scalar(v: Any) -> str:
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, str):
+        return _plain(v)
+    if isinstance(v, (dict, list)) and not v:
+        return "{}" if isinstance(v, dict) else "[]"
+    raise _NotPlain(repr(v))
+
+
+def _block_map(d: dict[str, Any], indent: int, out: list[str], first: str | None = None) -> None:
+    # PyYAML's block style: keys sorted, mappings indented by 2, sequences not indented in a
+    # mapping ("- " at the key's column), a mapping in a sequence item starts after its "- "
+    pad = " " * indent
+    for i, k in enumerate(sorted(d)):
+        if not isinstance(k, str):
+            raise _NotPlain(repr(k))
+        lead = first if i == 0 and first is not None else pad
+        v = d[k]
+        if isinstance(v, dict) and v:
+            out.append(f"{lead}{_plain(k)}:\n")
+            _block_map(v, indent + 2, out)
+        elif isinstance(v, list) and v:
+            out.append(f"{lead}{_plain(k)}:\n")
+            for item in v:
+                if not (isinstance(item, dict) and item):
+                    raise _NotPlain(repr(item))
+                _block_map(item, indent + 2, out, first=pad + "- ")
+        else:
+            out.append(f"{lead}{_plain(k)}: {_scalar(v)}\n")
+
+
+def _block_yaml(obj: Any) -> str:
+    """The YAML text PyYAML's ``dump(obj, default_flow_style=False)`` gives for a non-empty mapping of
+    mappings, lists of mappings, ints, bools, None and plain strings (:func:`_plain`), written
+    directly; :class:`_NotPlain` for anything else."""
+    if not (isinstance(obj, dict) and obj):
+        raise _NotPlain(repr(obj))
+    out: list[str] = []
+    _block_map(obj, 0, out)
+    return "".join(out)
+
+
+@functools.cache
+def _qos_yaml(latched: bool) -> str:
+    """The ``offered_qos_profiles`` channel metadata of a topic (the same two texts in every bag)."""
+    return _yaml_dump([_qos_dict(_QOS_LATCHED if latched else _QOS_STREAM)]).strip()
 
 
 def _schema(msgtype: str) -> tuple[str, str, str]:
@@ -143,7 +223,8 @@ class BagWriter:
                     schema_ids[msgtype] = self._mcap.add_schema(msgtype, enc, msgdef)
                 self._qos[topic] = [_qos_dict(qos_for(topic))]
                 self._cid[topic] = self._mcap.add_channel(
-                    topic, schema_ids[msgtype], "cdr", {"offered_qos_profiles": _yaml_dump(self._qos[topic]).strip()})
+                    topic, schema_ids[msgtype], "cdr",
+                    {"offered_qos_profiles": _qos_yaml(qos_for(topic) is _QOS_LATCHED)})
         except BaseException:
             self._mcap.abort()
             raise

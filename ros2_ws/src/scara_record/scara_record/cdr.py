@@ -263,6 +263,37 @@ def _write_joint_trajectory(buf: bytearray, f: Any) -> None:
         j += 1
 
 
+def _write_diagnostic_array(buf: bytearray, f: Any) -> None:
+    """diagnostic_msgs/DiagnosticArray (every node's status every 500 ticks): header, status count, per
+    status the level byte, name, message, hardware_id and the key/value pairs: every string (and
+    count) 4-aligned, as :func:`_write` lays it out, without its per-field dispatch."""
+    _write_header(buf, f["header"])
+    sts = f["status"]
+    _align4_u32(buf, len(sts))
+    for st in sts:
+        buf.append(st["level"])
+        for s in (st["name"], st["message"], st["hardware_id"]):
+            b = s.encode()
+            _align4_u32(buf, len(b) + 1)
+            buf += b
+            buf.append(0)
+        vals = st["values"]
+        _align4_u32(buf, len(vals))
+        for kv in vals:
+            for s in (kv["key"], kv["value"]):
+                b = s.encode()
+                _align4_u32(buf, len(b) + 1)
+                buf += b
+                buf.append(0)
+
+
+def _align4_u32(buf: bytearray, n: int) -> None:
+    pad = (len(buf) - 4) & 3
+    if pad:
+        buf += _ZEROS[4 - pad]
+    buf += _U32.pack(n)
+
+
 _ZEROS = {k: b"\0" * k for k in range(1, 8)}
 _U32 = struct.Struct("<I")
 _TIME = struct.Struct("<iI")
@@ -274,6 +305,7 @@ _SPECIAL = {
     "trajectory_msgs/msg/JointTrajectoryPoint": _write_point,
     "trajectory_msgs/msg/JointTrajectory": _write_joint_trajectory,
     "sensor_msgs/msg/JointState": _write_joint_state,
+    "diagnostic_msgs/msg/DiagnosticArray": _write_diagnostic_array,
 }
 
 
