@@ -109,9 +109,9 @@ def test_direct_cdr_alignment_with_varied_lengths(n_points):
     d = wire.encode_diagnostics(0, [wire.DiagStatus("x" * k, values=(("k" * k, "v"),)) for k in range(1, 6)])
     assert messages.wire_to_cdr(d) == bytes(ts.serialize_cdr(messages.to_rosbags(d), d.msgtype))
     # the DiagnosticArray writer: levels, messages, empty values, non-ASCII, every string length mod 4
-    d = wire.encode_diagnostics(80, [wire.DiagStatus("n" * k, k % 3, "m" * (k % 5), "h" * (k % 4),
-                                                     tuple((f"k{j}" * (j % 3), "\u00b5" * (k + j)) for j in range(k % 4)))
-                                     for k in range(8)])
+    statuses = [wire.DiagStatus("n" * k, k % 3, "m" * (k % 5), "h" * (k % 4),
+                                tuple((f"k{j}" * (j % 3), "\u00b5" * (k + j)) for j in range(k % 4))) for k in range(8)]
+    d = wire.encode_diagnostics(80, statuses)
     assert messages.wire_to_cdr(d) == bytes(ts.serialize_cdr(messages.to_rosbags(d), d.msgtype))
 
 
