@@ -205,12 +205,14 @@ def test_metadata_yaml_is_pyyaml_text(written, tmp_path):
     text = (path / "metadata.yaml").read_text()
     info = yaml.safe_load(text)
     assert text == yaml.dump(info, default_flow_style=False)
-    assert bag._yaml_dump(info["rosbag2_bagfile_information"]) == yaml.dump(info["rosbag2_bagfile_information"],
-                                                                            default_flow_style=False)
+    meta = info["rosbag2_bagfile_information"]
+    assert bag._block_yaml(meta) == yaml.dump(meta, default_flow_style=False)     # the direct path, not PyYAML
+    assert bag._block_yaml(info) == text
     with pytest.raises(bag._NotPlain):
-        bag._block_yaml({"a": [1, 2]})
+        bag._block_yaml({"a": [[1, 2]]})
     odd = {"delays": "plant.pwm=2,servo.speed_command=3", "f": 1.5, "s": "two words", "t": "true", "n": "12",
-           "e": "", "z": None, "b": False, "l": [], "d": {}, "k": [{"x": {"y": "/a/b"}, "w": -3}], "dash": "-x"}
+           "e": "", "z": None, "b": False, "l": [], "d": {}, "k": [{"x": {"y": "/a/b"}, "w": -3}], "dash": "-x",
+           "seq": ["a.mcap", 3, None, "", {}], "nested": [[1]]}
     for k, v in odd.items():
         doc = {"top": {k: v, "name": "RIHS01_ab12"}}
         assert bag._yaml_dump(doc) == yaml.dump(doc, default_flow_style=False), k

@@ -158,16 +158,19 @@ def _block_map(d: dict[str, Any], indent: int, out: list[str], first: str | None
         elif isinstance(v, list) and v:
             out.append(f"{lead}{_plain(k)}:\n")
             for item in v:
-                if not (isinstance(item, dict) and item):
+                if isinstance(item, dict) and item:
+                    _block_map(item, indent + 2, out, first=pad + "- ")
+                elif isinstance(item, list) and item:
                     raise _NotPlain(repr(item))
-                _block_map(item, indent + 2, out, first=pad + "- ")
+                else:
+                    out.append(f"{pad}- {_scalar(item)}\n")
         else:
             out.append(f"{lead}{_plain(k)}: {_scalar(v)}\n")
 
 
 def _block_yaml(obj: Any) -> str:
     """The YAML text PyYAML's ``dump(obj, default_flow_style=False)`` gives for a non-empty mapping of
-    mappings, lists of mappings, ints, bools, None and plain strings (:func:`_plain`), written
+    mappings, lists (of mappings or scalars), ints, bools, None and plain strings (:func:`_plain`), written
     directly; :class:`_NotPlain` for anything else."""
     if not (isinstance(obj, dict) and obj):
         raise _NotPlain(repr(obj))
