@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from scara_common.params import DEFAULT_PATH, ParameterError, load_robot
+from scara_common.params import DEFAULT_PATH, ParameterError, load_robot, overlay_base
 
 G0 = 9.80665  # standard gravity: 1 kgf = 9.80665 N
 
@@ -245,6 +245,28 @@ def test_overlay_of_a_file_relative_and_stacked(tmp_path, default_dict):
     top = _put(tmp_path / "top.yaml", {"overlay_of": mid.name, "table1_specification": {"max_payload_kg": 3.0}})
     p = load_robot(top)
     assert p.gains.position_kp == (40.0,) * 4 and p.gains.speed_ki[0] == 30.0 and p.max_payload_kg == 3.0
+
+
+def test_loads_are_reused_only_while_every_file_read_is_unchanged(tmp_path, default_dict):
+    """load_robot keeps its result per path (runs of a sweep load the same files again and again): a
+    change of the file, or of an overlay's base, is seen at the next load; overlay_base answers the
+    same from the kept load as from the file."""
+    base = _put(tmp_path / "base.yaml", default_dict)
+    top = _put(tmp_path / "top.yaml", {"overlay_of": base.name, "table1_specification": {"max_payload_kg": 3.0}})
+    first = load_robot(top)
+    assert load_robot(top) is first and overlay_base(top) == base.resolve() and overlay_base(base) is None
+    changed = copy.deepcopy(default_dict)
+    changed["gains_si"]["position_kp_per_s"] = [41, 41, 41, 41]
+    _put(base, changed)                                    # the base changes: the overlay loads anew
+    again = load_robot(top)
+    assert again is not first and again.gains.position_kp == (41.0,) * 4 and again.max_payload_kg == 3.0
+    _put(top, {"overlay_of": base.name, "table1_specification": {"max_payload_kg": 2.0}})
+    assert load_robot(top).max_payload_kg == 2.0
+    _put(top, {**changed, "table1_specification": {**changed["table1_specification"], "max_payload_kg": 1.0}})
+    assert load_robot(top).max_payload_kg == 1.0 and overlay_base(top) is None   # no longer an overlay
+    top.write_text("not: [valid")
+    with pytest.raises(ParameterError, match="not valid YAML"):
+        load_robot(top)
 
 
 @pytest.mark.parametrize("overlay, words", [

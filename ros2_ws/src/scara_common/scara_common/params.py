@@ -356,11 +356,13 @@ def _ns(path: Path, key: str, seconds: float, tick_ns: int | None = None, *, all
 # --------------------------------------------------------------------------- loader
 
 
-def _read_yaml(path: Path) -> Any:
+def _read_yaml(path: Path, reads: list[tuple[Path, str]] | None = None) -> Any:
     try:
         text = path.read_text()
     except OSError as exc:
         raise ParameterError(path, "<file>", f"cannot read: {exc.strerror or exc}") from None
+    if reads is not None:
+        reads.append((path, text))
     try:
         return yaml.load(text, Loader=_YAML_LOADER)
     except yaml.YAMLError as exc:
@@ -405,16 +407,20 @@ def overlay_base(path: str | Path) -> Path | None:
     """The base file of an overlay (resolved; the paper's SCARA for ``overlay_of: null``), None if
     ``path`` is a complete robot file. Raises :class:`ParameterError` for an unreadable file."""
     path = Path(path)
+    hit = _LOADED.get((str(path), str(path.resolve())))
+    if hit is not None and _unchanged(hit[0]):   # a file load_robot read as it is now: its base was read next
+        return hit[0][1][0] if len(hit[0]) > 1 else None
     return _base_of(path, _read_yaml(path))
 
 
-def load_robot_data(path: str | Path | None = None, _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+def load_robot_data(path: str | Path | None = None, _seen: tuple[Path, ...] = (),
+                    _reads: list[tuple[Path, str]] | None = None) -> dict[str, Any]:
     """The robot file as one validated mapping in file units, overlays merged onto their bases.
 
     Raises :class:`ParameterError` naming the file, the key and the reason.
     """
     path = Path(path) if path is not None else DEFAULT_PATH
-    data = _read_yaml(path)
+    data = _read_yaml(path, _reads)
     base = _base_of(path, data)
     if base is not None:
         here = path.resolve()
@@ -423,7 +429,7 @@ def load_robot_data(path: str | Path | None = None, _seen: tuple[Path, ...] = ()
         if len(_seen) >= MAX_OVERLAY_DEPTH:
             raise ParameterError(path, OVERLAY_KEY, f"more than {MAX_OVERLAY_DEPTH} stacked overlays")
         try:
-            base_data = load_robot_data(base, (*_seen, here))
+            base_data = load_robot_data(base, (*_seen, here), _reads)
         except ParameterError as exc:
             raise ParameterError(path, OVERLAY_KEY, f"base robot file is invalid: {exc}") from None
         over = {k: v for k, v in data.items() if k != OVERLAY_KEY}
@@ -439,7 +445,30 @@ def load_robot(path: str | Path | None = None) -> RobotParams:
     Raises :class:`ParameterError` naming the file, the key and the reason.
     """
     path = Path(path) if path is not None else DEFAULT_PATH
-    return _convert(path, load_robot_data(path))
+    key = (str(path), str(path.resolve()))   # the source as given, the file (relative paths: the cwd)
+    hit = _LOADED.get(key)
+    if hit is not None and _unchanged(hit[0]):
+        return hit[1]
+    reads: list[tuple[Path, str]] = []
+    params = _convert(path, load_robot_data(path, _reads=reads))
+    if len(_LOADED) >= _LOADED_MAX:
+        _LOADED.pop(next(iter(_LOADED)))
+    _LOADED[key] = (tuple(reads), params)
+    return params
+
+
+#: load_robot's results by path: (the files read and their texts, the params; the file first, then
+#: its base and the base's base, if an overlay); a hit is used only while every file read still has
+#: that text (the params are immutable)
+_LOADED: dict[tuple[str, str], tuple[tuple[tuple[Path, str], ...], RobotParams]] = {}
+_LOADED_MAX = 64
+
+
+def _unchanged(reads: tuple[tuple[Path, str], ...]) -> bool:
+    try:
+        return all(p.read_text() == text for p, text in reads)
+    except OSError:
+        return False
 
 
 def standalone_robot_text(path: str | Path) -> str:

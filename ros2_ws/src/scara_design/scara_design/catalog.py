@@ -20,6 +20,10 @@ from typing import Any
 import yaml
 from scara_common.params import AXES, DEFAULT_PATH, RobotParams, load_robot, load_robot_data
 
+# libyaml's safe loader and emitter where PyYAML has them (same safe types, same text; ~10x faster)
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+
 __all__ = [
     "CATALOG_PATH",
     "MotorEntry",
@@ -67,7 +71,7 @@ class MotorEntry:
 def load_catalog(path: str | Path | None = None) -> dict[str, MotorEntry]:
     """Catalog motors by name; raises ``ValueError`` naming the entry and key on a bad file."""
     path = Path(path) if path is not None else CATALOG_PATH
-    data = yaml.safe_load(path.read_text())
+    data = yaml.load(path.read_text(), Loader=_LOADER)
     if not isinstance(data, dict) or not isinstance(data.get("motors"), dict):
         raise ValueError(f"{path}: must hold a mapping 'motors: {{name: entry}}'")
     out: dict[str, MotorEntry] = {}
@@ -209,5 +213,5 @@ def write_robot_file(
         set_dotted(raw, key, value)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(yaml.safe_dump(raw, sort_keys=False))
+    path.write_text(yaml.dump(raw, Dumper=_DUMPER, sort_keys=False))   # the text of yaml.safe_dump
     return load_robot(path)

@@ -131,6 +131,11 @@ class Job:
 # --------------------------------------------------------------------------- YAML with line numbers
 
 
+# libyaml's parser where PyYAML has it (the same nodes and marks, ~10x faster); scalars are still
+# resolved by the Python SafeLoader (_Tree._scalar)
+_COMPOSER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 class _Tree:
     """Plain Python data from a composed YAML node plus the line (1-based) of every path."""
 
@@ -138,7 +143,7 @@ class _Tree:
         self.path = path
         self.lines: dict[tuple, int] = {}
         try:
-            node = yaml.compose(text, Loader=yaml.SafeLoader)
+            node = yaml.compose(text, Loader=_COMPOSER)
         except yaml.YAMLError as exc:
             mark = getattr(exc, "problem_mark", None)
             line = mark.line + 1 if mark is not None else None
