@@ -44,7 +44,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rosbags.rosbag2 import Reader
 from scara_common.converters import round_half_away_div
 from scara_common.faults import faults_from_status
 from scara_common.kinematics import forward_kinematics, joint_to_counts
@@ -60,6 +59,7 @@ from scara_common.records import (
 )
 from scara_common.timebase import INTERP_POINTS, POSITION_TICKS, TICK_NS
 from scara_record import cdr as messages
+from scara_record import fastread
 
 __all__ = ["summarize", "summarize_run", "strict_json", "per_axis", "following_error_series", "following_error_pulses",
            "faults_from_diagnostics",
@@ -137,71 +137,49 @@ def faults_from_diagnostics(last_status: dict[str, tuple[int, list[tuple[str, st
 
 
 def _read(bag: Path) -> dict[str, Any]:
-    """The arrays the summary needs, streaming through the bag once."""
-    ts = messages.typestore()
+    """The arrays the summary needs, from one read of the bag (scara_record.fastread)."""
     axis_grid = POSITION_TICKS * TICK_NS
-    sens_t: list[int] = []
-    sens_axis_t: list[int] = []
-    sens_axis_c: list[Any] = []
-    enc_t: list[int] = []
-    enc_c: list[Any] = []
-    js_t: list[int] = []
-    setpoints: dict[int, tuple[int, ...]] = {}
-    js_q: list[Any] = []
-    js_qd: list[Any] = []
-    ms_tau: list[Any] = []
-    desired: list[Any] = []
-    counts: dict[str, int] = {}
+    wanted = (TOPIC_SENSORS, TOPIC_ENCODER, TOPIC_SETPOINT, TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DESIRED,
+              TOPIC_DIAGNOSTICS)
+    types, counts, got = fastread.raw_messages(bag, wanted)
+    none: tuple[np.ndarray, list[bytes]] = (np.zeros(0, np.int64), [])
+
+    def column(topic: str, field: int, n: int = 4) -> np.ndarray:   # 1 = position, 2 = velocity, 3 = effort
+        col = fastread.joint_state_columns(got.get(topic, none)[1])[field]
+        return np.asarray(col, dtype=float).reshape(-1, n)
+
+    sens_t, sens_raw = got.get(TOPIC_SENSORS, none)
+    if TOPIC_SENSORS in types and len(sens_t):   # the axis samples (k % 8 == 0) of /scara/sensors
+        idx = np.flatnonzero(sens_t % axis_grid == 0)
+        axis_ticks = (sens_t[idx] // TICK_NS).tolist()
+        axis_counts = np.asarray(fastread.joint_state_columns([sens_raw[i] for i in idx])[1], float).reshape(-1, 4)
+        last_ns = int(sens_t.max())
+    else:   # no /scara/sensors (an observation bag): the encoder's samples, the joint states' end
+        axis_ticks = (got.get(TOPIC_ENCODER, none)[0] // TICK_NS).tolist()
+        axis_counts = column(TOPIC_ENCODER, 1)
+        js_t = got.get(TOPIC_JOINT_STATES, none)[0]
+        last_ns = int(js_t.max()) if len(js_t) else 0
+    sp_t = got.get(TOPIC_SETPOINT, none)[0]
+    sp = column(TOPIC_SETPOINT, 1)
+    setpoints = {int(t) // TICK_NS: tuple(int(x) for x in row) for t, row in zip(sp_t.tolist(), sp, strict=True)}
     last_status: dict[str, tuple[int, list[tuple[str, str]]]] = {}
-    with Reader(bag) as reader:
-        for c in reader.connections:
-            counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
-        wanted = {TOPIC_SENSORS, TOPIC_SETPOINT, TOPIC_JOINT_STATES, TOPIC_MOTOR_STATES, TOPIC_DESIRED,
-                  TOPIC_DIAGNOSTICS}
-        if not any(c.topic == TOPIC_SENSORS for c in reader.connections):
-            wanted.add(TOPIC_ENCODER)   # an observation bag: the axis samples from the encoder topic
-        conns = [c for c in reader.connections if c.topic in wanted]
-        for conn, t, raw in reader.messages(connections=conns):
-            topic = conn.topic
-            if topic == TOPIC_SENSORS:
-                sens_t.append(t)
-                if t % axis_grid == 0:  # only axis samples are deserialised
-                    m = ts.deserialize_cdr(raw, conn.msgtype)
-                    sens_axis_t.append(t // TICK_NS)
-                    sens_axis_c.append(m.position)
-                continue
-            m = ts.deserialize_cdr(raw, conn.msgtype)
-            if topic == TOPIC_SETPOINT:
-                setpoints[t // TICK_NS] = tuple(int(x) for x in m.position)
-            elif topic == TOPIC_JOINT_STATES:
-                js_t.append(t)
-                js_q.append(m.position)
-                js_qd.append(m.velocity)
-            elif topic == TOPIC_MOTOR_STATES:
-                ms_tau.append(m.effort)
-            elif topic == TOPIC_ENCODER:
-                enc_t.append(t // TICK_NS)
-                enc_c.append(m.position)
-            elif topic == TOPIC_DIAGNOSTICS:
-                for st in m.status:   # a core status (has "faults"; not a dying node's last word)
-                    kv = [(v.key, v.value) for v in st.values]
-                    if any(k == "faults" for k, _ in kv) and (st.name not in last_status
-                                                              or t >= last_status[st.name][0]):
-                        last_status[st.name] = (t, kv)
-            else:
-                desired.append(m.position)
-    if not sens_t:   # no /scara/sensors (an observation bag): the encoder's samples, the joint states' end
-        sens_axis_t, sens_axis_c = enc_t, enc_c
-        sens_t = js_t
+    diag_t, diag_raw = got.get(TOPIC_DIAGNOSTICS, none)
+    ts = messages.typestore()
+    for i in np.argsort(diag_t, kind="stable").tolist():   # log-time order
+        t = int(diag_t[i])
+        for st in ts.deserialize_cdr(diag_raw[i], types[TOPIC_DIAGNOSTICS]).status:
+            kv = [(v.key, v.value) for v in st.values]   # a core status (has "faults"; not a dying node's last word)
+            if any(k == "faults" for k, _ in kv) and (st.name not in last_status or t >= last_status[st.name][0]):
+                last_status[st.name] = (t, kv)
     return {
-        "last_sensor_ns": max(sens_t) if sens_t else 0,
-        "axis_ticks": sens_axis_t,
-        "axis_counts": np.array(sens_axis_c, dtype=float).reshape(-1, 4),
+        "last_sensor_ns": last_ns,
+        "axis_ticks": axis_ticks,
+        "axis_counts": axis_counts,
         "setpoints": setpoints,
-        "q": np.array(js_q, dtype=float).reshape(-1, 4),
-        "qd": np.array(js_qd, dtype=float).reshape(-1, 4),
-        "tau_m": np.array(ms_tau, dtype=float).reshape(-1, 4),
-        "q_des": np.array(desired, dtype=float).reshape(-1, 4),
+        "q": column(TOPIC_JOINT_STATES, 1),
+        "qd": column(TOPIC_JOINT_STATES, 2),
+        "tau_m": column(TOPIC_MOTOR_STATES, 3),
+        "q_des": column(TOPIC_DESIRED, 1),
         "counts": counts,
         "faults": faults_from_diagnostics(last_status),
     }

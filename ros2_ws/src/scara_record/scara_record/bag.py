@@ -37,6 +37,7 @@ from scara_common.msgfields import STRING, TOPIC_TYPES, WireMsg
 from scara_common.records import TOPIC_ROBOT_DESCRIPTION
 
 from scara_record import cdr as messages
+from scara_record import fastread
 from scara_record.mcap import McapWriter
 
 __all__ = [
@@ -387,25 +388,24 @@ def multi_joint_state_arrays(
     ``others``) as their CDR bytes.
     """
     topics = list(topics)
-    rows: dict[str, tuple[list, list, list, list]] = {tp: ([], [], [], []) for tp in topics}
-    for tp, log_ns, m in iter_bag(path, topics + list(others), raw=raw_others):
-        if tp not in rows:
-            on_other(tp, log_ns, m)
-            continue
-        t, pos, vel, eff = rows[tp]
-        st = m.header.stamp
-        t.append(st.sec * 1_000_000_000 + st.nanosec)
-        pos.append(m.position)
-        vel.append(m.velocity)
-        eff.append(m.effort)
+    others = [o for o in others if o not in topics]
+    raw_set = set(raw_others)
+    types, _, got = fastread.raw_messages(path, topics + others)
+    ts = messages.typestore()
+    merged = [(int(t), i, tp, data) for tp in others if tp in got
+              for i, (t, data) in enumerate(zip(got[tp][0].tolist(), got[tp][1], strict=True))]
+    merged.sort(key=lambda r: r[0])   # log-time order across the topics (stable: publication order)
+    for t, _, tp, data in merged:
+        on_other(tp, t, data if tp in raw_set else ts.deserialize_cdr(data, types[tp]))
 
-    def stack(r: list[np.ndarray], n: int) -> np.ndarray:
-        return np.array(r, dtype=float).reshape(n, -1) if n else np.zeros((0, 4))
+    def four(a: np.ndarray, n: int) -> np.ndarray:
+        return a if n else np.zeros((0, 4))
 
     out = {}
-    for tp, (t, pos, vel, eff) in rows.items():
-        n = len(t)
-        out[tp] = (np.array(t, dtype=np.int64) / 1e9, stack(pos, n), stack(vel, n), stack(eff, n))
+    for tp in topics:
+        stamps, pos, vel, eff = fastread.joint_state_columns(got[tp][1] if tp in got else [])
+        n = len(stamps)
+        out[tp] = (stamps / 1e9, four(pos, n), four(vel, n), four(eff, n))
     return out
 
 
