@@ -27,6 +27,7 @@ bridge in freewheel (0 V: the armature is shorted through the low side, dynamic 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -186,7 +187,10 @@ class Plant(KernelFaults):
 
     def robot_description(self) -> str:
         """The URDF of the robot with the initial payload (/robot_description)."""
-        return Robot(self.params).urdf(self._payload0)
+        try:
+            return _urdf(self.params, self._payload0)
+        except TypeError:   # params that do not hash: built each time
+            return Robot(self.params).urdf(self._payload0)
 
     @property
     def locked_axes(self) -> tuple[int, ...]:
@@ -367,3 +371,9 @@ class Plant(KernelFaults):
         if -1 in codes:
             raise ValueError(f"{where}: bridge states must be rows of 4 integers in -1, 0, +1, got {states!r}")
         return s, np.array(codes, np.int64)
+
+
+@functools.lru_cache(maxsize=16)
+def _urdf(params: RobotParams, payload_kg: float) -> str:
+    """``Robot(params).urdf(payload_kg)``, kept per robot and payload (every run of a sweep sends it)."""
+    return Robot(params).urdf(payload_kg)
