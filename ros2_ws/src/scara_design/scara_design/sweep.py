@@ -97,6 +97,7 @@ __all__ = [
     "run_id",
     "execute_run",
     "run_metrics",
+    "electrical_energy",
     "run_sweep",
     "read_rows",
     "best_runs",
