@@ -1,14 +1,16 @@
 """``scripts/simulate``: run a job on the ROS graph or in-process, write bag, summary.json, report.
 
     scripts/simulate [JOB.yaml] [--engine ros|inprocess] [--out DIR] [--pwm switched|averaged]
-                     [--robot FILE] [--no-report] [--external-plant] [--compose NODES ...]
+                     [--robot FILE] [--no-report] [--external-plant | --external-drive] [--compose NODES ...]
                      [--no-progress] [--fast] [--stall-timeout S]
 
 Default job: the shipped Fig. 8 job (scara_main/jobs/fig8.yaml). Default out:
 ``runs/<job>-<engine>-<UTC timestamp>``. Default engine: ``ros`` when
 ``scara_bringup.launcher.run_ros`` exists, else ``inprocess``. ``--external-plant``: the graph
 joins the running driver's domain, ``ROS_DOMAIN_ID`` (required; every other ROS run takes a free
-domain of its own). The robot file and the job are
+domain of its own, printed on stderr and written to ``RUN_DIR/boundary.json``). ``--external-drive``:
+the same for a hardware drive that replaces servo and plant (docs/interfaces.md, "Hardware
+drivers"): only main, axis and the recorder start. The robot file and the job are
 validated (and the job planned) before anything starts: on error the CLI prints
 ``error: <file>: <line/key>: <reason>``, exits 2 and leaves no run directory.
 Exit status: 0 complete (also when a protection tripped: summary.json lists the faults),
@@ -84,6 +86,12 @@ def format_summary(s: dict[str, Any]) -> str:
         if k in s:
             lines.append(f"{k:<28} {_fmt(s[k])}")
     lines.append(f"{'faults':<28} {len(s.get('faults', []))}")
+    rt = s.get("realtime")
+    if isinstance(rt, dict):
+        lines.append(f"{'realtime rtf (asked, kept)':<28} {_fmt(rt.get('rtf_requested'))}, "
+                     f"{_fmt(rt.get('rtf_achieved'))}")
+        lines.append(f"{'deadline misses / due':<28} {rt.get('misses')} / {rt.get('due')} "
+                     f"(worst lateness {_fmt(rt.get('worst_lateness_us'))} us, overruns {rt.get('overruns')})")
     per_axis = [k for k, v in s.items() if isinstance(v, dict) and set(v) == set(AXES)]
     if per_axis:
         lines.append("")
@@ -105,6 +113,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--robot", help="robot parameter file (default: the job's robot, else the paper's SCARA)")
     ap.add_argument("--no-report", action="store_true", help="skip the HTML/PNG report")
     ap.add_argument("--external-plant", action="store_true", help="ROS engine: a driver stands in for the plant")
+    ap.add_argument("--external-drive", action="store_true",
+                    help="ROS engine: a hardware drive stands in for servo and plant (speed command in, encoder out)")
     ap.add_argument("--compose", action="append", default=[], metavar="NODES",
                     help="ROS engine: run these nodes in one process, e.g. servo,plant or all (repeatable: one "
                          "process per --compose); the others each in their own")
@@ -114,6 +124,11 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--link-delay", action="append", default=[], metavar="BLOCK.INPUT=TICKS",
                     help="a fixed link delay, e.g. plant.pwm=2 or servo.speed_command=3: a command computed "
                          "from the samples of tick k takes effect at k + TICKS (any engine; repeatable)")
+    ap.add_argument("--realtime", action="store_true",
+                    help="ROS engine: run against the wall clock (the plant's process keeps time, late commands "
+                         "are deadline misses, reported in summary.json); give the links delays to meet them")
+    ap.add_argument("--rtf", type=float, default=None, metavar="R",
+                    help="with --realtime: the real-time factor of the wall clock (default 1.0; 0.5 = half speed)")
     ap.add_argument("--stall-timeout", type=float, default=None, metavar="S",
                     help="ROS engine: wall seconds without a recorded message that count as a stalled lockstep "
                          "(default 5)")
@@ -158,19 +173,29 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.fast and engine != "inprocess":
         return _fail("--fast: only with --engine inprocess")
-    if args.external_plant and engine != "ros":
-        return _fail("--external-plant: only with --engine ros")
+    external = "--external-drive" if args.external_drive else "--external-plant" if args.external_plant else None
+    if args.external_plant and args.external_drive:
+        return _fail("--external-plant, --external-drive: give one (a drive replaces the plant too)")
+    if external and engine != "ros":
+        return _fail(f"{external}: only with --engine ros")
     domain_id = None
-    if args.external_plant:   # the driver is already running: the graph joins its domain
+    if external:   # the driver is already running: the graph joins its domain
         raw = os.environ.get("ROS_DOMAIN_ID", "")
         if not raw.strip().isdigit() or not 0 <= int(raw) <= 232:
-            return _fail("--external-plant: set ROS_DOMAIN_ID (0..232) to the domain of the running driver, "
+            return _fail(f"{external}: set ROS_DOMAIN_ID (0..232) to the domain of the running driver, "
                          f"got {raw!r}")
         domain_id = int(raw)
     try:
         delays = parse_delays(args.link_delay)
     except ValueError as exc:
         return _fail(f"--link-delay: {exc}")
+    if args.realtime and engine != "ros":
+        return _fail("--realtime: only with --engine ros")
+    if args.rtf is not None and not args.realtime:
+        return _fail("--rtf: only with --realtime")
+    rtf = 1.0 if args.rtf is None else args.rtf
+    if not (math.isfinite(rtf) and 0 < rtf <= 100):
+        return _fail(f"--rtf: must be a number in (0, 100], got {args.rtf}")
     if args.stall_timeout is not None and not args.stall_timeout > 0:
         return _fail(f"--stall-timeout: must be > 0 s, got {args.stall_timeout}")
     compose: list[tuple[str, ...]] = []
@@ -179,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
             return _fail("--compose: only with --engine ros")
         try:
             compose = [parse_group(g) for g in args.compose]
-            process_groups(compose, external_plant=args.external_plant)
+            process_groups(compose, external_plant=args.external_plant, external_drive=args.external_drive)
         except ValueError as exc:
             return _fail(f"--compose: {exc}")
     if engine == "ros" and not ros_available():
@@ -203,10 +228,13 @@ def main(argv: list[str] | None = None) -> int:
 
     progress = not args.no_progress
     if engine == "ros":
-        extra = {} if args.stall_timeout is None else {"stall_timeout_s": args.stall_timeout}
+        extra: dict[str, Any] = {} if args.stall_timeout is None else {"stall_timeout_s": args.stall_timeout}
+        if args.realtime:
+            extra.update(realtime=True, rtf=rtf)
         try:
             res = run_ros(job, args.robot, out, pwm_mode=args.pwm, external_plant=args.external_plant,
-                          compose=compose, progress=progress, domain_id=domain_id, delays=delays, **extra)
+                          compose=compose, progress=progress, domain_id=domain_id, delays=delays,
+                          external_drive=args.external_drive, **extra)
         except RosRunError as exc:   # nothing ran: e.g. the driver's domain is locked by another run
             print(f"error: ROS run failed: {exc}", file=sys.stderr)
             return 1

@@ -38,7 +38,7 @@ from typing import IO, Any
 import yaml
 from scara_common import records as c
 from scara_common import schedule
-from scara_common.graph import BLOCKS, GRAPH, link_delays
+from scara_common.graph import BLOCKS, DRIVE_GRAPH, DRIVE_REPLACES, GRAPH, link_delays
 from scara_common.params import RobotParams, load_robot
 from scara_common.timebase import tick_s
 from scara_design.summary import summarize
@@ -47,7 +47,10 @@ from scara_main.controller import from_job_file
 from scara_main.job import load_job_params
 from scara_record.bag import recover_bag
 
-__all__ = ["RosRunResult", "RosRunError", "run_ros", "expected_counts", "stalled_node", "DomainLock", "stop_processes",
+from scara_bringup.boundary import BOUNDARY_FILE, boundary_info
+
+__all__ = ["RosRunResult", "RosRunError", "run_ros", "realtime_summary", "expected_counts",
+           "stalled_node", "DomainLock", "stop_processes",
            "NODES", "STALL_TIMEOUT_S", "process_groups", "start_process"]
 
 NODES = ("main", "axis", "servo", "plant")
@@ -56,7 +59,8 @@ MODULES = {"main": "scara_main.node", "axis": "scara_axis.node", "servo": "scara
 GRACE_S = 1.5          # SIGINT -> SIGKILL grace per stop stage (nodes, then the recorder)
 POLL_S = 0.05
 STALL_TIMEOUT_S = 5.0  # wall seconds without a recorded message (after the first /clock) = stalled
-CONTROL_TOPICS = (c.TOPIC_SENSORS, c.TOPIC_PWM, c.TOPIC_SPEED_COMMAND, c.TOPIC_SETPOINT, c.TOPIC_PAYLOAD)
+CONTROL_TOPICS = (c.TOPIC_SENSORS, c.TOPIC_ENCODER, c.TOPIC_PWM, c.TOPIC_SPEED_COMMAND, c.TOPIC_SETPOINT,
+                  c.TOPIC_PAYLOAD)
 PIDS_FILE = "pids.json"  # {process: pid} of the run, written once every process is started
 QUIET_S = 0.3          # all expected messages in: wait this long without new ones (fault diagnostics)
 
@@ -88,16 +92,24 @@ class RosRunResult:
     ticking_wall_s: float = math.nan      # wall from the first /clock to the last message of the last tick (recorder)
     ticking_cpu_s: dict[str, float] = field(default_factory=dict)   # CPU per process from the first /clock on
     groups: dict[str, tuple[str, ...]] = field(default_factory=dict)   # process name -> the nodes it hosts
+    realtime: dict[str, Any] | None = None  # real time: the deadline statistics (:func:`realtime_summary`)
 
 
-def expected_counts(stop_tick: int, end_tick: int, *, external_plant: bool = False) -> dict[str, int]:
+def expected_counts(stop_tick: int, end_tick: int, *, external_plant: bool = False,
+                    external_drive: bool = False) -> dict[str, int]:
     """Messages per topic of a complete run that ends at ``stop_tick`` (plan end ``end_tick``).
 
     Every block runs at each tick of its grid in [0, stop_tick] (scara_common.schedule.expected_counts
     of the graph's declared schedules). External plant: the plant's topics are not counted.
+    External drive: the graph main, axis and the drive boundary (scara_common.graph.DRIVE_GRAPH:
+    the driver's encoder counts and /clock count, its optional topics do not).
     """
     if not 0 <= stop_tick <= end_tick:
         raise ValueError(f"stop_tick must be in [0, {end_tick}], got {stop_tick}")
+    if external_plant and external_drive:
+        raise ValueError("external_plant and external_drive exclude each other")
+    if external_drive:
+        return schedule.expected_counts(DRIVE_GRAPH, stop_tick)
     blocks = [s.block for s in GRAPH if not (external_plant and s.block == "plant")]
     out = schedule.expected_counts(GRAPH, stop_tick, blocks=blocks)
     if external_plant:   # the driver's own: its sensors count (the lockstep needs them), the rest is its affair
@@ -106,10 +118,11 @@ def expected_counts(stop_tick: int, end_tick: int, *, external_plant: bool = Fal
     return out
 
 
-def stalled_node(last: dict[str, int]) -> tuple[str, str]:
+def stalled_node(last: dict[str, int], graph: Sequence[schedule.Schedule] = GRAPH) -> tuple[str, str]:
     """(node, reason): which node a stalled lockstep waits for, from the highest recorded tick per topic
-    (scara_common.schedule.stalled_block of the graph's declared schedules)."""
-    return schedule.stalled_block(GRAPH, last)
+    (scara_common.schedule.stalled_block of the graph's declared schedules; ``DRIVE_GRAPH`` with an
+    external drive, whose block is named "drive")."""
+    return schedule.stalled_block(graph, last)
 
 
 def _proc_cpu_s(pid: int) -> float:
@@ -129,6 +142,18 @@ def _proc_state(pid: int) -> str:
     except OSError:
         return ""
     return stat[stat.rfind(")") + 2:][:1]
+
+
+def _fifo(pid: int, priority: int) -> str:
+    """Every thread of ``pid`` on SCHED_FIFO ``priority`` (real time: the recorder keeps up with the
+    nodes, whose writers would otherwise block on its full history); what was applied."""
+    try:
+        for tid in os.listdir(f"/proc/{pid}/task"):
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        print(f"[run_ros] warning: the recorder runs without SCHED_FIFO {priority}: {exc}", file=sys.stderr)
+        return f"normal ({exc})"
+    return f"SCHED_FIFO {priority}"
 
 
 class DomainLock:
@@ -224,12 +249,20 @@ def start_process(group: tuple[str, ...], params_file: Path, env: dict[str, str]
                             start_new_session=True, preexec_fn=_die_with_launcher(os.getpid()))
 
 
-def process_groups(compose: Sequence[Sequence[str]] = (), *, external_plant: bool = False
-                   ) -> dict[str, tuple[str, ...]]:
+def process_groups(compose: Sequence[Sequence[str]] = (), *, external_plant: bool = False,
+                   external_drive: bool = False) -> dict[str, tuple[str, ...]]:
     """Process name -> the blocks it hosts: every composed group as one process (named by its nodes,
-    ``"servo+plant"``), every other node alone; without the plant when a driver stands in for it."""
+    ``"servo+plant"``), every other node alone; without the plant when a driver stands in for it,
+    without the servo and the plant when a drive does (scara_common.graph.DRIVE_REPLACES)."""
     groups: list[tuple[str, ...]] = []
     taken: set[str] = set()
+    if external_drive:
+        if external_plant:
+            raise ValueError("--external-plant and --external-drive exclude each other")
+        inside = sorted({n for g in compose for n in g} & set(DRIVE_REPLACES))
+        if inside:
+            raise ValueError(f"compose: {inside} external (--external-drive replaces {' and '.join(DRIVE_REPLACES)})")
+        taken = set(DRIVE_REPLACES)   # not started here
     for g in compose:
         blocks = tuple(n for n in NODES if n in set(g))
         unknown = set(g) - set(NODES)
@@ -289,7 +322,11 @@ def stop_processes(procs: dict[str, subprocess.Popen], grace_s: float = GRACE_S,
     for p in procs.values():
         if not _reap(p, cpu):
             p.kill()
-            p.wait()
+            t_end = time.monotonic() + 5.0
+            while not _reap(p, cpu) and time.monotonic() < t_end:   # reaped with its CPU time, like the others
+                time.sleep(0.005)
+            if p.returncode is None:
+                p.wait()
     return {name: p.returncode for name, p in procs.items()}
 
 
@@ -338,7 +375,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
             stall_timeout_s: float = STALL_TIMEOUT_S, handle_signals: bool = True,
             tick_stats: bool = False, node_params: Mapping[str, Mapping[str, Any]] | None = None,
             compose: Sequence[Sequence[str]] = (), host: str = "compiled",
-            delays: Mapping[str, int] | None = None) -> RosRunResult:
+            delays: Mapping[str, int] | None = None, realtime: bool = False, rtf: float = 1.0,
+            realtime_priority: int = 10, external_drive: bool = False) -> RosRunResult:
     """Run ``job_path`` on the ROS graph into ``out_dir`` (``bag/``, ``logs/``, ``summary.json``).
 
     ``timeout_s`` (wall): default 60 s + 20x the simulated length. ``stop_tick``: end earlier
@@ -354,7 +392,15 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     ``host``: "compiled" (the block kernels run by the compiled runner, scara_bringup.compiled_host)
     or "python" (the blocks' Python faces, scara_ros.host, as ``ros2 run`` starts each node).
     ``delays``: link delays in ticks (``{"plant.pwm": 2}``, scara_common.graph.link_delays), set as
-    the receiving nodes' ``link_delay_ticks.<input>`` parameters.
+    the receiving nodes' ``link_delay_ticks.<input>`` parameters. ``realtime``: against the wall
+    clock at ``rtf`` (docs/ros.md, "Real time"; compiled host only): the process hosting the plant
+    keeps time, late commands are deadline misses (``summary["realtime"]``); a node whose primary
+    topic falls ``stall_timeout_s`` of wall time behind /clock is named as stopped;
+    ``realtime_priority``: the node processes' SCHED_FIFO priority (0: the normal scheduler).
+    ``external_drive``: start main and axis only and wait for a hardware drive on the drive boundary
+    (scara_common.graph.DRIVE; docs/interfaces.md). Either external mode: pass the driver's
+    ``domain_id``; every run prints the ROS domain it took and writes ``out_dir/boundary.json``
+    (scara_bringup.boundary).
     Returns :class:`RosRunResult`; never raises for a node failure (``returncode`` 1,
     ``failed_node``).
     """
@@ -362,13 +408,24 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     params: RobotParams = load_robot(robot_path) if robot_path is not None else load_job_params(job_path)
     end_tick = from_job_file(job_path, params)[2].end_tick
     stop = end_tick if stop_tick is None else int(stop_tick)
-    expected = expected_counts(stop, end_tick, external_plant=external_plant)
-    timeout = 60.0 + 20.0 * tick_s(stop) if timeout_s is None else float(timeout_s)
+    expected = expected_counts(stop, end_tick, external_plant=external_plant, external_drive=external_drive)
+    if realtime and host != "compiled":
+        raise ValueError("realtime: the compiled host only (the Python host runs in lockstep)")
+    if not (math.isfinite(rtf) and 0 < rtf <= 100):
+        raise ValueError(f"rtf must be a finite number in (0, 100], got {rtf}")
+    timeout = 60.0 + (max(20.0, 2.0 / rtf) if realtime else 20.0) * tick_s(stop) if timeout_s is None \
+        else float(timeout_s)
     if not stall_timeout_s > 0:
         raise ValueError(f"stall_timeout_s must be > 0, got {stall_timeout_s}")
-    groups = process_groups(compose, external_plant=external_plant)
+    groups = process_groups(compose, external_plant=external_plant, external_drive=external_drive)
     run = _Run(Path(out_dir), groups, tick_stats, domain_id, host)
-    run.prepare(_node_parameters(job_path, robot_path, stop, pwm_mode, node_params, link_delays(delays)))
+    run.graph = DRIVE_GRAPH if external_drive else GRAPH
+    _announce(run, boundary_info(job_path, robot_path, stop_tick=stop, params=params))
+    run.realtime_rtf = rtf if realtime else None
+    run.recorder_priority = max(0, int(realtime_priority) - 1) if realtime else 0
+    rt = {"realtime": True, "rtf": float(rtf), "realtime_stats_dir": str(run.realtime_dir.resolve()),
+          "realtime_priority": int(realtime_priority)} if realtime else None
+    run.prepare(_node_parameters(job_path, robot_path, stop, pwm_mode, node_params, link_delays(delays), rt))
     bar = Progress(tick_s(stop), label="ros", enabled=progress)
     try:
         with _signals(handle_signals) as got_signal:
@@ -378,17 +435,30 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
         run.stop()
         bar.close(tick_s(max(run.last_tick, 0)))
     result = run.result(stop)
+    if realtime:
+        result.realtime = realtime_summary(run.realtime_dir, rtf, result)
     if summarize and (run.bag / "metadata.yaml").exists():
         result.summary = _summary(result, run, job_path, params, robot_path, pwm_mode)
     return result
 
 
+def _announce(run: _Run, info: dict[str, Any]) -> None:
+    """Tell an external driver where the graph runs: the ROS domain on stderr, and
+    ``RUN_DIR/boundary.json`` (scara_bringup.boundary plus ``ros_domain_id``, ``discovery_range``)."""
+    env = run.env
+    info = {**info, "ros_domain_id": run.lock.id, "discovery_range": env["ROS_AUTOMATIC_DISCOVERY_RANGE"]}
+    (run.run_dir / BOUNDARY_FILE).write_text(json.dumps(info, indent=2) + "\n")
+    print(f"[run_ros] ROS_DOMAIN_ID={run.lock.id} ROS_AUTOMATIC_DISCOVERY_RANGE={info['discovery_range']} "
+          f"(driver facts: {run.run_dir / BOUNDARY_FILE})", file=sys.stderr)
+
+
 def _node_parameters(job: Path, robot: str | Path | None, stop: int, pwm_mode: str,
                      extra: Mapping[str, Mapping[str, Any]] | None, delays: Mapping[str, int] | None = None,
-                     ) -> dict[str, dict[str, Any]]:
-    """The parameters of every node of the run (docs/ros.md): the link delays as the receiving
-    nodes' ``link_delay_ticks.<input>``, then ``extra`` merged in."""
-    common: dict[str, Any] = {"record": True}
+                     realtime: Mapping[str, Any] | None = None) -> dict[str, dict[str, Any]]:
+    """The parameters of every node of the run (docs/ros.md): ``realtime`` (every node's real-time
+    parameters), the link delays as the receiving nodes' ``link_delay_ticks.<input>``, then ``extra``
+    merged in."""
+    common: dict[str, Any] = {"record": True, **(realtime or {})}
     if robot is not None:
         common["robot_file"] = str(Path(robot).resolve())
     j = str(job.resolve())
@@ -442,9 +512,13 @@ class _Run:
             raise RosRunError(f"{self.bag} already exists")
         self.logs = run_dir / "logs"
         self.logs.mkdir(exist_ok=True)
+        self.realtime_dir = run_dir / "realtime"      # the processes' deadline statistics (real time)
+        self.realtime_rtf: float | None = None
+        self.recorder_priority = 0    # real time: the recorder's SCHED_FIFO priority (below the nodes')
         self.progress_file = run_dir / "recorder_progress.json"
         self.progress_file.unlink(missing_ok=True)
         self.groups = groups
+        self.graph: Sequence[schedule.Schedule] = GRAPH   # the declared graph of the run (stall diagnosis)
         self.lock = DomainLock(domain_id)
         self.env = ros_env(self.lock.id)
         if tick_stats:
@@ -486,6 +560,8 @@ class _Run:
             if self.procs["recorder"].poll() is not None or time.monotonic() > deadline:
                 raise RosRunError("the recorder did not start (see logs/recorder.log)")
             time.sleep(POLL_S)
+        if self.recorder_priority:
+            _fifo(self.procs["recorder"].pid, self.recorder_priority)
         if got_signal["sig"] is None:
             for name, group in self.groups.items():
                 self._launch(name, lambda f, g=group, n=name: start_process(g, self.param_files[n], self.env, f,
@@ -506,6 +582,7 @@ class _Run:
         lockstep stalls, the timeout passes or a signal arrives."""
         deadline = time.monotonic() + timeout
         total, t_change, t_done = -1, time.monotonic(), None
+        control = [t for t in CONTROL_TOPICS if t in expected]   # the start-up gate of this graph
         while True:
             now = time.monotonic()
             if got_signal["sig"] is not None:
@@ -547,8 +624,10 @@ class _Run:
                     t_done = now if t_done is None or t_change > t_done else t_done
                     if now - t_done >= QUIET_S:   # every expected message in, and nothing more coming
                         return
-                elif all(counts.get(k, 0) > 0 for k in CONTROL_TOPICS) and now - t_change > stall_timeout_s:
+                elif all(counts.get(k, 0) > 0 for k in control) and now - t_change > stall_timeout_s:
                     self._stalled(prog, stall_timeout_s)
+                    return
+                elif self.realtime_rtf is not None and self._lagging(prog, stall_timeout_s):
                     return
             if now > deadline:
                 self.interrupted, self.kind = True, "timeout"
@@ -580,10 +659,29 @@ class _Run:
         if stopped:
             who, why = stopped[0], "its process is stopped (SIGSTOP)"
         else:
-            block, why = stalled_node(prog.get("last", {}))
+            block, why = stalled_node(prog.get("last", {}), self.graph)
             who = self._process_of(block)
         self._fail(who, "stalled", f"lockstep stalled: no message for {stall_timeout_s:g} s at simulated tick "
                    f"{self.last_tick}; waiting for node {who}: {why}")
+
+    def _lagging(self, prog: dict[str, Any], stall_timeout_s: float) -> bool:
+        """Real time: a node whose primary topic is ``stall_timeout_s`` of wall time behind /clock
+        stopped working (the time master runs on without it); fail naming it (or a stopped process)."""
+        last = prog.get("last", {})
+        clock = last.get(c.TOPIC_CLOCK, -1)
+        lag = round(stall_timeout_s * self.realtime_rtf / tick_s(1))
+        for s in GRAPH:
+            if self._process_of(s.block) not in self.procs or s.primary not in last:
+                continue
+            if clock - last[s.primary] > lag:
+                who = self._process_of(s.block)
+                stopped = [n for n, p in self.procs.items() if _proc_state(p.pid) in ("T", "t")]
+                why = "its process is stopped (SIGSTOP)" if who in stopped else \
+                    f"its {s.primary} stopped at tick {last[s.primary]}"
+                self._fail(who, "lagging", f"real time: node {who} fell {stall_timeout_s:g} s behind the time "
+                           f"master at simulated tick {clock}: {why}")
+                return True
+        return False
 
     def _ticking_wall(self) -> float:
         """Wall s from the first /clock to the last message of the last tick, as the recorder saw them
@@ -651,6 +749,36 @@ def _summary(result: RosRunResult, run: _Run, job_path: Path, params: RobotParam
         tick = max(run.last_tick, 0)
         faults = [{"tick": tick, "time_s": tick_s(tick), "unit": run.failed or "launcher", "axis": None,
                    "kind": run.kind, "values": {}, "message": run.message}]
-    extra = {"failure": {"node": run.failed, "kind": run.kind, "message": run.message}} if run.kind else None
+    extra: dict[str, Any] = {"failure": {"node": run.failed, "kind": run.kind, "message": run.message}} \
+        if run.kind else {}
+    if result.realtime is not None:
+        extra["realtime"] = result.realtime
     return summarize(run.run_dir, "ros", job_path, result.wall_time_s, params=params, robot_file=robot_path,
-                     pwm_mode=pwm_mode, interrupted=result.interrupted, faults=faults, extra=extra)
+                     pwm_mode=pwm_mode, interrupted=result.interrupted, faults=faults, extra=extra or None)
+
+
+def realtime_summary(stats_dir: Path, rtf: float, result: RosRunResult) -> dict[str, Any]:
+    """summary.json ``realtime``: the requested and achieved RTF (the master's clock, and simulated over
+    the recorder's ticking wall), the master's overruns, every link of every process (misses, worst
+    lateness, slack percentiles and histogram) and the totals (``miss_ratio`` = missed / due)."""
+    procs = {}
+    for f in sorted(stats_dir.glob("*.json")):
+        try:
+            procs[f.stem] = json.loads(f.read_text())
+        except (OSError, ValueError) as exc:
+            procs[f.stem] = {"error": f"unreadable: {exc}"}
+    links = {name: link for d in procs.values() for name, link in (d.get("links") or {}).items()}
+    master = next((d for d in procs.values() if d.get("master")), None)
+    clock = (master or {}).get("clock") or {}
+    due = sum(x["due"] for x in links.values())
+    misses = sum(x["misses"] for x in links.values())
+    sim = tick_s(result.end_tick)
+    wall = result.ticking_wall_s
+    return {"rtf_requested": rtf, "rtf_achieved": clock.get("rtf_achieved"),
+            "rtf_recorded": round(sim / wall, 5) if math.isfinite(wall) and wall > 0 else None,
+            "master": None if master is None else master.get("process"),
+            "overruns": clock.get("overruns"), "worst_overrun_us": clock.get("worst_overrun_us"),
+            "due": due, "misses": misses, "miss_ratio": misses / due if due else 0.0,
+            "worst_lateness_us": max((x["worst_lateness_us"] for x in links.values()), default=0.0),
+            "links": links, "processes": sorted(procs),
+            "scheduling": {n: d.get("scheduling") for n, d in procs.items()}}

@@ -89,7 +89,7 @@ class _Loader(_BASE):  # type: ignore[misc,valid-type]
     pass
 
 
-class _Dumper(yaml.SafeDumper):
+class _Dumper(getattr(yaml, "CSafeDumper", yaml.SafeDumper)):  # type: ignore[misc]  # libyaml's emitter
     pass
 
 

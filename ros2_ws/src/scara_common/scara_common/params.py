@@ -354,11 +354,15 @@ def _ns(path: Path, key: str, seconds: float, tick_ns: int | None = None, *, all
 # --------------------------------------------------------------------------- loader
 
 
-def _read_yaml(path: Path) -> Any:
+def _read_yaml(path: Path, reads: list[tuple[Path, str]] | None = None) -> Any:
     """The file's data (:func:`scara_common.inputfile.load`: UTF-8, no duplicate keys, no
-    self-containing aliases, exponent numbers as floats), its errors as :class:`ParameterError`."""
+    self-containing aliases, exponent numbers as floats), its errors as :class:`ParameterError`;
+    ``reads`` collects (path, text) of the file read (load_robot's cache)."""
     try:
-        return inputfile.load(path).data
+        text = inputfile.read_text(path)
+        if reads is not None:
+            reads.append((path, text))
+        return inputfile.parse(path, text).data
     except InputError as exc:
         raise ParameterError(exc.path, exc.field, exc.reason, exc.line) from None
 
@@ -399,16 +403,20 @@ def overlay_base(path: str | Path) -> Path | None:
     """The base file of an overlay (resolved; the paper's SCARA for ``overlay_of: null``), None if
     ``path`` is a complete robot file. Raises :class:`ParameterError` for an unreadable file."""
     path = Path(path)
+    hit = _LOADED.get((str(path), str(path.resolve())))
+    if hit is not None and _unchanged(hit[0]):   # a file load_robot read as it is now: its base was read next
+        return hit[0][1][0] if len(hit[0]) > 1 else None
     return _base_of(path, _read_yaml(path))
 
 
-def load_robot_data(path: str | Path | None = None, _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+def load_robot_data(path: str | Path | None = None, _seen: tuple[Path, ...] = (),
+                    _reads: list[tuple[Path, str]] | None = None) -> dict[str, Any]:
     """The robot file as one validated mapping in file units, overlays merged onto their bases.
 
     Raises :class:`ParameterError` naming the file, the key and the reason.
     """
     path = Path(path) if path is not None else DEFAULT_PATH
-    data = _read_yaml(path)
+    data = _read_yaml(path, _reads)
     base = _base_of(path, data)
     if base is not None:
         here = path.resolve()
@@ -417,7 +425,7 @@ def load_robot_data(path: str | Path | None = None, _seen: tuple[Path, ...] = ()
         if len(_seen) >= MAX_OVERLAY_DEPTH:
             raise ParameterError(path, OVERLAY_KEY, f"more than {MAX_OVERLAY_DEPTH} stacked overlays")
         try:
-            base_data = load_robot_data(base, (*_seen, here))
+            base_data = load_robot_data(base, (*_seen, here), _reads)
         except ParameterError as exc:
             raise ParameterError(path, OVERLAY_KEY, f"base robot file is invalid: {exc}") from None
         over = {k: v for k, v in data.items() if k != OVERLAY_KEY}
@@ -433,7 +441,30 @@ def load_robot(path: str | Path | None = None) -> RobotParams:
     Raises :class:`ParameterError` naming the file, the key and the reason.
     """
     path = Path(path) if path is not None else DEFAULT_PATH
-    return _convert(path, load_robot_data(path))
+    key = (str(path), str(path.resolve()))   # the source as given, the file (relative paths: the cwd)
+    hit = _LOADED.get(key)
+    if hit is not None and _unchanged(hit[0]):
+        return hit[1]
+    reads: list[tuple[Path, str]] = []
+    params = _convert(path, load_robot_data(path, _reads=reads))
+    if len(_LOADED) >= _LOADED_MAX:
+        _LOADED.pop(next(iter(_LOADED)))
+    _LOADED[key] = (tuple(reads), params)
+    return params
+
+
+#: load_robot's results by path: (the files read and their texts, the params; the file first, then
+#: its base and the base's base, if an overlay); a hit is used only while every file read still has
+#: that text (the params are immutable)
+_LOADED: dict[tuple[str, str], tuple[tuple[tuple[Path, str], ...], RobotParams]] = {}
+_LOADED_MAX = 64
+
+
+def _unchanged(reads: tuple[tuple[Path, str], ...]) -> bool:
+    try:
+        return all(inputfile.read_text(p) == text for p, text in reads)
+    except InputError:   # gone, unreadable, no longer UTF-8: load it again (and report that)
+        return False
 
 
 def robot_from_text(path: str | Path, text: str) -> RobotParams:

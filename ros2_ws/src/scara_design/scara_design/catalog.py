@@ -21,6 +21,9 @@ import yaml
 from scara_common import inputfile
 from scara_common.params import AXES, DEFAULT_PATH, RobotParams, load_robot, load_robot_data, robot_from_text
 
+# libyaml's safe loader and emitter where PyYAML has them (same safe types, same text; ~10x faster)
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
 __all__ = [
     "CATALOG_PATH",
     "MotorEntry",
@@ -68,7 +71,7 @@ class MotorEntry:
 def load_catalog(path: str | Path | None = None) -> dict[str, MotorEntry]:
     """Catalog motors by name; raises ``ValueError`` naming the entry and key on a bad file."""
     path = Path(path) if path is not None else CATALOG_PATH
-    data = yaml.safe_load(path.read_text())
+    data = yaml.load(path.read_text(), Loader=_LOADER)
     if not isinstance(data, dict) or not isinstance(data.get("motors"), dict):
         raise ValueError(f"{path}: must hold a mapping 'motors: {{name: entry}}'")
     out: dict[str, MotorEntry] = {}

@@ -126,6 +126,9 @@ class Job:
 # --------------------------------------------------------------------------- YAML with line numbers
 
 
+# (scara_common.inputfile: libyaml's parser where PyYAML has it, scalars resolved in Python)
+
+
 class _Tree:
     """A job file's data and the line of every path (:class:`scara_common.inputfile.Document`), its
     errors as :class:`JobError`."""
