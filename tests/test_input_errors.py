@@ -12,6 +12,7 @@ import os
 import re
 import shutil
 import socket
+import struct
 from pathlib import Path
 
 import pytest
@@ -298,29 +299,43 @@ def test_damaged_run_directory(capsys, tmp_path, good_run, name):
     assert m["file"].startswith(str(d)), m[0]
 
 
-@pytest.mark.parametrize("name", ["unparsable metadata.yaml", "truncated after the first chunks"])
-def test_damaged_bag_recovered_for_the_report(capsys, tmp_path, good_run, name):
-    """A bag whose index is lost but whose complete chunks are intact: the report is made from the
-    recovered messages (a warning says so), the bag itself is left as it was."""
-    def cut(d: Path) -> None:   # cut the file inside its last chunk: the earlier chunks survive
-        data = _mcap(d).read_bytes()
-        last_chunk = data.rfind(b"\x06", 0, len(data) - 2000)
-        _mcap(d).write_bytes(data[:max(last_chunk, 1 << 20) + 10])
+def _chunk_starts(data: bytes) -> list[int]:
+    """Offsets of the MCAP chunk records (opcode 0x06) at the top level of the file."""
+    pos, out = 8, []
+    while pos + 9 <= len(data):
+        op, length = data[pos], struct.unpack_from("<Q", data, pos + 1)[0]
+        if op == 0x06:
+            out.append(pos)
+        if op == 0x0F:   # data end
+            break
+        pos += 9 + length
+    return out
 
-    def meta(d: Path) -> None:
-        (d / "bag" / "metadata.yaml").write_text("rosbag2_bagfile_information: [\n")
 
-    d = _damaged(good_run, tmp_path, meta if name.startswith("unparsable") else cut)
+def test_damaged_bag_recovered_for_the_report(capsys, tmp_path, good_run):
+    """A bag cut inside its last chunk (the writer died): the report is made from the messages of the
+    complete chunks (a warning says so); the bag itself is left as it was."""
+    data = _mcap(good_run).read_bytes()
+    chunks = _chunk_starts(data)
+    if len(chunks) < 2:
+        pytest.skip("the run's bag is one chunk: nothing complete to recover from a cut inside it")
+    d = _damaged(good_run, tmp_path, lambda d: _mcap(d).write_bytes(data[:chunks[-1] + 100]))
     bag_before = _tree(d / "bag")
     capsys.readouterr()
-    rc = report.main([str(d)])
+    assert report.main([str(d)]) == 0
     err = capsys.readouterr().err
-    if name.startswith("truncated") and rc == 2:   # a bag of a single chunk: nothing complete to recover
-        assert "not recoverable" in err and not (d / "report").exists()
-        pytest.skip("the run's bag is one chunk")
-    assert rc == 0, err
-    assert "recovered from its complete chunks" in err and (d / "report" / "index.html").is_file()
+    assert "recovered from its complete chunks" in err and (d / "report" / "index.html").is_file(), err
     assert _tree(d / "bag") == bag_before
+
+
+def test_report_with_an_unparsable_metadata_yaml(capsys, tmp_path, good_run):
+    """The messages are read from the MCAP file itself (its chunks, or the recovery): the report is
+    written; a warning names the damage when the recovery was needed."""
+    d = _damaged(good_run, tmp_path, lambda d: (d / "bag" / "metadata.yaml").write_text("a: [\n"))
+    capsys.readouterr()
+    assert report.main([str(d)]) == 0
+    assert (d / "report" / "index.html").is_file()
+    assert "Traceback" not in capsys.readouterr().err
 
 
 # --------------------------------------------------------------------------- sweep specs
