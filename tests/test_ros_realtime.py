@@ -95,7 +95,8 @@ def test_a_controller_stopped_in_real_time_trips_the_drive_and_is_named(runs, lo
     os.kill(pids["axis"], signal.SIGSTOP)
     res = run.join(60.0)
     assert res.returncode == 1 and res.failed_node == "axis", res.message
-    assert res.summary["failure"]["kind"] == "lagging" and "stopped" in res.message
+    # named as stopped: by the real-time lag behind the master or by its state T, whichever the launcher sees first
+    assert res.summary["failure"]["kind"] in ("lagging", "stalled") and "stopped" in res.message
     assert not [n for n, pid in pids.items() if _alive(pid)]
     # the time master ran on without the axis: its clock went on, and the servo's budget tripped it
     trips = [f for name, st in _statuses(res.bag) if name == "scara_servo" for f in faults_from_status(st)]
