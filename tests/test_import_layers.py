@@ -41,7 +41,7 @@ CORES = ("scara_main", "scara_axis", "scara_servo", "scara_plant", "scara_record
 NODE_CORES = ("scara_main", "scara_axis", "scara_servo", "scara_plant")
 #: ROS client library and message packages: only the ROS layer (scara_ros, the nodes, scara_bringup)
 ROS_PACKAGES = ("rclpy", "std_msgs", "sensor_msgs", "trajectory_msgs", "rosgraph_msgs", "diagnostic_msgs",
-                "builtin_interfaces", "rcl_interfaces")
+                "builtin_interfaces", "rcl_interfaces", "lifecycle_msgs", "std_srvs")
 ROS_LAYERS = ("ros", "bringup")
 
 #: layer -> the layers its modules may import (a node layer "node:<core>" is handled in may_import)

@@ -25,6 +25,8 @@ from scara_axis.controller import AxisController
 class AxisNode(BlockNode):
     def __init__(self) -> None:
         super().__init__("scara_axis", [Param("job", "", "job file: S_-1 = its start position", existing_file)])
+
+    def configure(self) -> None:
         start = None
         if self.p["job"]:
             try:

@@ -174,6 +174,8 @@ class CompiledHost(Host):
     # ------------------------------------------------------------------ running
 
     def pump(self) -> None:
+        if not self.ticking:     # not every node of the process is active yet (scara_ros.managed)
+            return
         cr = self.runner
         st = self.stats
         clock = self.clock
@@ -221,6 +223,17 @@ class CompiledHost(Host):
                 fault = Fault(int(tick), block, None, "deadline", (
                     ("link", name), ("consecutive_misses", str(n)), ("miss_budget", str(self._budget))))
                 self._trips.append((node, inp_name, fault))
+
+    def deadline_cause(self, link: str) -> str | None:
+        """A deadline trip of ``link`` is cleared once its last command was in time."""
+        stats = self.book.links.get(link) if self.book is not None else None
+        if stats is not None and stats.consecutive:
+            return f"{link}: the last {stats.consecutive} commands missed their deadline"
+        return None
+
+    def rearm_deadline(self, link: str) -> None:
+        if self.book is not None:
+            self._tripped.discard(link)
 
     def _go_realtime(self) -> None:
         """Every remote command input has delivered once (the other processes are in their loops):
@@ -383,6 +396,7 @@ class CompiledHost(Host):
             n.get_logger().info("ready")
             if n.block == "plant":
                 self.publish(n, TOPIC_ROBOT_DESCRIPTION, 0, n.core.robot_description())
+        self.ticking = True
         if self.realtime and not self._warming:   # nothing to hear from first
             self._go_realtime()
         self.pump()

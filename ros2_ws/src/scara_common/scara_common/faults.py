@@ -15,6 +15,10 @@ unit         protections                    safe state
 ``plant``    watchdog, deadline (node)      PWM off (``Plant.trip``): bridges freewheel
 ============ ============================== ==================================================
 
+A trip is cleared by ``clear_trip()`` (the nodes' ``~/reset_fault``, docs/faults.md "Fault reset")
+once its cause is gone. A block whose managed node is inactive (its bridges off without a fault)
+carries a disable of kind :data:`INACTIVE`: ``state`` "inactive", level OK.
+
 ``status()`` of a core merges :meth:`KernelFaults.fault_status`: ``level`` (0 OK, 2 ERROR; the
 wire's ``status_from_mapping`` turns it into the DiagnosticStatus level), ``message``, ``state``
 and every fault as ``fault[i].<field>`` strings, which :func:`faults_from_status` parses back
@@ -39,6 +43,7 @@ __all__ = [
     "KINDS",
     "LEVEL_OK",
     "LEVEL_ERROR",
+    "INACTIVE",
     "Fault",
     "KernelFaults",
     "fault_values",
@@ -54,6 +59,8 @@ __all__ = [
 UNITS = ("main", "axis", "servo", "plant")
 KINDS = ("following_error", "overcurrent", "i2t", "soft_limit", "watchdog", "deadline")
 LEVEL_OK, LEVEL_ERROR = 0, 2   # diagnostic_msgs/DiagnosticStatus OK, ERROR
+#: the ``kind`` of the disable a block's lifecycle deactivation puts it in (bridges off, no fault)
+INACTIVE = "inactive"
 
 
 @dataclass(frozen=True)
@@ -112,6 +119,8 @@ def fault_values(faults: Sequence[Fault], disabled_by: Fault | None) -> dict[str
     fault as ``fault[i].<field>`` strings (tripped when ``faults`` is not empty)."""
     if faults:
         state, level, message = "tripped", LEVEL_ERROR, faults[-1].message
+    elif disabled_by is not None and disabled_by.kind == INACTIVE:
+        state, level, message = INACTIVE, LEVEL_OK, f"bridges off: node inactive since {disabled_by.time_s:.6g} s"
     elif disabled_by is not None:
         state, level, message = "disabled", LEVEL_ERROR, f"disabled by {disabled_by.message}"
     else:

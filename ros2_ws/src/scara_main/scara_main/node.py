@@ -26,6 +26,8 @@ class MainNode(BlockNode):
             Param("stop_tick", -1, "last tick of the run (-1: the plan's end tick)",
                   lambda v: None if v >= -1 else "must be >= 0 (or -1)"),
         ])
+
+    def configure(self) -> None:
         try:
             _, self.plan, self.core = from_job_file(self.p["job"], self.robot)
         except JobError as exc:

@@ -20,10 +20,11 @@ import sys
 from typing import Any
 
 from rclpy.parameter import Parameter
-from scara_common.faults import Fault
+from scara_common.faults import INACTIVE, Fault
 from scara_main.controller import from_job_file
 from scara_main.job import JobError
 from scara_ros.host import BlockNode, Host, run_nodes
+from scara_ros.managed import add_reset_service
 from scara_ros.params import NodeParameterError, Param, existing_file, one_of
 from scara_ros.watchdog import PLANT_TIMEOUT_S, WallWatchdog, check_timeout
 
@@ -46,6 +47,9 @@ class PlantNode(BlockNode):
             Param("watchdog_timeout_s", PLANT_TIMEOUT_S, "wall s without the PWM of the awaited tick "
                   "before the bridges go off (0: never)", check_timeout),
         ])
+        add_reset_service(self)
+
+    def configure(self) -> None:
         q0, stop, kg = self.p["q0"], self.p["stop_tick"], self.p["payload_kg"]
         if self.p["job"]:
             try:
@@ -74,6 +78,37 @@ class PlantNode(BlockNode):
         self.core.trip(fault)
         self.get_logger().error(f"{fault.message}: bridges off (freewheel); a late PWM is applied with the bridges off")
         host.emit_diagnostics_now(self)
+
+    def arm(self, host: Host, on: bool) -> None:
+        """Activate: the bridges follow the PWM again; deactivate: power stage off (no fault), the state kept."""
+        if on:
+            self.core.release()
+        else:
+            self.core.inhibit()
+
+    def reset_fault(self, host: Host) -> tuple[bool, str]:
+        """Clear a watchdog or deadline trip once the PWM is back (docs/faults.md): the PWM of the tick
+        it tripped at has arrived (the plant runs past it), or, in real time, the last PWM was in time."""
+        core = self.core
+        if not core.tripped:
+            d = core.disabled_by
+            if d is not None and d.kind != INACTIVE:
+                return False, f"not tripped: disabled by {d.message}"
+            return False, "no protection tripped"
+        f = core.faults[-1]
+        why = None
+        if f.kind == "watchdog" and host.runner.tick <= f.tick:
+            why = f"the PWM of tick {f.tick} has not arrived"
+        elif f.kind == "deadline":
+            why = host.deadline_cause("plant.pwm")
+        if why:
+            return False, f"{f.message}: its cause is not gone: {why}"
+        cleared = core.clear_trip()
+        wd = self.watchdogs.get("pwm")
+        if wd is not None:
+            wd.expired = False
+        host.rearm_deadline("plant.pwm")
+        return True, "cleared " + "; ".join(x.message for x in cleared)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -32,7 +32,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scara_common.faults import Fault, KernelFaults, fault_values, pwm_off_schedule
+from scara_common.faults import INACTIVE, Fault, KernelFaults, fault_values, pwm_off_schedule
 from scara_common.graph import PLANT as SCHEDULE
 from scara_common.params import N_AXES, RobotParams
 from scara_common.records import (
@@ -157,6 +157,30 @@ class Plant(KernelFaults):
         elif self.disabled_by is None:
             self._external_disable(fault)
         self.kstate[0]["off"] = 1
+
+    def inhibit(self) -> None:
+        """Power stage off without a fault (the node deactivated), the state kept, until :meth:`release`."""
+        if not self.safe_state:
+            self._external_disable(Fault(int(self.kstate[0]["tick"]), self.UNIT, None, INACTIVE))
+            self.kstate[0]["off"] = 1
+
+    def release(self) -> None:
+        """End of :meth:`inhibit` (the node activated again): the bridges follow the PWM again."""
+        d = self._disabler
+        if d is not None and d.kind == INACTIVE:
+            self._disabler = None
+            if not self.tripped:
+                self.kstate[0]["off"] = 0
+
+    def clear_trip(self) -> list[Fault]:
+        """Clear the trip (fault reset, its cause gone): the bridges follow the PWM again from the next
+        tick (unless inhibited or disabled from outside). Returns the faults cleared."""
+        cleared = list(self.faults)
+        self._external = None
+        self._latched = None
+        if self._disabler is None:
+            self.kstate[0]["off"] = 0
+        return cleared
 
     def status(self) -> dict[str, str]:
         """Deterministic key/value strings for /diagnostics (state at ``tick``, faults)."""

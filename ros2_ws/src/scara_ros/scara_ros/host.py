@@ -31,6 +31,7 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.lifecycle import LifecycleNode
 from rclpy.node import Node
 from scara_common import msgfields
 from scara_common.composition import TOPIC_DIAGNOSTICS, Diagnostics, Runner
@@ -41,7 +42,7 @@ from scara_common.schedule import Schedule
 from scara_common.timebase import TICK_NS
 from scara_record import fastcdr
 
-from scara_ros import tickstats
+from scara_ros import managed, tickstats
 from scara_ros.node_base import WaitSetLoop
 from scara_ros.params import ROBOT_FILE, NodeParameterError, Param, declare_params, load_robot_param
 from scara_ros.qos import CONTROL, LATCHED, use_transport_profile
@@ -80,8 +81,16 @@ def _decoder(topic: str) -> Callable[[bytes], Any]:
     return lambda data: from_cdr(topic, data)
 
 
-class BlockNode(Node):
-    """One block as a ROS 2 node. Subclasses declare their parameters and build ``self.core``.
+class BlockNode(LifecycleNode):
+    """One block as a ROS 2 managed (lifecycle) node. Subclasses declare their parameters
+    (``specs``) and build ``self.core`` in :meth:`configure`.
+
+    Lifecycle (docs/ros.md, "Managed bring-up"; scara_ros.managed): *configure* declares, loads and
+    validates the parameters (refused: the transition fails, the node stays unconfigured, the
+    reason is logged) and builds the core; *activate* arms the block (the first activation of every
+    node of a process starts its ticks); *deactivate* disarms it without losing state. Parameter
+    ``autostart`` (default true) makes the node configure and activate itself at start-up, as a node
+    started by hand (``ros2 run``) always did; the launcher passes false and drives the transitions.
 
     Common parameters: ``robot_file``; ``record`` (bool, default false: wait for the recorder's
     subscriptions before the first message of each topic); ``start_timeout_s`` (how long a first
@@ -92,6 +101,20 @@ class BlockNode(Node):
     def __init__(self, name: str, specs: list[Param]) -> None:
         super().__init__(name, start_parameter_services=False)
         self.block = name.removeprefix("scara_")
+        self._specs = specs
+        self.autostart = managed.declare_autostart(self)
+        self.p: dict[str, Any] = {}
+        self.robot: Any = None
+        self.core: Any = None
+        self.last_tick: int | None = None
+        self.watchdogs: dict[str, WallWatchdog] = {}
+        self.tick = 0
+        self.active = False
+        self.process: Any = None      # the scara_ros.managed.ManagedProcess of the node's process
+        self.config_error: NodeParameterError | None = None
+
+    def load(self) -> None:
+        """Declare and validate the parameters, load the robot file, build the core (:meth:`configure`)."""
         common = [
             ROBOT_FILE,
             Param("record", False, "wait for the recorder before publishing"),
@@ -100,12 +123,27 @@ class BlockNode(Node):
         ] + [Param(f"link_delay_ticks.{i}", 0, f"ticks from the {i} computed at tick k to the tick it takes "
                    f"effect at, k + d (scara_common.graph.DELAYABLE)", _delay_check)
              for i in DELAYABLE.get(self.block, ())] + REALTIME_PARAMS
-        self.p = declare_params(self, common + specs)
+        self.all_specs = common + self._specs
+        self.p = declare_params(self, self.all_specs)
         self.robot = load_robot_param(self, self.p["robot_file"])
-        self.core: Any = None
-        self.last_tick: int | None = None
-        self.watchdogs: dict[str, WallWatchdog] = {}
-        self.tick = 0
+        self.configure()
+
+    def configure(self) -> None:
+        """Build ``self.core`` (and ``last_tick``, ``watchdogs``) from ``self.p`` and ``self.robot``."""
+
+    def arm(self, host: Host, on: bool) -> None:
+        """Arm (``on``) or disarm the block's bridges once the process ticks (activate / deactivate
+        after the start; default: nothing, the block has no power stage)."""
+
+    def reset_fault(self, host: Host) -> tuple[bool, str]:
+        """Clear a tripped protection once its cause is gone (``~/reset_fault``): (cleared, message)."""
+        return False, "this node has no protection to reset"
+
+    on_configure = managed.on_configure
+    on_activate = managed.on_activate
+    on_deactivate = managed.on_deactivate
+    on_cleanup = managed.on_cleanup
+    on_shutdown = managed.on_shutdown
 
     @property
     def link_delays(self) -> dict[str, int]:
@@ -171,10 +209,15 @@ class Host:
             self._add_publisher(n, TOPIC_DIAGNOSTICS)
         self._need[TOPIC_DIAGNOSTICS] = ()
         self._gated: set[tuple[str, str]] = set()
+        self._subs: list[tuple[BlockNode, Any]] = []
         for topic in self.external_topics():
             reader = next(n for n in self.nodes if any(i.topic == topic for i in n.schedule.inputs))
-            reader.create_subscription(topic_class(topic), topic, self._receiver(topic), CONTROL, raw=True)
+            self._subs.append((reader, reader.create_subscription(topic_class(topic), topic, self._receiver(topic),
+                                                                  CONTROL, raw=True)))
         self.tick = 0
+        #: the blocks tick once every node of the process is active (scara_ros.managed): until then the
+        #: inputs that arrive are kept and nothing runs (no output, nothing drives the motors)
+        self.ticking = False
 
     def make_runner(self) -> Any:
         """The runner of the blocks (here scara_common.composition.Runner over their Python faces)."""
@@ -293,6 +336,8 @@ class Host:
     # ------------------------------------------------------------------ running
 
     def pump(self) -> None:
+        if not self.ticking:
+            return
         st = self.stats
         old = st.switch(tickstats.PHASE["step"]) if st is not None else 0
         self.runner.pump()
@@ -333,6 +378,28 @@ class Host:
             self._emit(TOPIC_DIAGNOSTICS, self.runner.tick, Diagnostics(self.runner.tick, node.get_name(),
                                                                         node.core.status()))
 
+    def emit_status(self, node: BlockNode, extra: Mapping[str, str]) -> None:
+        """/diagnostics of ``node`` at the current tick: its core's status and ``extra`` (a lifecycle
+        transition or a fault reset, recorded in the bag where it took effect)."""
+        k = self.runner.tick
+        self._emit(TOPIC_DIAGNOSTICS, k, Diagnostics(k, node.get_name(), {**node.core.status(), **extra}))
+
+    def deadline_cause(self, link: str) -> str | None:
+        """Why a deadline trip of ``link`` cannot be cleared now (lockstep: never tripped), else None."""
+        return None
+
+    def rearm_deadline(self, link: str) -> None:
+        """After a fault reset: ``link``'s misses may trip again (lockstep: nothing to do)."""
+
+    def destroy(self) -> None:
+        """Drop the publishers and subscriptions (a cleanup before the first tick)."""
+        for (name, _), pub in self._pubs.items():
+            self._node_of_name[name].destroy_publisher(pub)
+        for node, sub in self._subs:
+            node.destroy_subscription(sub)
+        self._pubs.clear()
+        self._subs.clear()
+
     def wait_acked(self, node: BlockNode, topic: str, timeout_s: float) -> bool:
         """Wait (at most ``timeout_s``) until every matched reader acknowledged ``node``'s messages on
         ``topic`` (reliable QoS); False on timeout or error. A dying node calls it for its last words."""
@@ -364,6 +431,7 @@ class Host:
         self.wait_all_subscribers()
         for n in self.nodes:
             n.get_logger().info("ready")
+        self.ticking = True
         self.pump()
 
 
@@ -382,24 +450,36 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     rclpy.init(args=sys.argv if args is None else args)
     prof = tickstats.profiler()
     nodes: list[Node] = []
-    host: Host | None = None
+    proc: managed.ManagedProcess | None = None
     loop = None
     stats = None
     code = 0
+
+    def current_host() -> Host | None:
+        return proc.host if proc is not None else None
+
     try:
         for f in factories:
             nodes.append(f())
         blocks = [n for n in nodes if isinstance(n, BlockNode)]
         stats = tickstats.enabled("+".join(n.get_name() for n in nodes))
-        if blocks:
-            host = (host_class or Host)(blocks, stats=stats)
-            host.start()
+        if blocks:   # managed nodes (scara_ros.managed): the host is built at configure, started at activate
+            cls = host_class or Host
+            proc = managed.ManagedProcess(blocks, lambda ns: cls(ns, stats=stats))
+            loop = proc.loop = WaitSetLoop(nodes, stats=stats)
+            if all(n.autostart for n in blocks):
+                managed.autostart(proc)
+            else:
+                for n in blocks:
+                    n.get_logger().info("unconfigured: waiting for the lifecycle transitions (autostart false)")
+            loop.spin(proc, proc.done)   # past their last tick the nodes stay up (the launcher stops them)
+            if proc.fatal is not None:
+                raise proc.fatal
         else:
             for n in nodes:
                 n.get_logger().info("ready")
-        target: Any = host if host is not None else nodes[0]
-        loop = WaitSetLoop(nodes, wake_period_s=getattr(target, "wake_period_s", 1.0), stats=stats)
-        loop.spin(target)   # past their last tick the nodes stay up (observers, the launcher stops them)
+            loop = WaitSetLoop(nodes, wake_period_s=getattr(nodes[0], "wake_period_s", 1.0), stats=stats)
+            loop.spin(nodes[0])
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     except NodeParameterError as exc:
@@ -408,7 +488,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     except Exception as exc:  # a fault: log it through the node whose block failed
         if nodes and not nodes[0].context.ok():   # SIGINT/SIGTERM shut the context down mid-call (e.g. a publish)
             code = 0
-        elif host is not None:
+        elif (host := current_host()) is not None:
             node = host.current_node()
             node.get_logger().fatal(f"{type(exc).__name__}: {exc}")
             node.fault(host.tick, exc, lambda t, v: host._emit(t, host.tick, v))   # type: ignore[union-attr]
@@ -421,7 +501,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
             print(f"[FATAL] {type(exc).__name__}: {exc}", file=sys.stderr)
             code = 1
     finally:
-        if host is not None:
+        if (host := current_host()) is not None:
             try:
                 host.close()
             except Exception as exc:  # noqa: BLE001 - still close the nodes

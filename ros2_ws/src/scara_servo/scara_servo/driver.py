@@ -39,9 +39,9 @@ from collections.abc import Sequence
 
 import numba
 import numpy as np
-from scara_common.faults import Fault, KernelFaults, fault_values
+from scara_common.faults import INACTIVE, Fault, KernelFaults, fault_values
 from scara_common.graph import SERVO as SCHEDULE
-from scara_common.params import N_AXES, RobotParams
+from scara_common.params import AXES, N_AXES, RobotParams
 from scara_common.records import (
     TOPIC_CURRENT_COMMAND,
     TOPIC_PWM,
@@ -151,6 +151,52 @@ class ServoDriver(KernelFaults):
 
     def _disabled_fault(self) -> Fault | None:
         return _disabled(self.state)
+
+    # ------------------------------------------------------------------ lifecycle, fault reset
+
+    def inhibit(self) -> None:
+        """Bridges off without a fault (the node deactivated): PWM off from the next :meth:`step`, the
+        state kept (counts, I^2t, tick; the loops restart from zero), until :meth:`release`. Nothing
+        to do in the safe state (the bridges are off already)."""
+        if not self.safe_state:
+            nxt = int(self.state[0]["last_tick"]) + 1
+            self._external_disable(Fault(nxt, self.UNIT, None, INACTIVE))
+            _stop(self.state, nxt, False)
+
+    def release(self) -> None:
+        """End of :meth:`inhibit` (the node activated again): PWM from the next step on."""
+        d = self._disabler
+        if d is not None and d.kind == INACTIVE:
+            self._disabler = None
+            self.state[0]["disabled"] = 0
+
+    def trip_cause(self) -> str | None:
+        """Why the latched kernel trip cannot be cleared now (its cause is still there), else None:
+        every sensed current within the overcurrent limit, every I^2t load below the trip level."""
+        s, p = self.state[0], self.kparams[0]
+        if not s["tripped"] or s["external_trip"]:
+            return None
+        over = [i for i in range(N_AXES) if abs(s["i_meas"][i]) > p["overcurrent_A"][i]]
+        hot = [i for i in range(N_AXES) if s["i2t"][i] >= p["i2t_trip"][i]]
+        if over:
+            return f"current still over the overcurrent limit on axis {', '.join(AXES[i] for i in over)}"
+        if hot:
+            loads = ", ".join(f"{AXES[i]} {s['i2t'][i] / p['i2t_trip'][i]:.3g}" for i in hot)
+            return f"I^2t load still at or above the trip level (1.0): {loads}"
+        return None
+
+    def clear_trip(self) -> list[Fault]:
+        """Clear the latched trip (CiA 402 fault reset): the loops restart from zero, PWM from the next
+        step on (unless disabled or inhibited). Returns the faults cleared."""
+        cleared = list(self.faults)
+        s = self.state[0]
+        s["tripped"] = 0
+        s["external_trip"] = 0
+        s["trip_kind"][:] = 0
+        s["trip_value"][:] = 0
+        self._external = None
+        self._latched = None
+        return cleared
 
     @staticmethod
     def _check_counts(counts: Sequence[int], what: str) -> tuple[int, ...]:

@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import sys
 
-from scara_common.faults import Fault
+from scara_common.faults import INACTIVE, Fault
 from scara_ros.host import BlockNode, Host, run_nodes
+from scara_ros.managed import add_reset_service
 from scara_ros.params import Param
 from scara_ros.watchdog import SERVO_TIMEOUT_S, WallWatchdog, check_timeout
 
@@ -30,6 +31,9 @@ class ServoNode(BlockNode):
             Param("watchdog_timeout_s", SERVO_TIMEOUT_S, "wall s without the awaited speed command "
                   "before the driver disables (0: never)", check_timeout),
         ])
+        add_reset_service(self)
+
+    def configure(self) -> None:
         self.core = ServoDriver(self.robot)
         self.watchdogs = {"speed_command": WallWatchdog(self.p["watchdog_timeout_s"], "servo", what="speed command")}
 
@@ -40,6 +44,32 @@ class ServoNode(BlockNode):
         host.drop_input("servo", "speed_command")
         self.watchdogs.pop("speed_command", None)
         host.pump()
+
+    def arm(self, host: Host, on: bool) -> None:
+        """Activate: PWM again from the next tick; deactivate: PWM off (no fault), the state kept."""
+        if on:
+            self.core.release()
+        else:
+            self.core.inhibit()
+
+    def reset_fault(self, host: Host) -> tuple[bool, str]:
+        """Clear an overcurrent, I^2t or deadline trip once its cause is gone (docs/faults.md)."""
+        core = self.core
+        if not core.tripped:
+            d = core.disabled_by
+            if d is not None and d.kind != INACTIVE:
+                return False, f"not tripped: disabled by {d.message} (that protection is latched: restart the run)"
+            return False, "no protection tripped"
+        faults = core.faults
+        kinds = {f.kind for f in faults}
+        if "watchdog" in kinds:
+            return False, f"{faults[-1].message}: the speed command stream was given up (restart the run)"
+        why = core.trip_cause() or (host.deadline_cause("servo.speed_command") if "deadline" in kinds else None)
+        if why:
+            return False, f"{faults[-1].message}: its cause is not gone: {why}"
+        cleared = core.clear_trip()
+        host.rearm_deadline("servo.speed_command")
+        return True, "cleared " + "; ".join(f.message for f in cleared)
 
 
 def main(args: list[str] | None = None) -> int:
