@@ -18,6 +18,8 @@
   <exec_depend>scara_plant</exec_depend>
   <!-- scara_axis, scara_servo, scara_plant: the launcher starts their nodes as processes -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -47,6 +47,8 @@ from scara_main.controller import from_job_file
 from scara_main.job import load_job_params
 from scara_record.bag import recover_bag
 
+from scara_bringup import lifecycle
+
 __all__ = ["RosRunResult", "RosRunError", "run_ros", "realtime_summary", "expected_counts",
            "stalled_node", "DomainLock", "stop_processes",
            "NODES", "STALL_TIMEOUT_S", "process_groups", "start_process"]
@@ -401,7 +403,7 @@ def _node_parameters(job: Path, robot: str | Path | None, stop: int, pwm_mode: s
     """The parameters of every node of the run (docs/ros.md): ``realtime`` (every node's real-time
     parameters), the link delays as the receiving nodes' ``link_delay_ticks.<input>``, then ``extra``
     merged in."""
-    common: dict[str, Any] = {"record": True, **(realtime or {})}
+    common: dict[str, Any] = {"record": True, "autostart": False, **(realtime or {})}   # the bring-up: lifecycle
     if robot is not None:
         common["robot_file"] = str(Path(robot).resolve())
     j = str(job.resolve())
@@ -465,6 +467,7 @@ class _Run:
         if tick_stats:
             self.env["SCARA_TICK_STATS"] = str((run_dir / "tickstats").resolve())   # scara_ros.tickstats.ENV
         self.procs: dict[str, subprocess.Popen] = {}
+        self.bringup: lifecycle.Bringup | None = None     # configures, then activates every node
         self.files: list[IO[bytes]] = []
         self.cpu: dict[int, float] = {}
         self.codes: dict[str, int] = {}
@@ -505,6 +508,10 @@ class _Run:
             for name, group in self.groups.items():
                 self._launch(name, lambda f, g=group, n=name: start_process(g, self.param_files[n], self.env, f,
                                                                              self.host))
+            f = open(self.logs / "lifecycle.log", "wb")  # noqa: SIM115 (closed in stop)
+            self.files.append(f)
+            self.bringup = lifecycle.Bringup([BLOCKS[b].node for g in self.groups.values() for b in g], self.env,
+                                             self.logs / "lifecycle.json", f, _die_with_launcher(os.getpid()))
         (self.run_dir / PIDS_FILE).write_text(json.dumps({n: p.pid for n, p in self.procs.items()}) + "\n")
 
     def _dead(self) -> str | None:
@@ -527,6 +534,8 @@ class _Run:
                 self.stop_signal = got_signal["sig"]
                 self.interrupted, self.kind = True, "interrupted"
                 self.message = f"interrupted by {signal.Signals(self.stop_signal).name}"
+                return
+            if self.bringup is not None and self._bringup_failed():
                 return
             dead = self._dead()
             if dead is not None:
@@ -560,6 +569,18 @@ class _Run:
                 self.message = f"timeout after {timeout:.0f} s at simulated tick {self.last_tick}"
                 return
             time.sleep(POLL_S)
+
+    def _bringup_failed(self) -> bool:
+        """The managed bring-up (scara_bringup.lifecycle) failed: fail naming the node and the reason."""
+        f = self.bringup.failure()
+        if f is None:
+            return False
+        block = f["node"].removeprefix("scara_")
+        who = self._process_of(block) if block else None
+        why = lifecycle.last_error(self.logs / f"{who}.log") if who else ""
+        self._fail(who, "lifecycle", f"node {who}: {f['transition']} failed ({f['reason']})"
+                   + (f": {why}" if why else "") + f" (see {self.logs / 'lifecycle.json'})")
+        return True
 
     def _process_of(self, block: str) -> str:
         return next((n for n, g in self.groups.items() if block in g), block)
@@ -608,6 +629,8 @@ class _Run:
         """Every node process, then the recorder (SIGINT, SIGKILL after the grace); files, lock."""
         self.wall = (self.t_complete if self.t_complete is not None and self.failed is None and not self.interrupted
                      else time.perf_counter()) - self.t0
+        if self.bringup is not None:
+            self.bringup.stop()
         rec = self.procs.pop("recorder", None)
         self.codes = stop_processes(self.procs, cpu=self.cpu)
         if rec is not None:

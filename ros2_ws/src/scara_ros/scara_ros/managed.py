@@ -32,6 +32,7 @@ hand, ``ros2 run``); the launcher passes false and drives the transitions (scara
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -69,6 +70,7 @@ class ManagedProcess:
         self.loop: Any = None
         self.fatal: BaseException | None = None      # a failure inside a transition: the process dies of it
         self.finished = False
+        self.start_pending = False   # every node active: the host starts after the answer (on_wake)
         for n in self.nodes:
             n.process = self
             n.finalized = False
@@ -89,9 +91,10 @@ class ManagedProcess:
         if h.ticking:
             node.arm(h, True)
             h.emit_status(node, {"lifecycle": "active"})
-            h.pump()
         elif all(n.active for n in self.nodes):
-            h.start()
+            # not inside the transition: the start waits for the subscribers and runs what needs no
+            # input (a process hosting every block runs the whole run there)
+            self.start_pending = True
 
     def deactivated(self, node: Any) -> None:
         node.active = False
@@ -127,7 +130,6 @@ class ManagedProcess:
         ok, message = node.reset_fault(h)
         if ok:
             h.emit_status(node, {"reset": message})
-            h.pump()
         return ok, message
 
     # ------------------------------------------------------------------ the loop's target
@@ -136,12 +138,18 @@ class ManagedProcess:
         return self.fatal is not None or self.finished
 
     def wake_deadline(self) -> float | None:
+        if self.start_pending:
+            return time.monotonic()
         h = self.host
         return h.wake_deadline() if h is not None and h.ticking else None
 
     def on_wake(self) -> None:
         h = self.host
-        if h is not None and h.ticking:
+        if self.start_pending:
+            self.start_pending = False
+            if h is not None and all(n.active for n in self.nodes):
+                h.start()
+        elif h is not None and h.ticking:
             h.on_wake()
 
     def guarded(self, what: Callable[[], Any]) -> bool:
@@ -228,3 +236,4 @@ def autostart(process: ManagedProcess) -> None:
         n.trigger_activate()
         if process.fatal is not None:
             raise process.fatal
+    process.on_wake()   # the start
