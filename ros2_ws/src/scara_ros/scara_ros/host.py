@@ -475,6 +475,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
             loop.spin(proc, proc.done)   # past their last tick the nodes stay up (the launcher stops them)
             if proc.fatal is not None:
                 raise proc.fatal
+            time.sleep(managed.FINALIZED_GRACE_S)   # every node finalized: the last answer leaves first
         else:
             for n in nodes:
                 n.get_logger().info("ready")

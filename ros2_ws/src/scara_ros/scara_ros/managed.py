@@ -48,6 +48,7 @@ __all__ = ["ManagedProcess", "declare_autostart", "add_reset_service", "autostar
 SUCCESS, FAILURE, ERROR = (TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE,
                            TransitionCallbackReturn.ERROR)
 RESET_SERVICE = "~/reset_fault"
+FINALIZED_GRACE_S = 0.3    # every node finalized: the process waits this long (the shutdown's answer) and exits
 
 
 def declare_autostart(node: Any) -> bool:
