@@ -220,8 +220,7 @@ def add_reset_service(node: Any) -> Any:
         if node.process is None or not node.process.guarded(lambda: out.append(node.process.reset(node))):
             out = [(False, "the reset failed (see the node's log)")]
         response.success, response.message = out[0]
-        (node.get_logger().warn if response.success else node.get_logger().info)(
-            f"reset_fault: {'cleared' if response.success else 'refused'}: {response.message}")
+        node.get_logger().info(f"reset_fault: {'cleared' if response.success else 'refused'}: {response.message}")
         return response
 
     return node.create_service(Trigger, RESET_SERVICE, serve)
