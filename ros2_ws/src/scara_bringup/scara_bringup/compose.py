@@ -10,6 +10,7 @@ from a params file with one section per node name (``/scara_servo: ros__paramete
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Sequence
 
@@ -57,5 +58,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     return run_nodes([NODE_CLASSES[n] for n in group], [sys.argv[0], *args[ros:]], host_class=host)
 
 
+def exit_now(code: int) -> None:
+    """Exit once :func:`scara_ros.host.run_nodes` has torn everything down, without the interpreter's
+    finalization: its last garbage collection (numba's dispatchers, rclpy's objects) took 0.6-1.8 s
+    here after a SIGINT, over the launcher's grace under load (the process was then SIGKILLed and its
+    CPU time lost to the bench); nothing is left to flush but the standard streams."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_now(main())

@@ -139,6 +139,13 @@ class BlockNode(LifecycleNode):
         """Clear a tripped protection once its cause is gone (``~/reset_fault``): (cleared, message)."""
         return False, "this node has no protection to reset"
 
+    def destroy_node(self) -> None:
+        """rclpy's LifecycleNode leaves its state machine to the interpreter's last collection, with the
+        services rclpy destroyed already (measured: +0.45 s at exit for 4 nodes, over the launcher's
+        1.5 s SIGINT grace under load): the state machine goes first, with its services."""
+        managed.destroy_state_machine(self)
+        super().destroy_node()
+
     on_configure = managed.on_configure
     on_activate = managed.on_activate
     on_deactivate = managed.on_deactivate

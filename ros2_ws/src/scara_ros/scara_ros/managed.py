@@ -164,6 +164,18 @@ class ManagedProcess:
         return True
 
 
+def destroy_state_machine(node: Any) -> None:
+    """Destroy ``node``'s rcl_lifecycle state machine and its services (before ``destroy_node``)."""
+    sm = getattr(node, "_state_machine", None)
+    if sm is None:
+        return
+    own = {node._service_change_state, node._service_get_state, node._service_get_available_states,
+           node._service_get_available_transitions, node._service_get_transition_graph}
+    node._services[:] = [s for s in node._services if s not in own]
+    sm.destroy_when_not_in_use()
+    node._state_machine = None
+
+
 def _undeclare(node: Any) -> None:
     for p in getattr(node, "all_specs", ()):
         if node.has_parameter(p.name):

@@ -38,6 +38,9 @@ class _ServiceWaker:
     (the requests stay in their queues until then, so it would not block).
     """
 
+    #: bound on one wait (ns): the thread sees a shut-down context (SIGINT) or ``close`` within it
+    POLL_NS = 200_000_000
+
     def __init__(self, ctx: Any, services: Sequence[Any], wake: Any) -> None:
         self._ctx, self._services, self._wake = ctx, list(services), wake
         self._stop = _rclpy.GuardCondition(ctx.handle)
@@ -55,7 +58,7 @@ class _ServiceWaker:
             for s in self._services:
                 ws.add_service(s.handle)
             ws.add_guard_condition(self._stop)
-            ws.wait(-1)   # the GIL is released while rcl waits
+            ws.wait(self.POLL_NS)   # the GIL is released while rcl waits
             if self._closing or not self._ctx.ok():
                 return
             if ws.get_ready_entities("service"):
@@ -73,8 +76,14 @@ class _ServiceWaker:
     def close(self) -> None:
         self._closing = True
         self._taken.set()
-        self._stop.trigger_guard_condition()
-        self._thread.join(2.0)
+        try:
+            self._stop.trigger_guard_condition()
+        except Exception:  # noqa: BLE001 - the context may be shut down: the thread's wait is bounded anyway
+            pass
+        self._thread.join(1.0)
+        if not self._thread.is_alive():   # rcl objects freed here, not by the interpreter's last collection
+            self._ws.destroy_when_not_in_use()
+            self._stop.destroy_when_not_in_use()
 
 
 class WaitSetLoop:
@@ -102,6 +111,8 @@ class WaitSetLoop:
     def refresh(self) -> None:
         """Take the nodes' current subscriptions (created or destroyed since)."""
         self._subs = [s for n in self._nodes for s in n.subscriptions]
+        if getattr(self, "_ws", None) is not None:
+            self._ws.destroy_when_not_in_use()
         self._ws = _rclpy.WaitSet(len(self._subs), 1, 0, 0, 0, 0, self._ctx.handle)
         self._by_ptr = {s.handle.pointer: s for s in self._subs}
 
@@ -172,4 +183,5 @@ class WaitSetLoop:
     def destroy(self) -> None:
         if self._waker is not None:
             self._waker.close()
+        self._ws.destroy_when_not_in_use()
         self._gc.destroy()
