@@ -53,7 +53,7 @@ class ServoNode(BlockNode):
             self.core.inhibit()
 
     def reset_fault(self, host: Host) -> tuple[bool, str]:
-        """Clear an overcurrent, I^2t or deadline trip once its cause is gone (docs/faults.md)."""
+        """Clear an overcurrent or I^2t trip once its cause is gone (docs/faults.md)."""
         core = self.core
         if not core.tripped:
             d = core.disabled_by
@@ -62,13 +62,12 @@ class ServoNode(BlockNode):
             return False, "no protection tripped"
         faults = core.faults
         kinds = {f.kind for f in faults}
-        if "watchdog" in kinds:
+        if kinds & {"watchdog", "deadline"}:   # on_watchdog gave the stream up (host.drop_input)
             return False, f"{faults[-1].message}: the speed command stream was given up (restart the run)"
-        why = core.trip_cause() or (host.deadline_cause("servo.speed_command") if "deadline" in kinds else None)
+        why = core.trip_cause()
         if why:
             return False, f"{faults[-1].message}: its cause is not gone: {why}"
         cleared = core.clear_trip()
-        host.rearm_deadline("servo.speed_command")
         return True, "cleared " + "; ".join(f.message for f in cleared)
 
 
