@@ -243,3 +243,54 @@ def test_deactivate_keeps_state_and_a_fault_reset_clears_a_trip_and_the_run_goes
         all(v["state"] == "ok" for k, v, _ in plant if k > reset[0][0])
     assert r.summary["end_tick"] == 4000 and not r.summary["interrupted"]
     assert not [n for n, pid in r.pids.items() if _alive(pid)]
+
+
+def test_real_time_deadline_trip_is_cleared_once_the_pwm_is_in_time_again(ros_client, tmp_path):
+    """Real time, every node its own process: the servo stopped (SIGSTOP) makes the plant (the time
+    master) miss its PWM deadlines until its protection trips; the reset is refused while the PWM is
+    missing, accepted once the servo is back in time; the run goes on to its end."""
+    lock, client = ros_client
+    job = tmp_path / "job.yaml"
+    job.write_text(SHORT.read_text().replace("settle: 0.05", "settle: 1.0"))
+    out = tmp_path / "run"
+    res: list = []
+    delays = {"servo.speed_command": 40, "plant.pwm": 20}     # what the separate graph meets (test_ros_realtime)
+    th = threading.Thread(target=lambda: res.append(run_ros(
+        job, None, out, progress=False, stop_tick=4000, timeout_s=240, domain_id=lock.id, stall_timeout_s=30,
+        handle_signals=False, delays=delays, realtime=True, rtf=0.1)), daemon=True)
+    lock.release()   # run_ros takes the domain; this process joins it as a client
+    th.start()
+    progress = out / "recorder_progress.json"
+    pids: dict[str, int] = {}
+    try:
+        _wait_clock(progress, 1000, th, 120.0)
+        pids = json.loads((out / "pids.json").read_text())
+        os.kill(pids["servo"], signal.SIGSTOP)
+        deadline = time.monotonic() + 20
+        while "too many deadline misses" not in (out / "logs/plant.log").read_text(errors="replace"):
+            assert time.monotonic() < deadline, "the plant's deadline protection did not trip"
+            time.sleep(0.02)
+        ok, message = client.reset("scara_plant")
+        assert ok is False and "missed their deadline" in message, message    # its cause is still there
+        os.kill(pids["servo"], signal.SIGCONT)
+        deadline = time.monotonic() + 20
+        while not ok:
+            assert time.monotonic() < deadline, f"the reset was refused: {message}"
+            time.sleep(0.05)
+            ok, message = client.reset("scara_plant")
+        assert "plant deadline" in message
+        th.join(240)
+        assert not th.is_alive()
+    finally:
+        for pid in pids.values():
+            if _alive(pid):
+                os.kill(pid, signal.SIGCONT)
+        th.join(60)
+    r = res[0]
+    assert r.returncode == 0, r.message
+    plant = [(k, dict(s.values)) for k, s in _diag(r.bag) if s.name == "scara_plant"]
+    tripped = [k for k, v in plant if v.get("fault[0].kind") == "deadline"]
+    reset = [k for k, v in plant if "reset" in v]
+    assert tripped and len(reset) == 1 and reset[0] > tripped[0], plant
+    assert all(v["state"] == "ok" for k, v in plant if k > reset[0])
+    assert not [n for n, pid in r.pids.items() if _alive(pid)]
