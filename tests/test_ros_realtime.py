@@ -3,8 +3,9 @@
 - With every deadline met, the control path of a real-time run is the lockstep run's with the same
   link delays, message for message (here against the compiled engine, which the lockstep graph
   equals: test_ros_compose.py), for the composed drive (servo+plant keeps time) and for separate
-  processes (the plant keeps time). The delays are generous and the clock slow, so a loaded CI
-  machine still meets every deadline; the deadline statistics are in summary.json and /diagnostics.
+  processes (the plant keeps time). The delays are the largest (16 ms) and the clock slow (64 and
+  160 ms of slack per command), so a loaded CI machine still meets every deadline; the deadline
+  statistics are in summary.json and /diagnostics.
 - A controller stopped in real time: the time master runs on, its misses trip the servo after the
   miss budget (a ``deadline`` fault in the bag), and the launcher names the stopped node.
 """
@@ -28,6 +29,8 @@ from test_ros_watchdog import Run, long_job, runs  # noqa: F401 - fixtures
 pytestmark = pytest.mark.ros
 
 STOP = 600
+#: runs of a deadline test: another only when the time master itself fell behind its clock (overruns)
+ATTEMPTS = 3
 #: the control path: what the blocks exchange and what the plant measures (not /diagnostics, whose
 #: real-time statuses carry the wall clock's statistics)
 CONTROL_PATH = (c.TOPIC_SENSORS, c.TOPIC_ENCODER, c.TOPIC_PWM, c.TOPIC_SPEED_COMMAND, c.TOPIC_SETPOINT,
@@ -44,17 +47,24 @@ def _statuses(bag) -> list[tuple[str, dict[str, str]]]:
 
 
 @pytest.mark.parametrize(("compose", "delays", "rtf"), [
-    ([("servo", "plant")], {"servo.speed_command": 40}, 0.25),
-    ([], {"servo.speed_command": 40, "plant.pwm": 20}, 0.1),
+    ([("servo", "plant")], {"servo.speed_command": 80}, 0.25),
+    ([], {"servo.speed_command": 80, "plant.pwm": 80}, 0.1),
 ], ids=["servo+plant", "separate"])
 def test_a_real_time_run_that_meets_its_deadlines_records_the_lockstep_control_path(tmp_path, compose, delays, rtf):
     ref = _by_topic(run_compiled(JOB, out_dir=tmp_path / "ref", progress=False, end_tick=STOP, delays=delays).bag)
-    r = run_ros(JOB, None, tmp_path / "rt", progress=False, stop_tick=STOP, timeout_s=120, compose=compose,
-                delays=delays, realtime=True, rtf=rtf)
+    for attempt in range(ATTEMPTS):
+        r = run_ros(JOB, None, tmp_path / f"rt{attempt}", progress=False, stop_tick=STOP, timeout_s=120,
+                    compose=compose, delays=delays, realtime=True, rtf=rtf)
+        rt = r.realtime or {}
+        if r.returncode != 0 or not rt.get("misses") or not rt.get("overruns"):
+            break
+        # the machine stalled the time master itself (an overrun: it ran behind its own clock and caught
+        # up in a burst), which no delay covers: the precondition "every deadline met" failed, run again
     try:
         assert r.returncode == 0, r.message
         rt = r.summary["realtime"]
-        assert rt["misses"] == 0, rt
+        assert rt["misses"] == 0, ({n: (x["misses"], x["late_arrivals"], x["worst_lateness_us"], x["slack_us"])
+                                    for n, x in rt["links"].items()}, rt["overruns"], rt["worst_overrun_us"])
         master = "servo+plant" if compose else "plant"
         assert rt["master"] == master and rt["rtf_requested"] == rtf
         remote = {"servo.speed_command", "axis.setpoint", "plant.payload"} | ({"plant.pwm"} if not compose else set())

@@ -23,6 +23,7 @@ it per link (scara_ros.deadlines.DeadlineBook), reports it in /diagnostics (``rt
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import time
@@ -183,8 +184,8 @@ class CompiledHost(Host):
             cr.rec.clear()
             old = st.switch(tickstats.PHASE["step"]) if st is not None else 0
             first = cr.tick
-            if clock is None:
-                code = cr.run()
+            if clock is None:          # lockstep; a real-time master not started yet runs tick 0 only
+                code = cr.run(1 if self.master else None)
             else:
                 code = cr.run(clock.until(time.monotonic()))
                 clock.ran(first, cr.tick, time.monotonic())
@@ -235,16 +236,35 @@ class CompiledHost(Host):
         if self.book is not None:
             self._tripped.discard(link)
 
+    def _realtime_scheduling(self) -> str:
+        """Every thread of the process on SCHED_FIFO at ``realtime_priority`` (the middleware's too: they
+        deliver the samples), the garbage collector's pauses out of the way (the objects of the start-up
+        frozen, collections rare); returns what was applied."""
+        gc.collect()
+        gc.freeze()
+        gc.set_threshold(100_000, 50, 100)
+        prio = int(self.nodes[0].p["realtime_priority"])
+        if not prio:
+            return "normal"
+        try:
+            for tid in os.listdir("/proc/self/task"):
+                os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(prio))
+        except (OSError, AttributeError) as exc:
+            self.nodes[0].get_logger().warning(f"real time without SCHED_FIFO priority {prio}: {exc}")
+            return f"normal (SCHED_FIFO {prio} refused: {exc})"
+        return f"SCHED_FIFO {prio}"
+
     def _go_realtime(self) -> None:
-        """Every remote command input has delivered once (the other processes are in their loops):
-        from the current tick on, the runner holds what is late, and the master keeps time from now."""
+        """Every remote command input has delivered its first sample (each is computed from tick 0's
+        measurements: the other processes are in their loops): from here on the runner holds what
+        is late, and the master, which ran tick 0 only, keeps time from now (tick 1 due)."""
         cr = self.runner
         cr.set_realtime()
         if self.master:
             rtf = float(self.nodes[0].p["rtf"])
             now = time.monotonic()
             self.clock = WallClock(now, tick_s(1), rtf)
-            self.clock.t0 = now - cr.tick * self.clock.period_s
+            self.clock.t0 = now - self.clock.period_s
             self.nodes[0].get_logger().info(f"real time from tick {cr.tick}: time master at rtf {rtf:g}")
 
     def _rt_status(self, node_name: str) -> dict[str, str]:
@@ -276,6 +296,7 @@ class CompiledHost(Host):
         if not self.realtime or not d:
             return
         doc = {"process": "+".join(n.block for n in self.nodes), "master": self.master,
+               "scheduling": getattr(self, "scheduling", None),
                "links": self.book.summary(), "clock": self.clock.summary() if self.clock is not None else None,
                "last_tick": self.runner.tick, "late_samples": dict(self.late)}
         path = Path(d) / f"{doc['process']}.json"
@@ -389,16 +410,19 @@ class CompiledHost(Host):
     def start(self) -> None:
         """/robot_description (the plant's, latched; the compiled runner writes the per-tick messages), then
         what needs no input yet. Real time: the process runs in lockstep until every command input
-        from another process has delivered its first sample (start-up: they are all in their loops),
-        then holds what is late; the master starts its clock there (:meth:`_go_realtime`)."""
+        from another process has delivered its first sample (start-up: they are all in their loops;
+        the master runs tick 0 only meanwhile), then holds what is late; the master starts its clock
+        there (:meth:`_go_realtime`)."""
         self.wait_all_subscribers()
         for n in self.nodes:
             n.get_logger().info("ready")
             if n.block == "plant":
                 self.publish(n, TOPIC_ROBOT_DESCRIPTION, 0, n.core.robot_description())
         self.ticking = True
-        if self.realtime and not self._warming:   # nothing to hear from first
-            self._go_realtime()
+        if self.realtime:
+            self.scheduling = self._realtime_scheduling()
+            if not self._warming:      # nothing to hear from first
+                self._go_realtime()
         self.pump()
 
     def current_node(self) -> BlockNode:

@@ -38,7 +38,7 @@ from typing import IO, Any
 import yaml
 from scara_common import records as c
 from scara_common import schedule
-from scara_common.graph import BLOCKS, GRAPH, link_delays
+from scara_common.graph import BLOCKS, DRIVE_GRAPH, DRIVE_REPLACES, GRAPH, link_delays
 from scara_common.params import RobotParams, load_robot
 from scara_common.timebase import tick_s
 from scara_design.summary import summarize
@@ -48,6 +48,7 @@ from scara_main.job import load_job_params
 from scara_record.bag import recover_bag
 
 from scara_bringup import lifecycle
+from scara_bringup.boundary import BOUNDARY_FILE, boundary_info
 
 __all__ = ["RosRunResult", "RosRunError", "run_ros", "realtime_summary", "expected_counts",
            "stalled_node", "DomainLock", "stop_processes",
@@ -59,7 +60,8 @@ MODULES = {"main": "scara_main.node", "axis": "scara_axis.node", "servo": "scara
 GRACE_S = 1.5          # SIGINT -> SIGKILL grace per stop stage (nodes, then the recorder)
 POLL_S = 0.05
 STALL_TIMEOUT_S = 5.0  # wall seconds without a recorded message (after the first /clock) = stalled
-CONTROL_TOPICS = (c.TOPIC_SENSORS, c.TOPIC_PWM, c.TOPIC_SPEED_COMMAND, c.TOPIC_SETPOINT, c.TOPIC_PAYLOAD)
+CONTROL_TOPICS = (c.TOPIC_SENSORS, c.TOPIC_ENCODER, c.TOPIC_PWM, c.TOPIC_SPEED_COMMAND, c.TOPIC_SETPOINT,
+                  c.TOPIC_PAYLOAD)
 PIDS_FILE = "pids.json"  # {process: pid} of the run, written once every process is started
 QUIET_S = 0.3          # all expected messages in: wait this long without new ones (fault diagnostics)
 
@@ -91,16 +93,24 @@ class RosRunResult:
     ticking_wall_s: float = math.nan      # wall from the first /clock to the last message of the last tick (recorder)
     ticking_cpu_s: dict[str, float] = field(default_factory=dict)   # CPU per process from the first /clock on
     groups: dict[str, tuple[str, ...]] = field(default_factory=dict)   # process name -> the nodes it hosts
+    realtime: dict[str, Any] | None = None  # real time: the deadline statistics (:func:`realtime_summary`)
 
 
-def expected_counts(stop_tick: int, end_tick: int, *, external_plant: bool = False) -> dict[str, int]:
+def expected_counts(stop_tick: int, end_tick: int, *, external_plant: bool = False,
+                    external_drive: bool = False) -> dict[str, int]:
     """Messages per topic of a complete run that ends at ``stop_tick`` (plan end ``end_tick``).
 
     Every block runs at each tick of its grid in [0, stop_tick] (scara_common.schedule.expected_counts
     of the graph's declared schedules). External plant: the plant's topics are not counted.
+    External drive: the graph main, axis and the drive boundary (scara_common.graph.DRIVE_GRAPH:
+    the driver's encoder counts and /clock count, its optional topics do not).
     """
     if not 0 <= stop_tick <= end_tick:
         raise ValueError(f"stop_tick must be in [0, {end_tick}], got {stop_tick}")
+    if external_plant and external_drive:
+        raise ValueError("external_plant and external_drive exclude each other")
+    if external_drive:
+        return schedule.expected_counts(DRIVE_GRAPH, stop_tick)
     blocks = [s.block for s in GRAPH if not (external_plant and s.block == "plant")]
     out = schedule.expected_counts(GRAPH, stop_tick, blocks=blocks)
     if external_plant:   # the driver's own: its sensors count (the lockstep needs them), the rest is its affair
@@ -109,10 +119,11 @@ def expected_counts(stop_tick: int, end_tick: int, *, external_plant: bool = Fal
     return out
 
 
-def stalled_node(last: dict[str, int]) -> tuple[str, str]:
+def stalled_node(last: dict[str, int], graph: Sequence[schedule.Schedule] = GRAPH) -> tuple[str, str]:
     """(node, reason): which node a stalled lockstep waits for, from the highest recorded tick per topic
-    (scara_common.schedule.stalled_block of the graph's declared schedules)."""
-    return schedule.stalled_block(GRAPH, last)
+    (scara_common.schedule.stalled_block of the graph's declared schedules; ``DRIVE_GRAPH`` with an
+    external drive, whose block is named "drive")."""
+    return schedule.stalled_block(graph, last)
 
 
 def _proc_cpu_s(pid: int) -> float:
@@ -132,6 +143,18 @@ def _proc_state(pid: int) -> str:
     except OSError:
         return ""
     return stat[stat.rfind(")") + 2:][:1]
+
+
+def _fifo(pid: int, priority: int) -> str:
+    """Every thread of ``pid`` on SCHED_FIFO ``priority`` (real time: the recorder keeps up with the
+    nodes, whose writers would otherwise block on its full history); what was applied."""
+    try:
+        for tid in os.listdir(f"/proc/{pid}/task"):
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        print(f"[run_ros] warning: the recorder runs without SCHED_FIFO {priority}: {exc}", file=sys.stderr)
+        return f"normal ({exc})"
+    return f"SCHED_FIFO {priority}"
 
 
 class DomainLock:
@@ -227,12 +250,20 @@ def start_process(group: tuple[str, ...], params_file: Path, env: dict[str, str]
                             start_new_session=True, preexec_fn=_die_with_launcher(os.getpid()))
 
 
-def process_groups(compose: Sequence[Sequence[str]] = (), *, external_plant: bool = False
-                   ) -> dict[str, tuple[str, ...]]:
+def process_groups(compose: Sequence[Sequence[str]] = (), *, external_plant: bool = False,
+                   external_drive: bool = False) -> dict[str, tuple[str, ...]]:
     """Process name -> the blocks it hosts: every composed group as one process (named by its nodes,
-    ``"servo+plant"``), every other node alone; without the plant when a driver stands in for it."""
+    ``"servo+plant"``), every other node alone; without the plant when a driver stands in for it,
+    without the servo and the plant when a drive does (scara_common.graph.DRIVE_REPLACES)."""
     groups: list[tuple[str, ...]] = []
     taken: set[str] = set()
+    if external_drive:
+        if external_plant:
+            raise ValueError("--external-plant and --external-drive exclude each other")
+        inside = sorted({n for g in compose for n in g} & set(DRIVE_REPLACES))
+        if inside:
+            raise ValueError(f"compose: {inside} external (--external-drive replaces {' and '.join(DRIVE_REPLACES)})")
+        taken = set(DRIVE_REPLACES)   # not started here
     for g in compose:
         blocks = tuple(n for n in NODES if n in set(g))
         unknown = set(g) - set(NODES)
@@ -292,7 +323,11 @@ def stop_processes(procs: dict[str, subprocess.Popen], grace_s: float = GRACE_S,
     for p in procs.values():
         if not _reap(p, cpu):
             p.kill()
-            p.wait()
+            t_end = time.monotonic() + 5.0
+            while not _reap(p, cpu) and time.monotonic() < t_end:   # reaped with its CPU time, like the others
+                time.sleep(0.005)
+            if p.returncode is None:
+                p.wait()
     return {name: p.returncode for name, p in procs.items()}
 
 
@@ -341,7 +376,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
             stall_timeout_s: float = STALL_TIMEOUT_S, handle_signals: bool = True,
             tick_stats: bool = False, node_params: Mapping[str, Mapping[str, Any]] | None = None,
             compose: Sequence[Sequence[str]] = (), host: str = "compiled",
-            delays: Mapping[str, int] | None = None, realtime: bool = False, rtf: float = 1.0) -> RosRunResult:
+            delays: Mapping[str, int] | None = None, realtime: bool = False, rtf: float = 1.0,
+            realtime_priority: int = 10, external_drive: bool = False) -> RosRunResult:
     """Run ``job_path`` on the ROS graph into ``out_dir`` (``bag/``, ``logs/``, ``summary.json``).
 
     ``timeout_s`` (wall): default 60 s + 20x the simulated length. ``stop_tick``: end earlier
@@ -360,7 +396,12 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     the receiving nodes' ``link_delay_ticks.<input>`` parameters. ``realtime``: against the wall
     clock at ``rtf`` (docs/ros.md, "Real time"; compiled host only): the process hosting the plant
     keeps time, late commands are deadline misses (``summary["realtime"]``); a node whose primary
-    topic falls ``stall_timeout_s`` of wall time behind /clock is named as stopped.
+    topic falls ``stall_timeout_s`` of wall time behind /clock is named as stopped;
+    ``realtime_priority``: the node processes' SCHED_FIFO priority (0: the normal scheduler).
+    ``external_drive``: start main and axis only and wait for a hardware drive on the drive boundary
+    (scara_common.graph.DRIVE; docs/interfaces.md). Either external mode: pass the driver's
+    ``domain_id``; every run prints the ROS domain it took and writes ``out_dir/boundary.json``
+    (scara_bringup.boundary).
     Returns :class:`RosRunResult`; never raises for a node failure (``returncode`` 1,
     ``failed_node``).
     """
@@ -368,7 +409,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     params: RobotParams = load_robot(robot_path) if robot_path is not None else load_job_params(job_path)
     end_tick = from_job_file(job_path, params)[2].end_tick
     stop = end_tick if stop_tick is None else int(stop_tick)
-    expected = expected_counts(stop, end_tick, external_plant=external_plant)
+    expected = expected_counts(stop, end_tick, external_plant=external_plant, external_drive=external_drive)
     if realtime and host != "compiled":
         raise ValueError("realtime: the compiled host only (the Python host runs in lockstep)")
     if not (math.isfinite(rtf) and 0 < rtf <= 100):
@@ -377,11 +418,14 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
         else float(timeout_s)
     if not stall_timeout_s > 0:
         raise ValueError(f"stall_timeout_s must be > 0, got {stall_timeout_s}")
-    groups = process_groups(compose, external_plant=external_plant)
+    groups = process_groups(compose, external_plant=external_plant, external_drive=external_drive)
     run = _Run(Path(out_dir), groups, tick_stats, domain_id, host)
+    run.graph = DRIVE_GRAPH if external_drive else GRAPH
+    _announce(run, boundary_info(job_path, robot_path, stop_tick=stop, params=params))
     run.realtime_rtf = rtf if realtime else None
-    rt = {"realtime": True, "rtf": float(rtf), "realtime_stats_dir": str(run.realtime_dir.resolve())} \
-        if realtime else None
+    run.recorder_priority = max(0, int(realtime_priority) - 1) if realtime else 0
+    rt = {"realtime": True, "rtf": float(rtf), "realtime_stats_dir": str(run.realtime_dir.resolve()),
+          "realtime_priority": int(realtime_priority)} if realtime else None
     run.prepare(_node_parameters(job_path, robot_path, stop, pwm_mode, node_params, link_delays(delays), rt))
     bar = Progress(tick_s(stop), label="ros", enabled=progress)
     try:
@@ -392,9 +436,21 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
         run.stop()
         bar.close(tick_s(max(run.last_tick, 0)))
     result = run.result(stop)
+    if realtime:
+        result.realtime = realtime_summary(run.realtime_dir, rtf, result)
     if summarize and (run.bag / "metadata.yaml").exists():
         result.summary = _summary(result, run, job_path, params, robot_path, pwm_mode)
     return result
+
+
+def _announce(run: _Run, info: dict[str, Any]) -> None:
+    """Tell an external driver where the graph runs: the ROS domain on stderr, and
+    ``RUN_DIR/boundary.json`` (scara_bringup.boundary plus ``ros_domain_id``, ``discovery_range``)."""
+    env = run.env
+    info = {**info, "ros_domain_id": run.lock.id, "discovery_range": env["ROS_AUTOMATIC_DISCOVERY_RANGE"]}
+    (run.run_dir / BOUNDARY_FILE).write_text(json.dumps(info, indent=2) + "\n")
+    print(f"[run_ros] ROS_DOMAIN_ID={run.lock.id} ROS_AUTOMATIC_DISCOVERY_RANGE={info['discovery_range']} "
+          f"(driver facts: {run.run_dir / BOUNDARY_FILE})", file=sys.stderr)
 
 
 def _node_parameters(job: Path, robot: str | Path | None, stop: int, pwm_mode: str,
@@ -459,9 +515,11 @@ class _Run:
         self.logs.mkdir(exist_ok=True)
         self.realtime_dir = run_dir / "realtime"      # the processes' deadline statistics (real time)
         self.realtime_rtf: float | None = None
+        self.recorder_priority = 0    # real time: the recorder's SCHED_FIFO priority (below the nodes')
         self.progress_file = run_dir / "recorder_progress.json"
         self.progress_file.unlink(missing_ok=True)
         self.groups = groups
+        self.graph: Sequence[schedule.Schedule] = GRAPH   # the declared graph of the run (stall diagnosis)
         self.lock = DomainLock(domain_id)
         self.env = ros_env(self.lock.id)
         if tick_stats:
@@ -504,6 +562,8 @@ class _Run:
             if self.procs["recorder"].poll() is not None or time.monotonic() > deadline:
                 raise RosRunError("the recorder did not start (see logs/recorder.log)")
             time.sleep(POLL_S)
+        if self.recorder_priority:
+            _fifo(self.procs["recorder"].pid, self.recorder_priority)
         if got_signal["sig"] is None:
             for name, group in self.groups.items():
                 self._launch(name, lambda f, g=group, n=name: start_process(g, self.param_files[n], self.env, f,
@@ -528,6 +588,7 @@ class _Run:
         lockstep stalls, the timeout passes or a signal arrives."""
         deadline = time.monotonic() + timeout
         total, t_change, t_done = -1, time.monotonic(), None
+        control = [t for t in CONTROL_TOPICS if t in expected]   # the start-up gate of this graph
         while True:
             now = time.monotonic()
             if got_signal["sig"] is not None:
@@ -559,7 +620,7 @@ class _Run:
                     t_done = now if t_done is None or t_change > t_done else t_done
                     if now - t_done >= QUIET_S:   # every expected message in, and nothing more coming
                         return
-                elif all(counts.get(k, 0) > 0 for k in CONTROL_TOPICS) and now - t_change > stall_timeout_s:
+                elif all(counts.get(k, 0) > 0 for k in control) and now - t_change > stall_timeout_s:
                     self._stalled(prog, stall_timeout_s)
                     return
                 elif self.realtime_rtf is not None and self._lagging(prog, stall_timeout_s):
@@ -590,7 +651,7 @@ class _Run:
         if stopped:
             who, why = stopped[0], "its process is stopped (SIGSTOP)"
         else:
-            block, why = stalled_node(prog.get("last", {}))
+            block, why = stalled_node(prog.get("last", {}), self.graph)
             who = self._process_of(block)
         self._fail(who, "stalled", f"lockstep stalled: no message for {stall_timeout_s:g} s at simulated tick "
                    f"{self.last_tick}; waiting for node {who}: {why}")
@@ -684,8 +745,8 @@ def _summary(result: RosRunResult, run: _Run, job_path: Path, params: RobotParam
                    "kind": run.kind, "values": {}, "message": run.message}]
     extra: dict[str, Any] = {"failure": {"node": run.failed, "kind": run.kind, "message": run.message}} \
         if run.kind else {}
-    if run.realtime_rtf is not None:
-        extra["realtime"] = realtime_summary(run.realtime_dir, run.realtime_rtf, result)
+    if result.realtime is not None:
+        extra["realtime"] = result.realtime
     return summarize(run.run_dir, "ros", job_path, result.wall_time_s, params=params, robot_file=robot_path,
                      pwm_mode=pwm_mode, interrupted=result.interrupted, faults=faults, extra=extra or None)
 
@@ -713,4 +774,5 @@ def realtime_summary(stats_dir: Path, rtf: float, result: RosRunResult) -> dict[
             "overruns": clock.get("overruns"), "worst_overrun_us": clock.get("worst_overrun_us"),
             "due": due, "misses": misses, "miss_ratio": misses / due if due else 0.0,
             "worst_lateness_us": max((x["worst_lateness_us"] for x in links.values()), default=0.0),
-            "links": links, "processes": sorted(procs)}
+            "links": links, "processes": sorted(procs),
+            "scheduling": {n: d.get("scheduling") for n, d in procs.items()}}
