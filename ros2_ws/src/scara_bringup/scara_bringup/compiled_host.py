@@ -64,6 +64,9 @@ _RING_KIND = {TOPIC_SENSORS: "sensors", TOPIC_ENCODER: "encoder", TOPIC_SETPOINT
 #: the deadline inputs of the runner's event log (scara_engine.compiled_loop.EV_*): link name, topic
 DEADLINE_LINKS = {loop.EV_PWM: ("plant.pwm", TOPIC_PWM), loop.EV_CMD: ("servo.speed_command", TOPIC_SPEED_COMMAND),
                   loop.EV_SETP: ("axis.setpoint", TOPIC_SETPOINT), loop.EV_PAY: ("plant.payload", TOPIC_PAYLOAD)}
+#: a time master this far (wall s) behind its own clock stops with an error: it cannot keep its rtf
+#: (an overload), and on SCHED_FIFO catching up forever would starve every other process
+OVERLOAD_S = 5.0
 #: the links whose misses trip the receiving node after ``miss_budget`` in a row (the command links of
 #: the drive: bridges off); a late setpoint or payload is held and counted only (the axis stops at
 #: its last setpoint, the plant keeps its payload)
@@ -187,8 +190,13 @@ class CompiledHost(Host):
             first = cr.tick
             if clock is None:          # lockstep; a real-time master not started yet runs tick 0 only
                 code = cr.run(1 if self.master else None)
-            else:
-                code = cr.run(clock.until(time.monotonic()))
+            else:   # the master: the ticks due, at most one record block, then back to the wait set
+                now = time.monotonic()
+                behind = now - clock.due(first)
+                if behind > OVERLOAD_S and not cr.done:
+                    raise RuntimeError(f"real time: {behind:.2f} s behind its own clock at tick {first}: this "
+                                       f"process cannot keep rtf {clock.rtf:g} (overload; more than {OVERLOAD_S:g} s)")
+                code = cr.run(clock.until(now))
                 clock.ran(first, cr.tick, time.monotonic())
             if st is not None:
                 st.switch(old)
@@ -197,7 +205,7 @@ class CompiledHost(Host):
                 self._book_events()
             if st is not None:
                 st.close_ticks(cr.tick)
-            if code != loop.FULL:
+            if code != loop.FULL or clock is not None:
                 break
         self.tick = cr.tick
         self._watch()

@@ -145,6 +145,22 @@ def _proc_state(pid: int) -> str:
     return stat[stat.rfind(")") + 2:][:1]
 
 
+def _launcher_priority(priority: int, restore: tuple[int, int] | None = None) -> tuple[int, int] | None:
+    """Real time: the launcher's thread on SCHED_FIFO above the nodes (it must always be able to stop
+    them), ``priority`` 0 with ``restore``: back to what it was. Returns the policy to restore."""
+    try:
+        if restore is not None:
+            os.sched_setscheduler(0, restore[0], os.sched_param(restore[1]))
+            return None
+        if not priority:
+            return None
+        old = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return old
+    except (OSError, AttributeError):
+        return None
+
+
 def _fifo(pid: int, priority: int) -> str:
     """Every thread of ``pid`` on SCHED_FIFO ``priority`` (real time: the recorder keeps up with the
     nodes, whose writers would otherwise block on its full history); what was applied."""
@@ -428,12 +444,14 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
           "realtime_priority": int(realtime_priority)} if realtime else None
     run.prepare(_node_parameters(job_path, robot_path, stop, pwm_mode, node_params, link_delays(delays), rt))
     bar = Progress(tick_s(stop), label="ros", enabled=progress)
+    sched = _launcher_priority(int(realtime_priority) + 1 if realtime and realtime_priority else 0)
     try:
         with _signals(handle_signals) as got_signal:
             run.start(got_signal)
             run.poll(expected, timeout, stall_timeout_s, got_signal, bar)
     finally:
         run.stop()
+        _launcher_priority(0, sched)
         bar.close(tick_s(max(run.last_tick, 0)))
     result = run.result(stop)
     if realtime:

@@ -49,7 +49,6 @@ take / decode / step / convert / publish / write, its CPU, and the critical path
 
 from __future__ import annotations
 
-import argparse
 import cProfile
 import dataclasses
 import importlib.metadata
@@ -67,6 +66,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from scara_common import inputfile
 from scara_common import records as c
 from scara_common.params import load_robot
 from scara_engine.compiled import run_compiled
@@ -697,7 +697,8 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] == "--child":
         return _child_main(argv[1], argv[2], argv[3], int(argv[4]))
-    ap = argparse.ArgumentParser(prog="scripts/bench", description=__doc__.splitlines()[0])
+    ap = inputfile.ArgumentParser(prog="scripts/bench", description=__doc__.splitlines()[0],
+                                  epilog=inputfile.exit_status_help())
     ap.add_argument("--quick", action="store_true", help="short runs (seconds, for tests)")
     ap.add_argument("--out", default="runs/bench.json", help="JSON output (default runs/bench.json)")
     ap.add_argument("--profile", action="store_true", help="cProfile table of the in-process tick loop")
