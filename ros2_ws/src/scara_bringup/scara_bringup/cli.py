@@ -129,6 +129,9 @@ def _parser() -> argparse.ArgumentParser:
                          "are deadline misses, reported in summary.json); give the links delays to meet them")
     ap.add_argument("--rtf", type=float, default=None, metavar="R",
                     help="with --realtime: the real-time factor of the wall clock (default 1.0; 0.5 = half speed)")
+    ap.add_argument("--rt-priority", type=int, default=None, metavar="P",
+                    help="with --realtime: run the node processes on SCHED_FIFO priority P (1..98) once they tick, "
+                         "the recorder at P - 1, the launcher at P + 1 (default: the normal scheduler)")
     ap.add_argument("--stall-timeout", type=float, default=None, metavar="S",
                     help="ROS engine: wall seconds without a recorded message that count as a stalled lockstep "
                          "(default 5)")
@@ -193,6 +196,8 @@ def main(argv: list[str] | None = None) -> int:
         return _fail("--realtime: only with --engine ros")
     if args.rtf is not None and not args.realtime:
         return _fail("--rtf: only with --realtime")
+    if args.rt_priority is not None and (not args.realtime or not 1 <= args.rt_priority <= 98):
+        return _fail(f"--rt-priority: 1..98 with --realtime, got {args.rt_priority}")
     rtf = 1.0 if args.rtf is None else args.rtf
     if not (math.isfinite(rtf) and 0 < rtf <= 100):
         return _fail(f"--rtf: must be a number in (0, 100], got {args.rtf}")
@@ -230,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     if engine == "ros":
         extra: dict[str, Any] = {} if args.stall_timeout is None else {"stall_timeout_s": args.stall_timeout}
         if args.realtime:
-            extra.update(realtime=True, rtf=rtf)
+            extra.update(realtime=True, rtf=rtf, realtime_priority=args.rt_priority or 0)
         try:
             res = run_ros(job, args.robot, out, pwm_mode=args.pwm, external_plant=args.external_plant,
                           compose=compose, progress=progress, domain_id=domain_id, delays=delays,

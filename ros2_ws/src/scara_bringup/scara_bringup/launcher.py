@@ -155,7 +155,8 @@ def _launcher_priority(priority: int, restore: tuple[int, int] | None = None) ->
         if not priority:
             return None
         old = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        # the processes it starts must not inherit it (their start-up would run at real-time priority)
+        os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(priority))
         return old
     except (OSError, AttributeError):
         return None
@@ -393,7 +394,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
             tick_stats: bool = False, node_params: Mapping[str, Mapping[str, Any]] | None = None,
             compose: Sequence[Sequence[str]] = (), host: str = "compiled",
             delays: Mapping[str, int] | None = None, realtime: bool = False, rtf: float = 1.0,
-            realtime_priority: int = 10, external_drive: bool = False) -> RosRunResult:
+            realtime_priority: int = 0, external_drive: bool = False) -> RosRunResult:
     """Run ``job_path`` on the ROS graph into ``out_dir`` (``bag/``, ``logs/``, ``summary.json``).
 
     ``timeout_s`` (wall): default 60 s + 20x the simulated length. ``stop_tick``: end earlier
@@ -413,7 +414,8 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     clock at ``rtf`` (docs/ros.md, "Real time"; compiled host only): the process hosting the plant
     keeps time, late commands are deadline misses (``summary["realtime"]``); a node whose primary
     topic falls ``stall_timeout_s`` of wall time behind /clock is named as stopped;
-    ``realtime_priority``: the node processes' SCHED_FIFO priority (0: the normal scheduler).
+    ``realtime_priority``: the node processes' SCHED_FIFO priority once they tick (default 0: the
+    normal scheduler; the recorder then runs one below, the launcher one above).
     ``external_drive``: start main and axis only and wait for a hardware drive on the drive boundary
     (scara_common.graph.DRIVE; docs/interfaces.md). Either external mode: pass the driver's
     ``domain_id``; every run prints the ROS domain it took and writes ``out_dir/boundary.json``
