@@ -138,7 +138,7 @@ def test_real_time_figures_come_from_the_real_time_runs(quick: tuple[dict, str])
     res, _ = quick
     rt = res["realtime"]
     # the composed drive at the quick rtf, the speed command delayed one axis period
-    assert rt["master"] == "servo+plant" and rt["rtf_requested"] == 0.25
+    assert rt["master"] == "servo+plant" and rt["rtf_requested"] == 0.1
     assert rt["delays"] == {"servo.speed_command": 8} and set(rt["links"]) >= {"servo.speed_command"}
     assert res["realtime_miss_ratio"] == rt["miss_ratio"] == (rt["misses"] / rt["due"]) and rt["due"] > 0
     assert res["realtime_rtf_achieved"] == rt["rtf_achieved"] and _positive(rt["rtf_achieved"])
@@ -147,3 +147,18 @@ def test_real_time_figures_come_from_the_real_time_runs(quick: tuple[dict, str])
     tried = res["realtime_separate"]
     assert tried[-1]["ok"] and tried[-1]["pwm_delay_ticks"] == res["realtime_min_delay_ticks_separate"]
     assert tried[-1]["miss_ratio"] <= 0.001 and not any(t.get("ok") for t in tried[:-1])
+    assert all(t["pwm_delay_ticks"] == 80 for t in tried) and len(tried) <= 2     # quick: the largest, twice at most
+
+
+def test_composed_floors_are_the_cpu_and_latency_bounds_of_the_measured_costs() -> None:
+    res = {"ros_hop_latency_us": {"median": 150.0},
+           "ros_composed_drive": {"cpu_us_per_tick": {"servo+plant": 100.0, "axis": 50.0, "main": 30.0,
+                                                      "recorder": 120.0}},
+           "ros_composed_all": {"cpu_us_per_tick": {"main+axis+servo+plant": 60.0, "recorder": 80.0}}}
+    bench._composed_floors(res)
+    f, cores = res["ros_composed_floor"], os.cpu_count()
+    assert f["composed_drive"]["cpu_rtf"] == pytest.approx(cores * 200.0 / 300.0)
+    drive = f["composed_drive"]
+    assert drive["busiest"] == "recorder" and drive["process_rtf"] == pytest.approx(200 / 120)
+    assert f["composed_drive"]["latency_rtf"] == pytest.approx(1600.0 / (2 * 150.0 + 8 * 100.0))
+    assert f["composed_all"]["process_rtf"] == pytest.approx(2.5) and "latency_rtf" not in f["composed_all"]

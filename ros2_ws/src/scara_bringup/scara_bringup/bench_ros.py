@@ -40,12 +40,13 @@ NAMES = {mod: name for name, mod in MODULES.items()}
 
 def process_name(argv: list[str]) -> str:
     """A node process's name from its command line: the group a ``scara_bringup.compose`` process
-    hosts ("servo+plant"; one node: its name), else the module after ``-m``; "" for anything else."""
+    hosts ("servo+plant"; one node: its name), the recorder, a node started by its module; "" for
+    anything else (the lifecycle bring-up client)."""
     if "-m" not in argv[:-1]:
         return ""
     i = argv.index("-m") + 1
     if argv[i] != "scara_bringup.compose":
-        return NAMES.get(argv[i], argv[i])
+        return NAMES.get(argv[i], "")    # a node or the recorder; not the bring-up client or a helper
     return "+".join(a for a in itertools.takewhile(lambda a: a != "--ros-args", argv[i + 1:])
                     if a and not a.startswith("-"))
 

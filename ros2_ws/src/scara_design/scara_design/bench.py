@@ -649,28 +649,26 @@ def _floor(res: dict[str, Any]) -> None:
 
 
 def _composed_floors(res: dict[str, Any]) -> None:
-    """``ros_composed_floor``: what the composed layouts' measured costs allow (RTF).
+    """``ros_composed_floor``: what the composed layouts' measured costs allow (RTF), two bounds each.
 
-    Composed drive, lockstep: every 8 ticks the servo waits for the axis (encoder -> axis -> speed
-    command: two hops and the axis's turn), and the drive process computes and publishes 8 ticks:
-    1.6 ms / (2 hops + axis CPU per its tick + 8 x the drive process's CPU per tick). All composed:
-    no hop, the process's CPU per tick (the recorder on the other core): 0.2 ms / that.
+    CPU: the processes' CPU per tick (every thread, /proc) against the cores: RTF <= cores x 0.2 ms /
+    sum of CPU per tick; one process is single-threaded where it matters: RTF <= 0.2 ms / its CPU
+    per tick (the largest of them). Latency (composed drive, lockstep): every 8 ticks the servo waits
+    for the axis, two hops: RTF <= 1.6 ms / (2 hops + 8 x the drive process's CPU per tick).
     """
     hop = (res.get("ros_hop_latency_us") or {}).get("median")
-    drive = (res.get("ros_composed_drive") or {}).get("cpu_us_per_tick") or {}
-    allc = (res.get("ros_composed_all") or {}).get("cpu_us_per_tick") or {}
-    out: dict[str, Any] = {}
-    if hop is not None and "servo+plant" in drive and "axis" in drive:
-        per8 = 2.0 * hop + 8.0 * drive["axis"] + 8.0 * drive["servo+plant"]
-        out["drive_rtf"] = 8 * TICK_S * 1e6 / per8
-        out["drive_us_per_8_ticks"] = {"hops": 2.0 * hop, "axis_cpu": 8.0 * drive["axis"],
-                                       "drive_cpu": 8.0 * drive["servo+plant"]}
-    key = "+".join(("main", "axis", "servo", "plant"))
-    if key in allc:
-        out["all_rtf"] = TICK_S * 1e6 / allc[key]
-        out["all_us_per_tick"] = {"process_cpu": allc[key], "recorder_cpu": allc.get("recorder")}
-    out["formula"] = ("drive: 1.6 ms / (2 x hop + 8 x axis CPU/tick + 8 x drive CPU/tick); "
-                      "all: 0.2 ms / CPU per tick of the composed process")
+    cores = os.cpu_count() or 1
+    out: dict[str, Any] = {"cores": cores}
+    for name in ("composed_drive", "composed_all"):
+        cpu = (res.get(f"ros_{name}") or {}).get("cpu_us_per_tick") or {}
+        if not cpu:
+            continue
+        total, top = sum(cpu.values()), max(cpu, key=cpu.get)
+        f: dict[str, Any] = {"cpu_rtf": cores * TICK_S * 1e6 / total, "cpu_us_per_tick": total,
+                             "process_rtf": TICK_S * 1e6 / cpu[top], "busiest": top}
+        if name == "composed_drive" and hop is not None and "servo+plant" in cpu:
+            f["latency_rtf"] = 8 * TICK_S * 1e6 / (2.0 * hop + 8.0 * cpu["servo+plant"])
+        out[name] = f
     res["ros_composed_floor"] = out
 
 

@@ -13,7 +13,7 @@
                                             the misses stay <= 0.1 % (``realtime_separate``: every delay tried)
 =========================================== ===================================================================
 
-``--quick`` runs one short motion at rtf 0.25 and only the largest PWM delay: it checks that every figure
+``--quick`` runs one short motion at rtf 0.1 and only the largest PWM delay (twice at most): it checks that every figure
 is measured, not the machine. The runs are children (``python -m scara_bringup.bench_ros graph
 --realtime-rtf``), started through the ``child`` callable of scara_design.bench (its JSON result);
 this module imports no ROS.
@@ -50,7 +50,7 @@ MOVE = "  - {{type: ptp, to: {to}, speed: 90, accel: 100, payload: 0.0, dwell: 0
 #: motions of the full run (~1.4 s each: >= 30 s simulated)
 MOTIONS = 22
 #: the real-time factor of the runs, and of ``--quick`` (a check that every figure is measured, on any machine)
-RTF, QUICK_RTF = 1.0, 0.25
+RTF, QUICK_RTF = 1.0, 0.1
 #: the miss ratio a delay must keep to count as met
 MISS_BUDGET_RATIO = 0.001
 #: the speed command's delay in every run (one axis period: the axis answers the encoder of tick k)
@@ -126,9 +126,11 @@ def measure(child: Child, tmp: Path, quick: bool) -> dict[str, Any]:
 def _min_delay_separate(child: Child, tmp: Path, quick: bool) -> dict[str, Any]:
     job = tmp / "realtime_job.yaml" if quick else jobs_dir() / "fig8.yaml"
     tried = []
-    for d in SEPARATE_DELAYS[-1:] if quick else SEPARATE_DELAYS:
+    # quick: the largest delay, a second time if the machine stalled the first run (a check that the
+    # figure is measured, not of the machine)
+    for d in SEPARATE_DELAYS[-1:] * 2 if quick else SEPARATE_DELAYS:
         try:
-            r = _run(child, job, tmp / f"rt_separate_{d}", QUICK_RTF if quick else RTF, None,
+            r = _run(child, job, tmp / f"rt_separate_{d}_{len(tried)}", QUICK_RTF if quick else RTF, None,
                      {"plant.pwm": d, "servo.speed_command": max(CMD_DELAY, d)}, 120.0)
         except Exception as exc:  # noqa: BLE001
             tried.append({"pwm_delay_ticks": d, "error": f"{type(exc).__name__}: {exc}"})
