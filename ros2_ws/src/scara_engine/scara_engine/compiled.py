@@ -16,6 +16,7 @@ is short); use the step-by-step engine for interruptible runs.
 from __future__ import annotations
 
 import tempfile
+import threading
 import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -60,6 +61,25 @@ class CompiledRunResult(RunResult):
     timings: dict[str, float] = field(default_factory=dict)
 
 
+def _buffers(block_ticks: int) -> tuple[loop.Records, loop.Snapshots]:
+    """A runner's record buffer and state snapshots for ``block_ticks`` ticks per block."""
+    return loop.Records(block_ticks), loop.Snapshots(4 * (block_ticks // 500 + 4))
+
+
+_SCRATCH = threading.local()
+
+
+def _scratch(block_ticks: int) -> tuple[loop.Records, loop.Snapshots]:
+    """:func:`_buffers` kept per thread for :func:`run_compiled`, one run after the other (a sweep
+    worker's runs): allocating the ~24 MB record buffer and faulting its pages in costs ~1 ms a run.
+    Both are written before they are read (``Records.io`` counts what a run wrote)."""
+    s = getattr(_SCRATCH, "buffers", None)
+    if s is None or s[0] != block_ticks:
+        s = _SCRATCH.buffers = (block_ticks, *_buffers(block_ticks))
+    s[1].clear()
+    return s[1], s[2]
+
+
 class CompiledRunner:
     """The compiled runner over the local ``blocks`` (name -> core; the others' inputs through ``rings``).
 
@@ -72,7 +92,8 @@ class CompiledRunner:
 
     def __init__(self, params: RobotParams, blocks: dict[str, Any], *, end_tick: int | None = None,
                  block_ticks: int = BLOCK_TICKS, cids: np.ndarray | None = None,
-                 schedules: dict[str, Schedule] | None = None) -> None:
+                 schedules: dict[str, Schedule] | None = None,
+                 scratch: tuple[loop.Records, loop.Snapshots] | None = None) -> None:
         self.params = params
         self.blocks = blocks
         #: the local blocks' schedules (their link delays; default: the declared ones)
@@ -107,8 +128,7 @@ class CompiledRunner:
         self.hold = np.zeros(16, np.int64)
         self.rings = loop.Rings()
         self.block_ticks = block_ticks
-        self.rec = loop.Records(block_ticks)
-        self.snaps = loop.Snapshots(4 * (block_ticks // 500 + 4))
+        self.rec, self.snaps = scratch if scratch is not None else _buffers(block_ticks)
         tm = templates()
         self.tm = (tm.data, tm.offset, tm.length, tm.slots)
         self.cids = np.arange(len(T), dtype=np.int64) if cids is None else np.asarray(cids, np.int64)
@@ -221,7 +241,8 @@ def run_compiled(job: Any, *, params: RobotParams | None = None, out_dir: str | 
             writer.write(mf.encode(mf.TOPIC_ROBOT_DESCRIPTION, 0, cores.plant.robot_description()))
             cids, cid_diag = _channels(writer)
             cr = CompiledRunner(prm, {"plant": cores.plant, "main": cores.main, "axis": cores.axis,
-                                      "servo": cores.servo}, end_tick=end, cids=cids, schedules=cores.schedules)
+                                      "servo": cores.servo}, end_tick=end, cids=cids, schedules=cores.schedules,
+                                scratch=_scratch(BLOCK_TICKS))
             while not cr.done:
                 cr.rec.clear()
                 ta = time.perf_counter()
