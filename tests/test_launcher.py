@@ -195,7 +195,10 @@ def test_a_node_dying_of_an_exception_sends_its_last_error_status(spawned, long_
     probe = DomainLock()
     domain = probe.id
     probe.release()
-    intruder = subprocess.Popen([str(RUN_NODE), "main", "--ros-args", "-p", f"job:={long_job}"],
+    # under a node name of its own: the launcher's bring-up manages the graph's /scara_main, and a second
+    # node answering as /scara_main would take (and refuse) its configure request
+    intruder = subprocess.Popen([str(RUN_NODE), "main", "--ros-args", "-r", "__node:=scara_main_intruder",
+                                 "-p", f"job:={long_job}"],
                                 env=ros_env(domain), stdout=(tmp_path / "intruder.log").open("wb"),
                                 stderr=subprocess.STDOUT, start_new_session=True)
     spawned[0].append(intruder)

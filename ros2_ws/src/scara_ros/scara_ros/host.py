@@ -210,7 +210,9 @@ class Host:
         self.runner = self.make_runner()
         local = tuple(n.schedule.block for n in self.nodes)
         self._node_of_topic: dict[str, BlockNode] = {}
-        self._node_of_name = {n.get_name(): n for n in self.nodes}
+        # by the graph's node name (the runners' statuses carry it) and by the name it runs under (a
+        # node remapped with -r __node:=NAME)
+        self._node_of_name = {**{n.schedule.node: n for n in self.nodes}, **{n.get_name(): n for n in self.nodes}}
         self._pubs: dict[tuple[str, str], Any] = {}
         self._need: dict[str, tuple[str, ...]] = {}
         for n in self.nodes:
