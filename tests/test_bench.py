@@ -148,6 +148,11 @@ def test_real_time_figures_come_from_the_real_time_runs(quick: tuple[dict, str])
     assert tried[-1]["ok"] and tried[-1]["pwm_delay_ticks"] == res["realtime_min_delay_ticks_separate"]
     assert tried[-1]["miss_ratio"] <= 0.001 and not any(t.get("ok") for t in tried[:-1])
     assert all(t["pwm_delay_ticks"] == 80 for t in tried) and len(tried) <= 2     # quick: the largest, twice at most
+    # the machine's floor: the bare loop ran 1 s of 0.2 ms periods against the speed command's slack
+    m = res["realtime_machine"]
+    assert m["periods"] == 5000 and m["slack_us"] == pytest.approx(1600.0)
+    assert res["realtime_machine_late_ratio"] == m["late_ratio"] and 0.0 <= m["late_ratio"] <= 1.0
+    assert res["realtime_steal_ratio"] is None or 0.0 <= res["realtime_steal_ratio"] <= 1.0
 
 
 def test_composed_floors_are_the_cpu_and_latency_bounds_of_the_measured_costs() -> None:

@@ -1,7 +1,7 @@
 """The ROS measurements of ``scripts/bench``: scara_design.bench (ROS-free) runs this as a process.
 
     python -m scara_bringup.bench_ros graph --job JOB --out DIR --result FILE [--stop-tick N] [--tick-stats]
-        [--compose NODES]... [--link-delay BLOCK.INPUT=TICKS]... [--realtime-rtf R]
+        [--compose NODES]... [--link-delay BLOCK.INPUT=TICKS]... [--realtime-rtf R] [--rt-priority P]
     python -m scara_bringup.bench_ros hop --n N --result FILE
 
 ``graph``: one :func:`scara_bringup.launcher.run_ros` run of JOB (switched PWM, no summary) into DIR
@@ -91,11 +91,11 @@ class RssWatch:
 
 def graph_run(job: Path, out: Path, stop_tick: int | None, tick_stats: bool = False,
               compose: list[tuple[str, ...]] | None = None, delays: dict[str, int] | None = None,
-              rtf: float | None = None) -> dict[str, Any]:
+              rtf: float | None = None, rt_priority: int = 0) -> dict[str, Any]:
     """One ROS graph run of ``job`` (switched PWM; ``compose``: groups of nodes sharing a process;
-    ``delays``: link delays; ``rtf``: real time at that factor, None: lockstep) and the peak RSS of its
-    processes."""
-    rt = {} if rtf is None else {"realtime": True, "rtf": rtf}
+    ``delays``: link delays; ``rtf``: real time at that factor, None: lockstep; ``rt_priority``: its
+    SCHED_FIFO priority) and the peak RSS of its processes."""
+    rt = {} if rtf is None else {"realtime": True, "rtf": rtf, "realtime_priority": rt_priority}
     with RssWatch() as watch:
         r = run_ros(job, None, out, "switched", progress=False, stop_tick=stop_tick, summarize=False,
                     tick_stats=tick_stats, compose=compose or (), delays=delays, **rt)
@@ -132,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="nodes sharing a process (servo+plant); repeatable")
     g.add_argument("--link-delay", action="append", default=[], metavar="BLOCK.INPUT=TICKS")
     g.add_argument("--realtime-rtf", type=float, default=None, metavar="R", help="real time at this factor")
+    g.add_argument("--rt-priority", type=int, default=0, metavar="P", help="real time: SCHED_FIFO priority")
     h = sub.add_parser("hop", help="hop latency between two processes")
     h.add_argument("--n", type=int, required=True)
     for p in (g, h):
@@ -139,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if a.what == "graph":
         delays = {k: int(v) for k, _, v in (d.partition("=") for d in a.link_delay)}
-        res = graph_run(a.job, a.out, a.stop_tick, a.tick_stats, a.compose, delays, a.realtime_rtf)
+        res = graph_run(a.job, a.out, a.stop_tick, a.tick_stats, a.compose, delays, a.realtime_rtf, a.rt_priority)
     else:
         res = {"rtt_us": hop_round_trips(a.n)}
     a.result.write_text(json.dumps(res) + "\n")

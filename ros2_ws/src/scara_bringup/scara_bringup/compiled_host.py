@@ -83,6 +83,7 @@ class CompiledHost(Host):
         params = self.nodes[0].robot
         cr = CompiledRunner(params, blocks, end_tick=self.last, block_ticks=256,
                             schedules={n.block: n.schedule for n in self.nodes})
+        cr.warm_up()   # at configure: the first tick (every process waits for it) is not a load
         self._local = set(blocks)
         self.late: dict[str, int] = {}   # per topic: samples that came after the ticks reading them had run
         p = self.nodes[0].p

@@ -12,18 +12,21 @@ received (its CDR always ends on a 4-byte boundary, so the bytes are already equ
 
 Checkpoints: with every progress write the pending MCAP chunk is closed and the file flushed,
 so a recorder killed with SIGKILL loses at most the messages since the last checkpoint (about
-100 ticks, 0.3 s of wall time); :func:`scara_record.bag.recover_bag` rebuilds a readable bag from
-the flushed chunks (the launcher does it when the recorder dies).
+``progress_period_s`` of wall time); :func:`scara_record.bag.recover_bag` rebuilds a readable bag from
+the flushed chunks (the launcher does it when the recorder dies). The period is wall time, not
+ticks: a checkpoint (chunk, flush, the progress file replaced) costs 0.5-3 ms here, which every
+100 ticks was over a third of the recorder's time in a composed graph at RTF 2.5 (measured, py-spy).
 
 Parameters: ``out`` (bag directory, must not exist), ``topics`` (the topics written into the bag;
 default: every topic of docs/interfaces.md; the recorder subscribes to every contract topic
 whatever the subset, so a node started with ``record`` finds it on each topic it publishes and
 waits for it, docs/ros.md "Start-up"; messages of the other topics are dropped), ``progress_file``
-(JSON written atomically every ``progress_every`` /clock messages, after 0.1 s without messages and
-at close: ``{"clock_tick", "counts", "last", "closed", "wall"}``, ``last`` = the highest tick recorded
-per topic; read by the launcher, which tells from it which node a stalled lockstep waits for;
-``wall`` = CLOCK_MONOTONIC s of the first /clock and of the last message of the highest tick, the
-run's ticking wall time).
+(JSON written atomically with a /clock message once ``progress_period_s`` of wall time has passed
+since the last write, after 0.1 s without messages and at close: ``{"clock_tick", "counts", "last",
+"closed", "wall"}``, ``last`` = the highest tick recorded per topic; read by the launcher, which
+tells from it which node a stalled lockstep waits for; ``wall`` = CLOCK_MONOTONIC s of the first
+/clock and of the last message of the highest tick, the run's ticking wall time), ``batch_s`` (the
+pause after a wake that took messages, docs/ros.md "Recorder").
 """
 
 from __future__ import annotations
@@ -70,8 +73,11 @@ class RecorderNode(Node):
             Param("out", "", "bag directory to create", required=True),
             Param("topics", list(TOPIC_TYPES), "topics to record", _topics_check),
             Param("progress_file", "", "JSON progress file (empty: none)"),
-            Param("progress_every", 20, "write progress every N /clock messages",
-                  lambda v: None if v > 0 else "must be > 0"),
+            Param("progress_period_s", 0.1, "write progress (and checkpoint the bag) at most this often "
+                  "(wall s) while /clock advances", lambda v: None if 0 < v <= 10 else "must be in (0, 10] s"),
+            Param("batch_s", 0.0005, "after a wake that took messages, wait this long (s) so the next wake takes "
+                  "those that came meanwhile in one go (scara_ros.node_base.WaitSetLoop.spin; 0: none)",
+                  lambda v: None if 0 <= v <= 0.01 else "must be in [0, 0.01] s"),
         ])
         if Path(self.p["out"]).exists():
             raise NodeParameterError(self.get_name(), "out", f"{self.p['out']} already exists")
@@ -83,13 +89,18 @@ class RecorderNode(Node):
         self.t_first_clock = math.nan
         self.max_tick, self.t_max_tick = -1, math.nan
         self.last: dict[str, int] = {}
-        self._n_clock = 0
+        self._next_progress = 0.0   # monotonic s
         for topic, msgtype in TOPIC_TYPES.items():   # all: the publishers' `record` gate waits for us on each
             qos = LATCHED if topic == TOPIC_ROBOT_DESCRIPTION else CONTROL
             on_raw = self._writer(topic, msgtype) if topic in topics else _drop
             self.create_subscription(msg_class(msgtype), topic, on_raw, qos, raw=True)
         self._progress(closed=False)
         self.get_logger().info(f"recording {len(topics)} topics into {self.p['out']}")
+
+    @property
+    def batch_s(self) -> float:
+        """The pause after a wake that took messages (WaitSetLoop.spin reads it)."""
+        return float(self.p["batch_s"])
 
     def _writer(self, topic: str, msgtype: str) -> Any:
         write = self.bag.write_raw
@@ -111,8 +122,7 @@ class RecorderNode(Node):
                 if self.clock_tick < 0:
                     self.t_first_clock = time.monotonic()
                 self.clock_tick = stamp // TICK_NS
-                self._n_clock += 1
-                if self._n_clock % self.p["progress_every"] == 0:
+                if time.monotonic() >= self._next_progress:
                     self._progress(closed=False)
 
         return on_raw
@@ -130,6 +140,7 @@ class RecorderNode(Node):
         if not closed:
             self._checkpoint()
         self._written = sum(self.bag.counts.values())
+        self._next_progress = time.monotonic() + self.p["progress_period_s"]
         path = self.p["progress_file"]
         if not path:
             return

@@ -11,7 +11,15 @@
 ``realtime_min_delay_ticks_separate``       separate processes, rtf 1.0, the Fig. 8 job: the smallest PWM link
                                             delay (servo -> plant, ticks; the speed command delayed 8) at which
                                             the misses stay <= 0.1 % (``realtime_separate``: every delay tried)
+``realtime_steal_ratio``                    the hypervisor's share of the CPU time during the composed-drive run
+                                            (``steal`` of /proc/stat; scara_design.machine_floor.Steal)
+``realtime_machine_late_ratio``             the machine's floor: periods in which a bare 0.2 ms loop at the same
+                                            priority woke more than one speed-command delay (1.6 ms) late
+                                            (scara_design.machine_floor; ``realtime_machine``: its figures)
 =========================================== ===================================================================
+
+Every real-time run and the bare loop run at SCHED_FIFO :data:`RT_PRIORITY` where the OS allows it
+(``scripts/simulate --rt-priority``; otherwise the normal scheduler, said in ``realtime_machine``).
 
 ``--quick`` runs one short motion at rtf 0.1 and only the largest PWM delay (twice at most): it checks that every figure
 is measured, not the machine. The runs are children (``python -m scara_bringup.bench_ros graph
@@ -21,6 +29,9 @@ this module imports no ROS.
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -30,12 +41,13 @@ from scara_common.params import load_robot
 from scara_main import jobs_dir
 from scara_main.controller import from_job_file
 
+from scara_design.machine_floor import Steal
 from scara_design.rundata import load_run, tcp_error_norm_mm
 
 __all__ = ["KEYS", "JOB", "job_text", "tcp_after_moves", "measure", "MISS_BUDGET_RATIO", "SEPARATE_DELAYS"]
 
 KEYS = ("realtime_rtf_achieved", "realtime_miss_ratio", "realtime_worst_lateness_us", "realtime_tcp_after_moves_mm",
-        "realtime_min_delay_ticks_separate")
+        "realtime_min_delay_ticks_separate", "realtime_steal_ratio", "realtime_machine_late_ratio")
 #: the real-time job: the Fig. 8 move (A 0 -> 100 deg) there and back, a dwell at each end
 JOB = """job: bench_realtime
 robot: null
@@ -51,6 +63,10 @@ MOVE = "  - {{type: ptp, to: {to}, speed: 90, accel: 100, payload: 0.0, dwell: 0
 MOTIONS = 22
 #: the real-time factor of the runs, and of ``--quick`` (a check that every figure is measured, on any machine)
 RTF, QUICK_RTF = 1.0, 0.1
+#: SCHED_FIFO priority of the real-time runs and of the bare loop (refused: the normal scheduler)
+RT_PRIORITY = 10
+#: how long the bare loop runs (s; ``--quick``: 1 s)
+FLOOR_S, QUICK_FLOOR_S = 20.0, 1.0
 #: the miss ratio a delay must keep to count as met
 MISS_BUDGET_RATIO = 0.001
 #: the speed command's delay in every run (one axis period: the axis answers the encoder of tick k)
@@ -87,7 +103,8 @@ def tcp_after_moves(run_dir: Path, job: Path) -> list[float]:
 
 def _run(child: Child, job: Path, out: Path, rtf: float, compose: str | None, delays: dict[str, int],
          timeout_s: float) -> dict[str, Any]:
-    args = ["graph", "--job", str(job), "--out", str(out), "--realtime-rtf", str(rtf)]
+    args = ["graph", "--job", str(job), "--out", str(out), "--realtime-rtf", str(rtf),
+            "--rt-priority", str(RT_PRIORITY)]
     if compose:
         args += ["--compose", compose]
     for k, v in delays.items():
@@ -103,8 +120,10 @@ def measure(child: Child, tmp: Path, quick: bool) -> dict[str, Any]:
     sim_s = from_job_file(job, None)[2].end_tick * 2e-4
     rtf = QUICK_RTF if quick else RTF
     try:
+        steal = Steal().start()
         r = _run(child, job, tmp / "rt_drive", rtf, "servo+plant", {"servo.speed_command": CMD_DELAY},
                  120.0 + 3.0 * sim_s / rtf)
+        res["realtime_steal_ratio"] = steal.ratio()
         rt = r.get("realtime") or {}
         if r["returncode"] != 0:
             raise RuntimeError(r["message"])
@@ -117,10 +136,25 @@ def measure(child: Child, tmp: Path, quick: bool) -> dict[str, Any]:
                            "links": {n: {k: v for k, v in x.items() if k != "slack_hist"}
                                      for n, x in (rt.get("links") or {}).items()}}
     except Exception as exc:  # noqa: BLE001 - report, keep measuring
-        for k in KEYS[:4]:
+        for k in (*KEYS[:4], *(() if res.get("realtime_steal_ratio") is not None else ("realtime_steal_ratio",))):
             res[k], res[f"{k}_reason"] = None, f"{type(exc).__name__}: {exc}"
+    res.update(machine_floor(QUICK_FLOOR_S if quick else FLOOR_S))
     res.update(_min_delay_separate(child, tmp, quick))
     return res
+
+
+def machine_floor(seconds: float) -> dict[str, Any]:
+    """``realtime_machine_late_ratio`` and ``realtime_machine`` (scara_design.machine_floor in a child
+    process at :data:`RT_PRIORITY`, the slack of the speed command delayed :data:`CMD_DELAY` ticks)."""
+    cmd = [sys.executable, "-m", "scara_design.machine_floor", "--seconds", str(seconds),
+           "--priority", str(RT_PRIORITY), "--slack-ms", str(CMD_DELAY * 0.2)]
+    try:
+        out = subprocess.run(cmd, capture_output=True, text=True, timeout=60.0 + 2.0 * seconds, check=True).stdout
+        m = json.loads(out)
+    except (subprocess.SubprocessError, OSError, ValueError) as exc:
+        return {"realtime_machine_late_ratio": None,
+                "realtime_machine_late_ratio_reason": f"{type(exc).__name__}: {exc}"}
+    return {"realtime_machine_late_ratio": m["late_ratio"], "realtime_machine": m}
 
 
 def _min_delay_separate(child: Child, tmp: Path, quick: bool) -> dict[str, Any]:

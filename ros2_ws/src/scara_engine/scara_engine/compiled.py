@@ -162,6 +162,12 @@ class CompiledRunner:
         """The servo runs on without speed commands (its watchdog gave up on the stream)."""
         self.loc[4] = 1
 
+    def warm_up(self) -> None:
+        """Load the compiled loop for this runner's arguments (numba's cache, else a compile: 0.2-1 s in
+        a fresh process) without running a tick: a host calls it when its nodes are configured, so the
+        load is not paid inside the first tick (where the other processes would wait for it)."""
+        self.run(until=self.tick)
+
     def run(self, until: int | None = None) -> int:
         """Run as far as the inputs allow (or to the start of ``until``, or a full buffer): a
         scara_engine.compiled_loop return code; raises FloatingPointError on a non-finite state."""

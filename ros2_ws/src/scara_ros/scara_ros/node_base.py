@@ -167,16 +167,26 @@ class WaitSetLoop:
         A target with wall-clock watchdogs defines ``wake_deadline() -> float | None`` (monotonic s)
         and ``on_wake()``: the wait is bounded by that deadline (never below 0, never above the
         wake period; no polling) and ``on_wake()`` runs after every wait, quiet or not.
+
+        A target off the control path (the recorder) may set ``batch_s``: after a wake that
+        dispatched messages the loop sleeps that long, so the next wake takes the messages that came
+        meanwhile in one go. Waking costs more than taking (measured, docs/ros.md "Recorder": a
+        reader woken per message spends ~45 us of CPU on it, one taking bursts of 8
+        ~19 us); nothing waits for such a reader but the publishers' reliable queues.
         """
         idle = getattr(target, "on_idle", None)
         wake = getattr(target, "on_wake", None)
         deadline = getattr(target, "wake_deadline", None)
+        batch_s = float(getattr(target, "batch_s", 0.0))
         while not done():
             timeout_ns = None
             if deadline is not None and (d := deadline()) is not None:
                 timeout_ns = min(self._timeout_ns, max(0, int((d - time.monotonic()) * 1e9) + 1))
-            if not self.spin_once(timeout_ns) and idle is not None:
-                idle()
+            if not self.spin_once(timeout_ns):
+                if idle is not None:
+                    idle()
+            elif batch_s:
+                time.sleep(batch_s)
             if wake is not None:
                 wake()
 
