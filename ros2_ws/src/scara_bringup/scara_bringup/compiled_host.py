@@ -11,6 +11,15 @@ the PWM for the plant), then the rest, each topic in its order. /diagnostics pla
 the block's ``status()`` of the copied state. The lockstep, the recorded messages and their order
 per topic are those of the Python host and of the in-process engines (tests/test_ros_compose.py).
 
+In lockstep the messages no other process waits for (those only the recorder and observers read:
+sensors and PWM of a composed drive, the states; /clock excepted, the graph's progress) are
+published in batches of
+:data:`BATCH_MESSAGES`: a publisher and a reader spend about a third of the CPU per message on a
+burst than on messages one by one (docs/ros.md "Recorder"). A batch goes out when it is full, when
+the run is done, after a quiet wake of the process (nothing came for the wake period) and when
+the host closes; in real time in batches of :data:`REALTIME_BATCH_MESSAGES` (a burst of 32 delays
+the master's next ticks by ~0.5 ms, well inside the command slack).
+
 Real time (node parameter ``realtime``, docs/ros.md "Real time"): the process hosting the plant is
 the time master: it runs tick k at ``t0 + k * 0.2 ms / rtf`` of the wall clock
 (scara_ros.deadlines.WallClock, paced by the wait set's timeout) and never waits for a command;
@@ -35,6 +44,7 @@ from scara_common.composition import TOPIC_DIAGNOSTICS, Diagnostics, LockstepErr
 from scara_common.faults import Fault
 from scara_common.graph import BLOCKS, readers
 from scara_common.records import (
+    TOPIC_CLOCK,
     TOPIC_ENCODER,
     TOPIC_PAYLOAD,
     TOPIC_PWM,
@@ -67,6 +77,12 @@ DEADLINE_LINKS = {loop.EV_PWM: ("plant.pwm", TOPIC_PWM), loop.EV_CMD: ("servo.sp
 #: a time master this far (wall s) behind its own clock stops with an error: it cannot keep its rtf
 #: (an overload), and on SCHED_FIFO catching up forever would starve every other process
 OVERLOAD_S = 5.0
+#: lockstep: messages no other process waits for, published this many at a time (module docstring);
+#: /clock is never held: it is the graph's progress (the recorder's, the launcher's stall diagnosis)
+BATCH_MESSAGES = 512
+#: real time: the same, in smaller batches (a burst delays the master's next ticks by ~15 us a message)
+REALTIME_BATCH_MESSAGES = 32
+_CLOCK_CID = T[TOPIC_CLOCK]
 #: the links whose misses trip the receiving node after ``miss_budget`` in a row (the command links of
 #: the drive: bridges off); a late setpoint or payload is held and counted only (the axis stops at
 #: its last setpoint, the plant keeps its payload)
@@ -85,6 +101,7 @@ class CompiledHost(Host):
                             schedules={n.block: n.schedule for n in self.nodes})
         cr.warm_up()   # at configure: the first tick (every process waits for it) is not a load
         self._local = set(blocks)
+        self._batch: list[tuple[int, bytes]] = []   # lockstep: (record channel, CDR) not yet published
         self.late: dict[str, int] = {}   # per topic: samples that came after the ticks reading them had run
         p = self.nodes[0].p
         self.realtime = bool(p["realtime"])
@@ -301,7 +318,10 @@ class CompiledHost(Host):
             self.pump()
 
     def close(self) -> None:
-        """Real time: the process's deadline statistics to ``realtime_stats_dir``/<process>.json."""
+        """The batched messages (best effort: after SIGINT the context is down); real time: the process's
+        deadline statistics to ``realtime_stats_dir``/<process>.json."""
+        if self._batch and self.nodes[0].context.ok():
+            self.flush_batch()
         d = self.nodes[0].p["realtime_stats_dir"]
         if not self.realtime or not d:
             return
@@ -334,12 +354,17 @@ class CompiledHost(Host):
         buf = memoryview(rec.buf)
         if self.stats is None:
             pub = self._pub_of_cid
+            batch = self._batch
             for r in order:
                 c = cid[r]
                 if c >= loop.DIAG_CID:
                     self._emit_status(diag_at[r])
+                elif batch is not None and c not in critical and c != _CLOCK_CID:
+                    batch.append((c, bytes(buf[off[r] + REC_HEADER:ends[r]])))
                 else:
                     pub[c](bytes(buf[off[r] + REC_HEADER:ends[r]]))
+            if batch and (len(batch) >= (REALTIME_BATCH_MESSAGES if self.realtime else BATCH_MESSAGES) or cr.done):
+                self.flush_batch()
             return
         ts = rec.ts[:n].tolist()
         for r in order:      # the same, through Host.publish_data (tick statistics per message)
@@ -350,6 +375,20 @@ class CompiledHost(Host):
             topic = _TOPIC_OF_CID[c]
             self.publish_data(self._node_of_topic[topic], topic, ts[r] // TICK_NS,
                               bytes(buf[off[r] + REC_HEADER:ends[r]]))
+
+    def flush_batch(self) -> None:
+        """Publish the batched messages (lockstep; module docstring), in their order."""
+        batch = self._batch
+        if batch:
+            pub = self._pub_of_cid
+            self._batch = []
+            for c, data in batch:
+                pub[c](data)
+
+    def on_idle(self) -> None:
+        """A quiet wake (nothing came for the wake period): what is batched goes out, so the recorder
+        (and the launcher's stall diagnosis from it) sees every tick run so far."""
+        self.flush_batch()
 
     def _emit_status(self, event: int) -> None:
         tick, node, status = self.runner.status(event)

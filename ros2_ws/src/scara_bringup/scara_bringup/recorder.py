@@ -35,6 +35,7 @@ import json
 import math
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -58,6 +59,50 @@ def _topics_check(v: list[str]) -> str | None:
 
 def _finite(x: float) -> float | None:
     return x if math.isfinite(x) else None
+
+
+class ProgressFile:
+    """The progress JSON, written atomically (temporary file, ``os.replace``) by a thread of its own:
+    with the bag streaming to the same file system a replace blocks for up to ~10 ms (ext4 journal;
+    measured with py-spy: 13 % of the recorder's thread at 10 writes a second), time in which no
+    message would be taken. :meth:`put` hands over the latest document (an older one not yet written
+    is skipped); :meth:`close` writes the last one in the caller's thread."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        self._doc: str | None = None
+        self._cv = threading.Condition()
+        self._closing = False
+        self._thread = threading.Thread(target=self._run, name="progress-file", daemon=True)
+        self._thread.start()
+
+    def _write(self, doc: str) -> None:
+        tmp = f"{self.path}.tmp"
+        with open(tmp, "w") as f:
+            f.write(doc)
+        os.replace(tmp, self.path)
+
+    def _run(self) -> None:
+        while True:
+            with self._cv:
+                while self._doc is None and not self._closing:
+                    self._cv.wait()
+                doc, self._doc = self._doc, None
+            if doc is None:
+                return
+            self._write(doc)
+
+    def put(self, doc: str) -> None:
+        with self._cv:
+            self._doc = doc
+            self._cv.notify()
+
+    def close(self, doc: str) -> None:
+        with self._cv:
+            self._closing, self._doc = True, None
+            self._cv.notify()
+        self._thread.join(5.0)
+        self._write(doc)
 
 
 def _drop(data: bytes) -> None:
@@ -90,6 +135,7 @@ class RecorderNode(Node):
         self.max_tick, self.t_max_tick = -1, math.nan
         self.last: dict[str, int] = {}
         self._next_progress = 0.0   # monotonic s
+        self._progress_file = ProgressFile(self.p["progress_file"]) if self.p["progress_file"] else None
         for topic, msgtype in TOPIC_TYPES.items():   # all: the publishers' `record` gate waits for us on each
             qos = LATCHED if topic == TOPIC_ROBOT_DESCRIPTION else CONTROL
             on_raw = self._writer(topic, msgtype) if topic in topics else _drop
@@ -141,15 +187,16 @@ class RecorderNode(Node):
             self._checkpoint()
         self._written = sum(self.bag.counts.values())
         self._next_progress = time.monotonic() + self.p["progress_period_s"]
-        path = self.p["progress_file"]
-        if not path:
+        out = self._progress_file
+        if out is None:
             return
-        tmp = f"{path}.tmp"
-        with open(tmp, "w") as f:
-            json.dump({"clock_tick": self.clock_tick, "counts": self.bag.counts, "last": self.last,
-                       "closed": closed, "wall": {"first_clock": _finite(self.t_first_clock),
-                                                  "last_tick": _finite(self.t_max_tick)}}, f)
-        os.replace(tmp, path)
+        doc = json.dumps({"clock_tick": self.clock_tick, "counts": self.bag.counts, "last": self.last,
+                          "closed": closed, "wall": {"first_clock": _finite(self.t_first_clock),
+                                                     "last_tick": _finite(self.t_max_tick)}})
+        if closed:
+            out.close(doc)
+        else:
+            out.put(doc)
 
     def close(self) -> None:
         """Finish the bag (MCAP summary, metadata.yaml) and the progress file."""

@@ -466,6 +466,9 @@ class Host:
     def close(self) -> None:
         """At process exit, before the ROS teardown (default: nothing)."""
 
+    def on_idle(self) -> None:
+        """A quiet wake of the process's loop: nothing came for its wake period (default: nothing)."""
+
     def start(self) -> None:
         """Once every output is matched, run what needs no input yet (tick 0 of the blocks, the
         plant's first outputs)."""

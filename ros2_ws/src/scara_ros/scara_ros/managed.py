@@ -144,6 +144,11 @@ class ManagedProcess:
         h = self.host
         return h.wake_deadline() if h is not None and h.ticking else None
 
+    def on_idle(self) -> None:
+        h = self.host
+        if h is not None and h.ticking:
+            h.on_idle()
+
     def on_wake(self) -> None:
         h = self.host
         if self.start_pending:
