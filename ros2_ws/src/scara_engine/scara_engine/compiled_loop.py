@@ -246,7 +246,7 @@ class Snapshots:
         return arr[e:e + 1]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _event(rt, ev, inp, tick, stamp, hit):  # pragma: no cover - compiled
     """Log the first use of sample ``stamp`` of deadline input ``inp`` at ``tick`` (real time only)."""
     if rt[RT_LOG] == 0 or rt[1 + inp] == stamp:
@@ -258,7 +258,7 @@ def _event(rt, ev, inp, tick, stamp, hit):  # pragma: no cover - compiled
         ev[0, 0] = n + 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _placeholder(buf, off, cid, ts, io, block, tick, tick_ns):  # pragma: no cover - compiled
     pos, nr = io[0], io[1]
     off[nr], cid[nr], ts[nr] = pos, DIAG_CID + block, tick * tick_ns
@@ -267,7 +267,7 @@ def _placeholder(buf, off, cid, ts, io, block, tick, tick_ns):  # pragma: no cov
     io[1] = nr + 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _record(buf, off, cid_arr, ts_arr, io, t, cids, ts, tm, vals, fbuf, fbytes):  # pragma: no cover - compiled
     if cids[t] < 0:       # a topic not recorded
         return

@@ -234,7 +234,8 @@ def sense(pa, sa, counts, codes):  # pragma: no cover - compiled
 @numba.njit(cache=True)
 def advance(pa, sa, nfti, starts, codes):  # pragma: no cover - compiled
     """Y(t_k) -> Y(t_k+1) over the schedule (``nfti`` intervals, ``starts`` ns from the tick, row
-    ``codes`` of ROW_TABLE): one RK4 step per interval with V_a = row * DCV (switched), or one step
+    ``codes`` of ROW_TABLE, 0..80 as the servo kernel and scara_record.fastcdr.parse_pwm give them):
+    one RK4 step per interval with V_a = row * DCV (switched), or one step
     over the period at the mean applied voltage (averaged; integer-exact weighting). With the power
     stage off the schedule is ignored (every bridge freewheels, V_a = 0). Returns OK or NON_FINITE
     (the state is then left as it became)."""
@@ -252,19 +253,25 @@ def advance(pa, sa, nfti, starts, codes):  # pragma: no cover - compiled
             stop = starts[j + 1] if j + 1 < nfti else tick_ns
             dt = (stop - starts[j]) * _NS
             c = codes[j]
-            va[0] = (c // 27 - 1) * p.dcv
-            va[1] = (c // 9 % 3 - 1) * p.dcv
-            va[2] = (c // 3 % 3 - 1) * p.dcv
-            va[3] = (c % 3 - 1) * p.dcv
+            for i in range(4):
+                va[i] = ROW_TABLE[c, i] * p.dcv
             _rk4(y, va, dt, p, s.mech)
     else:
-        for i in range(4):
-            on_ns = 0
-            div = 27 if i == 0 else 9 if i == 1 else 3 if i == 2 else 1
-            for j in range(nfti):
-                stop = starts[j + 1] if j + 1 < nfti else tick_ns
-                on_ns += (codes[j] // div % 3 - 1) * (stop - starts[j])
-            va[i] = float(on_ns) * p.dcv / tick_ns
+        # the on-time of each bridge state, integer ns (exact, so the order of the sums is free):
+        # one pass over the intervals, each row looked up once (no division per axis and interval)
+        on0 = on1 = on2 = on3 = 0
+        for j in range(nfti):
+            stop = starts[j + 1] if j + 1 < nfti else tick_ns
+            d = stop - starts[j]
+            c = codes[j]
+            on0 += ROW_TABLE[c, 0] * d
+            on1 += ROW_TABLE[c, 1] * d
+            on2 += ROW_TABLE[c, 2] * d
+            on3 += ROW_TABLE[c, 3] * d
+        va[0] = float(on0) * p.dcv / tick_ns
+        va[1] = float(on1) * p.dcv / tick_ns
+        va[2] = float(on2) * p.dcv / tick_ns
+        va[3] = float(on3) * p.dcv / tick_ns
         _rk4(y, va, tick_ns * _NS, p, s.mech)
     s.tick += 1
     for i in range(12):

@@ -69,7 +69,7 @@ def _u(buf, pos, v, nbytes):  # pragma: no cover - compiled
         buf[pos + b] = (v >> (8 * b)) & 0xFF
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _rec_head(buf, pos, cid, ts, dlen):  # pragma: no cover - compiled
     buf[pos] = 0x05
     _u(buf, pos + 1, 22 + dlen, 8)
@@ -86,7 +86,7 @@ def _stamp(buf, dpos, ts):  # pragma: no cover - compiled
     _u(buf, dpos + 8, ts % 1_000_000_000, 4)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _fixed(buf, pos, t, cid, ts, tm, vals, row, fbuf, fbytes):  # pragma: no cover - compiled
     """One fixed-layout message (template ``t`` with its float64 slots from ``vals[row]``); returns the end."""
     data, offset, length, slots = tm
@@ -106,7 +106,7 @@ def _fixed(buf, pos, t, cid, ts, tm, vals, row, fbuf, fbytes):  # pragma: no cov
     return d + n
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _pwm_msg(buf, pos, cid, ts, tm, nf, starts, codes, duty, rowf, fbuf, fbytes):  # pragma: no cover - compiled
     """/scara/pwm as one MCAP message record (scara_record.fastcdr.pwm_cdr after the header)."""
     data, offset, length, _ = tm

@@ -1,0 +1,158 @@
+#!/usr/bin/env python3
+"""The compiled engine now against the one that made the reference bags, measured interleaved.
+
+    tools/compare_old_engine.py [--rounds 9] [--old /work/wt/old42] [--job fig8] [--modes switched averaged]
+
+Two worker processes stay up for the whole measurement, each warm: the new engine
+(``scara_engine.compiled.run_compiled`` of this worktree) and the old one
+(``scara_sim.fast_engine.run_fast`` of a worktree at commit 42262eb, ``git worktree add
+/work/wt/old42 42262eb``; its packages are put first on PYTHONPATH, this venv's python).
+Each round asks old then new (order alternating per round) for one run of the job per mode;
+a result is ``wall_time_s`` of the engine call (no report, no summary), RTF = simulated time
+over it. Printed: per mode the medians and best of each and the median of the per-round
+ratios new/old (the machine is shared: the ratio of neighbouring runs is what holds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import types
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent.parent
+
+
+def _worker(kind: str, job: str, clock: str) -> None:
+    """Read a mode per line, run the engine once, answer one JSON line."""
+    # clock "cpu": the engines' own timings (time.perf_counter) read this thread's CPU time instead,
+    # which a shared machine's time slicing does not inflate
+    fake = types.SimpleNamespace(perf_counter=time.thread_time, time=time.time, sleep=time.sleep)
+    if kind == "old":
+        from scara_sim import fast_engine
+        from scara_sim.fast_engine import run_fast as run_old
+
+        if clock == "cpu":
+            fast_engine.time = fake
+
+        def run(mode: str, out: str):
+            return run_old(job, out_dir=out, mode=mode, progress=False, report_summary=False)
+    else:
+        from scara_engine import compiled
+
+        spent = {"splice": 0.0}
+        splice = compiled.splice
+
+        def timed_splice(*a):   # how long the diagnostics splice takes (part of "write")
+            t = compiled.time.perf_counter()
+            try:
+                return splice(*a)
+            finally:
+                spent["splice"] += compiled.time.perf_counter() - t
+        compiled.splice = timed_splice
+        if clock == "cpu":
+            compiled.time = fake
+
+        def run(mode: str, out: str):
+            spent["splice"] = 0.0
+            r = compiled.run_compiled(job, out_dir=out, mode=mode, progress=False)
+            r.timings.update(spent)
+            return r
+    for line in sys.stdin:
+        mode = line.strip()
+        if not mode:
+            break
+        tmp = tempfile.mkdtemp(prefix=f"cmp_{kind}_")
+        try:
+            r = run(mode, tmp)
+            sim = r.last_tick * 2e-4
+            print(json.dumps({"wall": r.wall_time_s, "sim": sim, "timings": dict(getattr(r, "timings", {}))}),
+                  flush=True)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _spawn(kind: str, old: Path, job: str, clock: str) -> subprocess.Popen:
+    env = dict(os.environ)
+    env["NPY_DISABLE_CPU_FEATURES"] = env.get("NPY_DISABLE_CPU_FEATURES", "X86_V4 AVX512_ICL AVX512_SPR")
+    if kind == "old":
+        env["PYTHONPATH"] = os.pathsep.join(str(p) for p in sorted((old / "ros2_ws" / "src").iterdir()) if p.is_dir())
+        env["NUMBA_CACHE_DIR"] = str(old / ".cache" / "numba")
+    else:
+        env.pop("PYTHONPATH", None)
+        env["NUMBA_CACHE_DIR"] = str(HERE / ".cache" / "numba")
+    return subprocess.Popen([sys.executable, __file__, "--worker", kind, "--job", job, "--clock", clock], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True, env=env, cwd=tempfile.gettempdir())
+
+
+def _ask(p: subprocess.Popen, mode: str) -> dict:
+    p.stdin.write(mode + "\n")
+    p.stdin.flush()
+    line = p.stdout.readline()
+    if not line:
+        raise RuntimeError(f"worker {p.args} died (rc {p.wait()})")
+    return json.loads(line)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=9)
+    ap.add_argument("--warm", type=int, default=2, help="runs per worker and mode discarded first")
+    ap.add_argument("--old", type=Path, default=Path("/work/wt/old42"))
+    ap.add_argument("--job", default="fig8")
+    ap.add_argument("--modes", nargs="+", default=["switched", "averaged"])
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                    help="cpu: the engines' timings on this thread's CPU time (less noise from other load)")
+    ap.add_argument("--worker", choices=("old", "new"))
+    a = ap.parse_args()
+    job = a.job if a.job.endswith(".yaml") else str(HERE / "ros2_ws/src/scara_main/scara_main/jobs" / f"{a.job}.yaml")
+    if a.worker:
+        _worker(a.worker, job, a.clock)
+        return 0
+    procs = {k: _spawn(k, a.old, job, a.clock) for k in ("old", "new")}
+    try:
+        for mode in a.modes:
+            for _ in range(a.warm):
+                for k in procs:
+                    _ask(procs[k], mode)
+        res = {m: {"old": [], "new": []} for m in a.modes}
+        t0 = time.time()
+        for r in range(a.rounds):
+            order = ("old", "new") if r % 2 == 0 else ("new", "old")
+            for mode in a.modes:
+                for k in order:
+                    res[mode][k].append(_ask(procs[k], mode))
+        for mode in a.modes:
+            o, n = res[mode]["old"], res[mode]["new"]
+            rtf_o = [x["sim"] / x["wall"] for x in o]
+            rtf_n = [x["sim"] / x["wall"] for x in n]
+            ratio = [b / a for a, b in zip(rtf_o, rtf_n, strict=True)]
+            def parts(xs):
+                keys = sorted(set().union(*(x["timings"] for x in xs)) - {"setup"})
+                return " ".join(f"{k} {statistics.median(x['timings'].get(k, 0) for x in xs) * 1e3:.1f}" for k in keys)
+            print(f"{mode:9s} RTF old median {statistics.median(rtf_o):6.1f} best {max(rtf_o):6.1f} | "
+                  f"new median {statistics.median(rtf_n):6.1f} best {max(rtf_n):6.1f} | "
+                  f"new/old median {statistics.median(ratio):.3f} (range {min(ratio):.3f}-{max(ratio):.3f})")
+            print(f"          ms: old wall {statistics.median(x['wall'] for x in o) * 1e3:.1f} ({parts(o)}) | "
+                  f"new wall {statistics.median(x['wall'] for x in n) * 1e3:.1f} ({parts(n)})")
+        print(f"clock {a.clock}, {a.rounds} rounds in {time.time() - t0:.0f} s, load {os.getloadavg()[0]:.1f}")
+    finally:
+        for p in procs.values():
+            try:
+                p.stdin.write("\n")
+                p.stdin.flush()
+                p.wait(timeout=30)
+            except Exception:  # noqa: BLE001
+                p.kill()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
