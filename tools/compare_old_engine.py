@@ -88,8 +88,9 @@ def _spawn(kind: str, old: Path, job: str, clock: str) -> subprocess.Popen:
     else:
         env.pop("PYTHONPATH", None)
         env["NUMBA_CACHE_DIR"] = str(HERE / ".cache" / "numba")
-    return subprocess.Popen([sys.executable, __file__, "--worker", kind, "--job", job, "--clock", clock], stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, text=True, env=env, cwd=tempfile.gettempdir())
+    return subprocess.Popen([sys.executable, __file__, "--worker", kind, "--job", job, "--clock", clock],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env,
+                            cwd=tempfile.gettempdir())
 
 
 def _ask(p: subprocess.Popen, mode: str) -> dict:
