@@ -87,6 +87,34 @@ def test_records_path_equals_the_message_path(tmp_path: Path) -> None:
     _walk(tmp_path / "bulk" / "bag" / "bag.mcap")
 
 
+def test_records_anywhere_in_the_buffer(tmp_path: Path) -> None:
+    """write_records with rec_len: records that lie anywhere in the buffer (here every 7th one after
+    the others, as the compiled engine's diagnostics) give the file of the same records back to back."""
+    msgs = _messages(9000)
+    files = {}
+    for name, moved in (("back_to_back", False), ("moved", True)):
+        with BagWriter(tmp_path / name / "bag") as w:
+            recs = [MESSAGE_HEADER.pack(OP["message"], 22 + len(data), w.channel_id(topic), 0, t, t) + data
+                    for topic, t, data in msgs]
+            n = len(recs)
+            layout = [i for i in range(n) if i % 7] + [i for i in range(n) if i % 7 == 0] if moved else range(n)
+            off = np.zeros(n, np.int64)
+            pos = 0
+            for i in layout:
+                off[i] = pos
+                pos += len(recs[i])
+            buf = np.frombuffer(b"".join(recs[i] for i in layout), np.uint8)
+            cid, ts = np.array([w.channel_id(m[0]) for m in msgs]), np.array([m[1] for m in msgs])
+            if moved:
+                w.write_records(buf, off, cid, ts, rec_len=np.array([len(r) for r in recs]))
+            else:
+                w.write_records(buf, off, cid, ts)
+        files[name] = (tmp_path / name / "bag" / "bag.mcap").read_bytes()
+    assert files["moved"] == files["back_to_back"]
+    assert _read(tmp_path / "moved" / "bag")[1] == [(topic, t, data) for topic, t, data in msgs]
+    _walk(tmp_path / "moved" / "bag" / "bag.mcap")
+
+
 def _records(data: bytes, pos: int, end: int) -> list[tuple[int, int, bytes]]:
     out = []
     while pos < end:

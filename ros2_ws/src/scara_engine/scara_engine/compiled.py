@@ -6,8 +6,9 @@ order (:func:`scara_engine.compiled_loop.run`, every block local) on the same re
 the same block classes, scara_engine.graph.build_cores). Per block of ``BLOCK_TICKS`` ticks the
 loop writes every message record into a buffer; each /diagnostics placeholder becomes the block's
 ``status()`` of the copied state (the block class's own reading of a state record, ``status_of``),
-serialised by the message layer and spliced in (scara_record.blockwriter.splice); the records
-are appended to the bag (:meth:`scara_record.bag.BagWriter.write_records`).
+serialised by the message layer, written after the block's records and put in the placeholder's
+place in the record list; the records are appended to the bag
+(:meth:`scara_record.bag.BagWriter.write_records`, which writes the runs between from the buffer).
 
 Faults trip inside the kernels, exactly as step by step. SIGINT/SIGTERM are not handled (a run
 is short); use the step-by-step engine for interruptible runs.
@@ -36,7 +37,8 @@ from scara_plant import dynamics
 from scara_plant import kernel as plant_k
 from scara_record import cdr
 from scara_record.bag import BagWriter
-from scara_record.blockwriter import ROW_FLOATS, T, splice, templates
+from scara_record.blockwriter import ROW_FLOATS, T, templates
+from scara_record.mcap import MESSAGE_HEADER, OP
 from scara_servo import kernel as servo_k
 
 from scara_engine import compiled_loop as loop
@@ -203,17 +205,37 @@ def _channels(writer: BagWriter) -> tuple[np.ndarray, int]:
 
 
 def _write_block(cr: CompiledRunner, writer: BagWriter, cid_diag: int) -> None:
-    """The records of the last run, placeholders replaced by the diagnostics, into the bag."""
+    """The records of the last run into the bag, each placeholder replaced by its diagnostics.
+
+    The diagnostics records go into the record buffer after the loop's records and take their
+    placeholders' places in the record list (offset, length, channel): the bag writer writes the
+    runs in between straight from the buffer (no copy of the ~1 kB a tick around a few dozen
+    diagnostics)."""
     rec = cr.rec
     nbytes, n, nd = (int(x) for x in rec.io)
-    blobs = [cdr.wire_to_cdr(mf.encode_node_diagnostics(*cr.status(e))) for e in range(nd)]
-    blob = np.frombuffer(b"".join(blobs) or b"\0", np.uint8)
-    blen = np.array([len(b) for b in blobs], np.int64)
-    boff = np.concatenate([[0], np.cumsum(blen)[:-1]]).astype(np.int64) if nd else blen
-    out = np.empty(nbytes + int(blen.sum()) + 64, np.uint8)
-    size, off, cids = splice(rec.buf, rec.off, rec.cid, n, nbytes, loop.DIAG_CID, blob, boff, blen,
-                             np.full(max(nd, 1), cid_diag, np.int64), out)
-    writer.write_records(out, off, cids, rec.ts[:n].copy(), size)
+    off = rec.off[:n].copy()
+    cid = rec.cid[:n].copy()
+    length = np.diff(off, append=nbytes)
+    at = np.flatnonzero(cid >= loop.DIAG_CID)
+    if len(at) != nd:
+        raise RuntimeError(f"{len(at)} diagnostics placeholders for {nd} events")
+    heads = []
+    datas = []
+    for e, r in enumerate(at.tolist()):
+        data = cdr.wire_to_cdr(mf.encode_node_diagnostics(*cr.status(e)))
+        t = int(rec.ts[r])
+        heads.append(MESSAGE_HEADER.pack(OP["message"], 22 + len(data), cid_diag, 0, t, t))
+        datas.append(data)
+    blob = b"".join(h + d for h, d in zip(heads, datas, strict=True))
+    buf = rec.buf
+    if nbytes + len(blob) > len(buf):     # no room after the records (never with the default sizes)
+        buf = np.concatenate([buf[:nbytes], np.zeros(len(blob), np.uint8)])
+    buf[nbytes:nbytes + len(blob)] = np.frombuffer(blob, np.uint8)
+    blen = np.array([len(h) + len(d) for h, d in zip(heads, datas, strict=True)], np.int64)
+    off[at] = nbytes + np.concatenate([[0], np.cumsum(blen)[:-1]]).astype(np.int64) if nd else blen
+    length[at] = blen
+    cid[at] = cid_diag
+    writer.write_records(buf, off, cid, rec.ts[:n].copy(), rec_len=length)
 
 
 def run_compiled(job: Any, *, params: RobotParams | None = None, out_dir: str | Path, mode: str = "switched",

@@ -268,10 +268,10 @@ class BagWriter:
         return cid
 
     def write_records(self, buf: np.ndarray, rec_off: np.ndarray, rec_cid: np.ndarray, rec_ts: np.ndarray,
-                      nbytes: int | None = None) -> None:
+                      nbytes: int | None = None, rec_len: np.ndarray | None = None) -> None:
         """Append complete MCAP Message records in their order
         (:meth:`scara_record.mcap.McapWriter.write_records`; ``rec_cid`` from :meth:`channel_id`)."""
-        self._mcap.write_records(buf, rec_off, rec_cid, rec_ts, nbytes)
+        self._mcap.write_records(buf, rec_off, rec_cid, rec_ts, nbytes, rec_len)
 
     @property
     def pending_bytes(self) -> int:

@@ -3,7 +3,8 @@
 The compiled runner (scara_engine.compiled_loop) writes every message as an MCAP message record
 as it is produced: each fixed-layout topic by its scara_record.fastcdr template (:func:`templates`,
 :func:`_fixed`), /scara/pwm (a variable number of points) by fastcdr.pwm_cdr (:func:`_pwm_msg`);
-/diagnostics (formatted in Python) replace their placeholder records afterwards (:func:`splice`).
+/diagnostics (formatted in Python) take their placeholder records' places afterwards
+(scara_engine.compiled._write_block).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from scara_common import msgfields as mf
 from scara_record import fastcdr
 from scara_record.fastcdr import ROW_FLOATS, pwm_cdr
 
-__all__ = ["Templates", "templates", "splice", "T", "N_TEMPLATES", "REC_HEADER", "ROW_FLOATS"]
+__all__ = ["Templates", "templates", "T", "N_TEMPLATES", "REC_HEADER", "ROW_FLOATS"]
 
 #: template index of each fixed-layout topic (and the /scara/pwm prefix)
 T = {mf.TOPIC_SENSORS: 0, mf.TOPIC_JOINT_STATES: 1, mf.TOPIC_MOTOR_STATES: 2, mf.TOPIC_CLOCK: 3,
@@ -115,33 +116,3 @@ def _pwm_msg(buf, pos, cid, ts, tm, nf, starts, codes, duty, rowf, fbuf, fbytes)
                 fbytes)
     _rec_head(buf, pos, cid, ts, q - d)
     return q
-
-
-@numba.njit(cache=True)
-def splice(buf, off, cid, n, end, placeholder_from, blob, blob_off, blob_len, blob_cid, out):  # pragma: no cover
-    """Records ``buf[off[0]:end]`` (``n`` of them) into ``out`` with each placeholder record (channel
-    >= ``placeholder_from``, no data) replaced, in order, by a record of the next blob (its channel
-    ``blob_cid``). Returns (bytes written, offsets, channels) of the records in ``out``."""
-    out_off = np.empty(n, np.int64)
-    out_cid = np.empty(n, np.int64)
-    q = 0
-    b = 0
-    for r in range(n):
-        a = off[r]
-        z = off[r + 1] if r + 1 < n else end
-        out_off[r] = q
-        if cid[r] >= placeholder_from:
-            m = blob_len[b]
-            ts = 0
-            for i in range(8):
-                ts |= np.int64(buf[a + 15 + i]) << (8 * i)
-            _rec_head(out, q, blob_cid[b], ts, m)
-            out[q + REC_HEADER:q + REC_HEADER + m] = blob[blob_off[b]:blob_off[b] + m]
-            out_cid[r] = blob_cid[b]
-            q += REC_HEADER + m
-            b += 1
-        else:
-            out[q:q + z - a] = buf[a:z]
-            out_cid[r] = cid[r]
-            q += z - a
-    return q, out_off, out_cid

@@ -127,17 +127,19 @@ class McapWriter:
             self.close_chunk()
 
     def write_records(self, buf: np.ndarray, rec_off: np.ndarray, rec_cid: np.ndarray, rec_ts: np.ndarray,
-                      nbytes: int | None = None) -> None:
+                      nbytes: int | None = None, rec_len: np.ndarray | None = None) -> None:
         """Append complete Message records (:data:`MESSAGE_HEADER` + data) laid out back to back.
 
         ``buf[:nbytes]`` (uint8) holds them; ``rec_off`` the offset of each, ``rec_cid`` its channel
         id, ``rec_ts`` its log time (ns). The pending chunk is closed first (messages written before
         stay before); the records go into chunks by the same size rule as :meth:`write`.
+        ``rec_len``: the length of each record, which may then lie anywhere in ``buf`` (the file
+        gets them in the order given; the compiled engine's /diagnostics records are written after
+        the others and take the place of their placeholders without a copy of the rest).
         """
         n = len(rec_off)
         if n == 0:
             return
-        total = int(len(buf) if nbytes is None else nbytes)
         rec_off = np.asarray(rec_off, np.int64)
         rec_cid = np.asarray(rec_cid, np.int64)
         rec_ts = np.asarray(rec_ts, np.int64)
@@ -146,14 +148,25 @@ class McapWriter:
         if unknown:
             raise ValueError(f"channel ids {unknown} were not added")
         self.close_chunk()
-        ends = np.append(rec_off[1:], total)
+        if rec_len is None:     # back to back: the file's layout is the buffer's
+            ends = np.append(rec_off[1:], int(len(buf) if nbytes is None else nbytes))
+            starts = rec_off
+        else:                   # the file's layout: the records one after the other
+            rec_len = np.asarray(rec_len, np.int64)
+            ends = np.cumsum(rec_len)
+            starts = ends - rec_len
         a = 0
         while a < n:
             # the chunk ends after the first record that takes it past the limit (as write())
-            b = int(np.searchsorted(ends, rec_off[a] + self._limit, side="right")) + 1
+            b = int(np.searchsorted(ends, starts[a] + self._limit, side="right")) + 1
             b = min(max(b, a + 1), n)
-            self._write_chunk(memoryview(buf[int(rec_off[a]):int(ends[b - 1])]), rec_off[a:b] - rec_off[a],
-                              rec_cid[a:b], rec_ts[a:b])
+            if rec_len is None:
+                pieces = [memoryview(buf[int(rec_off[a]):int(ends[b - 1])])]
+            else:               # the runs of records that are contiguous in ``buf``
+                cut = (np.flatnonzero(rec_off[a + 1:b] != rec_off[a:b - 1] + rec_len[a:b - 1]) + a + 1).tolist()
+                pieces = [memoryview(buf[int(rec_off[i]):int(rec_off[j - 1] + rec_len[j - 1])])
+                          for i, j in zip([a, *cut], [*cut, b], strict=True)]
+            self._write_chunk(pieces, starts[a:b] - starts[a], rec_cid[a:b], rec_ts[a:b])
             a = b
         for c, k in zip(cids.tolist(), counts.tolist(), strict=True):
             self.counts[c] += k
@@ -188,23 +201,27 @@ class McapWriter:
         t0, t1 = self._t0, self._t1
         self._new_chunk()
         if len(pairs):
-            self._write_chunk(memoryview(chunk), pairs[order, 1], cids[order], pairs[order, 0], (t0, t1))
+            self._write_chunk([memoryview(chunk)], pairs[order, 1], cids[order], pairs[order, 0], (t0, t1))
         else:   # declarations only
-            self._write_chunk(memoryview(chunk), np.zeros(0, np.int64), cids, pairs[:, 0], (0, 0))
+            self._write_chunk([memoryview(chunk)], np.zeros(0, np.int64), cids, pairs[:, 0], (0, 0))
 
-    def _write_chunk(self, data: memoryview, offs: np.ndarray, cids: np.ndarray, ts: np.ndarray,
+    def _write_chunk(self, pieces: list[memoryview], offs: np.ndarray, cids: np.ndarray, ts: np.ndarray,
                      span: tuple[int, int] | None = None) -> None:
-        """One Chunk of the records ``data`` (message offsets ``offs`` in it), its Message Indexes
-        (channels in order of first appearance) and its Chunk Index entry."""
+        """One Chunk of the records ``pieces`` (one after the other; message offsets ``offs`` in
+        them), its Message Indexes (channels in order of first appearance) and its Chunk Index entry."""
         f = self._f
-        size = len(data)
+        size = sum(len(p) for p in pieces)
+        crc = 0
+        for p in pieces:
+            crc = zlib.crc32(p, crc)
         t0, t1 = span if span is not None else (int(ts.min()), int(ts.max()))
         if len(ts):
             self._start, self._end = min(self._start, t0), max(self._end, t1)
         start = f.tell()
-        f.write(_CHUNK_HEAD.pack(OP["chunk"], 8 + 8 + 8 + 4 + 4 + 8 + size, t0, t1, size, zlib.crc32(data)))
+        f.write(_CHUNK_HEAD.pack(OP["chunk"], 8 + 8 + 8 + 4 + 4 + 8 + size, t0, t1, size, crc))
         f.write(_string("") + struct.pack("<Q", size))
-        f.write(data)
+        for p in pieces:
+            f.write(p)
         end = f.tell()
         _, first = np.unique(cids, return_index=True)
         offsets = []
