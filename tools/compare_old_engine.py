@@ -7,7 +7,8 @@ Two worker processes stay up for the whole measurement, each warm: the new engin
 (``scara_engine.compiled.run_compiled`` of this worktree) and the old one
 (``scara_sim.fast_engine.run_fast`` of a worktree at commit 42262eb, ``git worktree add
 /work/wt/old42 42262eb``; its packages are put first on PYTHONPATH, this venv's python).
-Each round asks old then new (order alternating per round) for one run of the job per mode;
+Each round asks old then new (order reversed every other round) for one run of the job per mode
+(``--base DIR``: also a worktree of the new architecture at another commit, to A/B a change);
 a result is ``wall_time_s`` of the engine call (no report, no summary), RTF = simulated time
 over it. Printed: per mode the medians and best of each and the median of the per-round
 ratios new/old (the machine is shared: the ratio of neighbouring runs is what holds).
@@ -47,21 +48,23 @@ def _worker(kind: str, job: str, clock: str) -> None:
     else:
         from scara_engine import compiled
 
-        spent = {"splice": 0.0}
-        splice = compiled.splice
+        spent = {}
+        if hasattr(compiled, "splice"):   # the engine before the records were written without a copy
+            splice = compiled.splice
 
-        def timed_splice(*a):   # how long the diagnostics splice takes (part of "write")
-            t = compiled.time.perf_counter()
-            try:
-                return splice(*a)
-            finally:
-                spent["splice"] += compiled.time.perf_counter() - t
-        compiled.splice = timed_splice
+            def timed_splice(*a):   # how long the diagnostics splice takes (part of "write")
+                t = compiled.time.perf_counter()
+                try:
+                    return splice(*a)
+                finally:
+                    spent["splice"] += compiled.time.perf_counter() - t
+            compiled.splice = timed_splice
+            spent["splice"] = 0.0
         if clock == "cpu":
             compiled.time = fake
 
         def run(mode: str, out: str):
-            spent["splice"] = 0.0
+            spent.update(dict.fromkeys(spent, 0.0))
             r = compiled.run_compiled(job, out_dir=out, mode=mode, progress=False)
             r.timings.update(spent)
             return r
@@ -79,16 +82,19 @@ def _worker(kind: str, job: str, clock: str) -> None:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _spawn(kind: str, old: Path, job: str, clock: str) -> subprocess.Popen:
+def _spawn(kind: str, tree: Path | None, job: str, clock: str) -> subprocess.Popen:
+    """A worker of engine ``kind`` ("old": scara_sim, else scara_engine) from worktree ``tree``
+    (its packages first on PYTHONPATH, its own numba cache; None: this worktree)."""
     env = dict(os.environ)
     env["NPY_DISABLE_CPU_FEATURES"] = env.get("NPY_DISABLE_CPU_FEATURES", "X86_V4 AVX512_ICL AVX512_SPR")
-    if kind == "old":
-        env["PYTHONPATH"] = os.pathsep.join(str(p) for p in sorted((old / "ros2_ws" / "src").iterdir()) if p.is_dir())
-        env["NUMBA_CACHE_DIR"] = str(old / ".cache" / "numba")
+    if tree is not None:
+        env["PYTHONPATH"] = os.pathsep.join(str(p) for p in sorted((tree / "ros2_ws" / "src").iterdir()) if p.is_dir())
+        env["NUMBA_CACHE_DIR"] = str(tree / ".cache" / "numba")
     else:
         env.pop("PYTHONPATH", None)
         env["NUMBA_CACHE_DIR"] = str(HERE / ".cache" / "numba")
-    return subprocess.Popen([sys.executable, __file__, "--worker", kind, "--job", job, "--clock", clock],
+    return subprocess.Popen([sys.executable, __file__, "--worker", "old" if kind == "old" else "new", "--job", job,
+                             "--clock", clock],
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env,
                             cwd=tempfile.gettempdir())
 
@@ -107,6 +113,7 @@ def main() -> int:
     ap.add_argument("--rounds", type=int, default=9)
     ap.add_argument("--warm", type=int, default=2, help="runs per worker and mode discarded first")
     ap.add_argument("--old", type=Path, default=Path("/work/wt/old42"))
+    ap.add_argument("--base", type=Path, help="also a worktree of this architecture at another commit (A/B)")
     ap.add_argument("--job", default="fig8")
     ap.add_argument("--modes", nargs="+", default=["switched", "averaged"])
     ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
@@ -117,32 +124,41 @@ def main() -> int:
     if a.worker:
         _worker(a.worker, job, a.clock)
         return 0
-    procs = {k: _spawn(k, a.old, job, a.clock) for k in ("old", "new")}
+    trees = {"old": a.old, "new": None} | ({"base": a.base} if a.base else {})
+    procs = {k: _spawn(k, t, job, a.clock) for k, t in trees.items()}
     try:
         for mode in a.modes:
             for _ in range(a.warm):
                 for k in procs:
                     _ask(procs[k], mode)
-        res = {m: {"old": [], "new": []} for m in a.modes}
+        res = {m: {k: [] for k in procs} for m in a.modes}
         t0 = time.time()
         for r in range(a.rounds):
-            order = ("old", "new") if r % 2 == 0 else ("new", "old")
+            order = list(procs) if r % 2 == 0 else list(procs)[::-1]
             for mode in a.modes:
                 for k in order:
                     res[mode][k].append(_ask(procs[k], mode))
         for mode in a.modes:
-            o, n = res[mode]["old"], res[mode]["new"]
-            rtf_o = [x["sim"] / x["wall"] for x in o]
-            rtf_n = [x["sim"] / x["wall"] for x in n]
-            ratio = [b / a for a, b in zip(rtf_o, rtf_n, strict=True)]
-            def parts(xs):
+            rtf = {k: [x["sim"] / x["wall"] for x in v] for k, v in res[mode].items()}
+            line = " | ".join(f"{k} median {statistics.median(v):6.1f} best {max(v):6.1f}" for k, v in rtf.items())
+            print(f"{mode:9s} RTF {line}")
+            for k in procs:
+                if k == "old":
+                    continue
+                ratio = [b / a for a, b in zip(rtf["old"], rtf[k], strict=True)]
+                print(f"          {k}/old per round: median {statistics.median(ratio):.3f} "
+                      f"(range {min(ratio):.3f}-{max(ratio):.3f}), of the bests {max(rtf[k]) / max(rtf['old']):.3f}")
+            if "base" in procs:
+                ratio = [b / a for a, b in zip(rtf["base"], rtf["new"], strict=True)]
+                best = max(rtf["new"]) / max(rtf["base"])
+                print(f"          new/base per round: median {statistics.median(ratio):.3f} "
+                      f"(range {min(ratio):.3f}-{max(ratio):.3f}), of the bests {best:.3f}")
+            for k, xs in res[mode].items():
                 keys = sorted(set().union(*(x["timings"] for x in xs)) - {"setup"})
-                return " ".join(f"{k} {statistics.median(x['timings'].get(k, 0) for x in xs) * 1e3:.1f}" for k in keys)
-            print(f"{mode:9s} RTF old median {statistics.median(rtf_o):6.1f} best {max(rtf_o):6.1f} | "
-                  f"new median {statistics.median(rtf_n):6.1f} best {max(rtf_n):6.1f} | "
-                  f"new/old median {statistics.median(ratio):.3f} (range {min(ratio):.3f}-{max(ratio):.3f})")
-            print(f"          ms: old wall {statistics.median(x['wall'] for x in o) * 1e3:.1f} ({parts(o)}) | "
-                  f"new wall {statistics.median(x['wall'] for x in n) * 1e3:.1f} ({parts(n)})")
+                parts = " ".join(f"{q} {statistics.median(x['timings'].get(q, 0) for x in xs) * 1e3:.1f}"
+                                 f"/{min(x['timings'].get(q, 0) for x in xs) * 1e3:.1f}" for q in keys)
+                print(f"          {k:4s} ms (median/min): wall {statistics.median(x['wall'] for x in xs) * 1e3:.1f}"
+                      f"/{min(x['wall'] for x in xs) * 1e3:.1f} ({parts})")
         print(f"clock {a.clock}, {a.rounds} rounds in {time.time() - t0:.0f} s, load {os.getloadavg()[0]:.1f}")
     finally:
         for p in procs.values():

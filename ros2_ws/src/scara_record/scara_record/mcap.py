@@ -223,16 +223,18 @@ class McapWriter:
         for p in pieces:
             f.write(p)
         end = f.tell()
-        _, first = np.unique(cids, return_index=True)
+        # the (log time, offset) pairs grouped by channel, in their order within each (one stable sort)
+        order = np.argsort(cids, kind="stable")
+        chans, first, count = np.unique(cids[order], return_index=True, return_counts=True)
+        pairs = np.empty((len(order), 2), "<u8")
+        pairs[:, 0] = ts[order]
+        pairs[:, 1] = offs[order]
         offsets = []
-        for c in cids[np.sort(first)].tolist():
-            sel = cids == c
-            pairs = np.empty((int(sel.sum()), 2), "<u8")
-            pairs[:, 0] = ts[sel]
-            pairs[:, 1] = offs[sel]
+        for j in np.argsort(order[first]).tolist():     # channels in order of first appearance
+            c, a, m = int(chans[j]), int(first[j]), int(count[j])
             offsets.append(struct.pack("<HQ", c, f.tell()))
-            f.write(_INDEX_HEAD.pack(OP["message_index"], 2 + 4 + pairs.nbytes, c, pairs.nbytes))
-            f.write(pairs.tobytes())
+            f.write(_INDEX_HEAD.pack(OP["message_index"], 2 + 4 + 16 * m, c, 16 * m))
+            f.write(pairs[a:a + m].tobytes())
         self._chunk_index.append(
             struct.pack("<QQQQ", t0, t1, start, end - start) + _U32.pack(10 * len(offsets)) + b"".join(offsets)
             + struct.pack("<Q", f.tell() - end) + _string("") + struct.pack("<QQ", size, size))
