@@ -270,7 +270,9 @@ def pwm_cdr(buf, d, ts, prefix, nf, starts, codes, duty, rowf, fbuf, fbytes):  #
     """/scara/pwm (trajectory_msgs/JointTrajectory) as scara_record.cdr writes it, into ``buf`` from
     offset ``d`` (the encapsulation header); returns the end offset. Points: 4 positions (the bridge
     states of row ``codes[j]``), no velocities/accelerations, effort = duty on point 0 only,
-    time_from_start = starts[j] ns."""
+    time_from_start = starts[j] ns. ``rowf``: :data:`ROW_FLOATS` (each row's 4 doubles are copied
+    as its 32 bytes)."""
+    rowb = rowf.view(np.uint8)
     n = prefix.shape[0]
     buf[d:d + n] = prefix
     _u(buf, d + 4, ts // 1_000_000_000, 4)
@@ -285,8 +287,10 @@ def pwm_cdr(buf, d, ts, prefix, nf, starts, codes, duty, rowf, fbuf, fbytes):  #
         if (q - d - 4) & 7:
             _u(buf, q, 0, 4)
             q += 4
-        for i in range(4):
-            q = _f64(buf, q, rowf[codes[j], i], fbuf, fbytes)
+        c = codes[j]
+        for b in range(32):
+            buf[q + b] = rowb[c, b]
+        q += 32
         _u(buf, q, 0, 4)       # velocities []
         _u(buf, q + 4, 0, 4)   # accelerations []
         q += 8
