@@ -143,7 +143,11 @@ class McapWriter:
         rec_off = np.asarray(rec_off, np.int64)
         rec_cid = np.asarray(rec_cid, np.int64)
         rec_ts = np.asarray(rec_ts, np.int64)
-        cids, counts = np.unique(rec_cid, return_counts=True)
+        if rec_cid.min() < 0:
+            raise ValueError(f"channel ids {sorted(set(rec_cid[rec_cid < 0].tolist()))} were not added")
+        per = np.bincount(rec_cid)          # channel ids are small (1, 2, ...): no sort
+        cids = np.flatnonzero(per)
+        counts = per[cids]
         unknown = [c for c in cids.tolist() if c not in self.counts]
         if unknown:
             raise ValueError(f"channel ids {unknown} were not added")
