@@ -1,7 +1,11 @@
 #!/usr/bin/env python3
 """The compiled engine now against the one that made the reference bags, measured interleaved.
 
-    tools/compare_old_engine.py [--rounds 9] [--old /work/wt/old42] [--job fig8] [--modes switched averaged]
+    tools/compare_old_engine.py [--rounds 9] [--old /work/wt/old42] [--base DIR] [--clock wall|cpu]
+                                [--job fig8] [--modes switched averaged]
+
+Run it with this worktree's venv (``.venv/bin/python tools/compare_old_engine.py``). The old tree
+needs no setup of its own (its numba cache goes to its ``.cache/numba``).
 
 Two worker processes stay up for the whole measurement, each warm: the new engine
 (``scara_engine.compiled.run_compiled`` of this worktree) and the old one
@@ -10,8 +14,10 @@ Two worker processes stay up for the whole measurement, each warm: the new engin
 Each round asks old then new (order reversed every other round) for one run of the job per mode
 (``--base DIR``: also a worktree of the new architecture at another commit, to A/B a change);
 a result is ``wall_time_s`` of the engine call (no report, no summary), RTF = simulated time
-over it. Printed: per mode the medians and best of each and the median of the per-round
-ratios new/old (the machine is shared: the ratio of neighbouring runs is what holds).
+over it. ``--clock cpu``: the engines' timings read the thread's CPU time instead of the wall
+clock. Printed: per mode the medians and best of each, the median of the per-round ratios
+new/old (the machine is shared: the ratio of neighbouring runs is what holds) and each engine's
+own timings (median/min ms).
 """
 
 from __future__ import annotations
