@@ -68,3 +68,22 @@ def test_the_clock_says_which_ticks_are_due_and_counts_overruns():
     assert clock.summary()["rtf_requested"] == 0.5
     with pytest.raises(ValueError, match="rtf"):
         WallClock(0.0, 0.2e-3, 0.0)
+
+
+def test_a_grained_clock_runs_groups_ending_on_multiples_when_their_last_tick_is_due():
+    clock = WallClock(t0=100.0, tick_s=0.2e-3, rtf=1.0, grain=8)
+    p = clock.period_s
+    assert [clock.group_end(k) for k in (0, 1, 7, 8, 9, 16)] == [0, 8, 8, 8, 16, 16]
+    assert clock.wake(1) == clock.wake(8) == clock.due(8) and clock.wake(9) == clock.due(16)
+    # ticks 1..8 may run only once tick 8 is due; then 9..16 wait for tick 16
+    assert clock.until(100.0 + 7.9 * p) == 1 and clock.until(clock.due(8) + 1e-9) == 9
+    assert clock.until(clock.due(15) + 1e-9) == 9 and clock.until(clock.due(16) + 1e-9) == 17
+    clock.ran(1, 9, clock.due(8) + 0.5 * p)       # the group on time (its first tick 7.5 periods "late")
+    assert clock.overruns == 0
+    clock.ran(9, 17, clock.due(16) + 1.5 * p)     # the group more than one period after it was due
+    assert clock.overruns == 8 and clock.worst_overrun_s == pytest.approx(0.5 * p)
+    # one tick per group is the clock of every tick
+    one = WallClock(t0=100.0, tick_s=0.2e-3, rtf=1.0)
+    assert [one.until(one.due(k) + 1e-9) for k in range(5)] == [1, 2, 3, 4, 5] and one.wake(3) == one.due(3)
+    with pytest.raises(ValueError, match="grain"):
+        WallClock(0.0, 0.2e-3, 1.0, grain=0)

@@ -87,6 +87,9 @@ _CLOCK_CID = T[TOPIC_CLOCK]
 #: the drive: bridges off); a late setpoint or payload is held and counted only (the axis stops at
 #: its last setpoint, the plant keeps its payload)
 TRIPPING = ("plant.pwm", "servo.speed_command")
+#: the largest tick group of a real-time master (one axis period: the encoder, the command the
+#: speed loop waits for, goes out at a group's end)
+MAX_GRAIN = 8
 
 
 class CompiledHost(Host):
@@ -290,9 +293,20 @@ class CompiledHost(Host):
         if self.master:
             rtf = float(self.nodes[0].p["rtf"])
             now = time.monotonic()
-            self.clock = WallClock(now, tick_s(1), rtf)
+            grain = self._grain()
+            self.clock = WallClock(now, tick_s(1), rtf, grain)
             self.clock.t0 = now - self.clock.period_s
-            self.nodes[0].get_logger().info(f"real time from tick {cr.tick}: time master at rtf {rtf:g}")
+            self.nodes[0].get_logger().info(f"real time from tick {cr.tick}: time master at rtf {rtf:g}, "
+                                            f"ticks in groups of {grain}")
+
+    def _grain(self) -> int:
+        """The master's tick groups (scara_ros.deadlines.WallClock): the smallest delay of the per-tick
+        commands it reads from other processes (the PWM, the speed command), at most one axis period
+        (:data:`MAX_GRAIN`), at least one tick; a group per wake instead of a tick per wake cuts the
+        master's per-wake cost (the wait, the loop, the publishing) by the group's size."""
+        delays = [n.schedule.input(inp).delay for name in TRIPPING if name in self.book.links
+                  for n in self.nodes if n.block == name.split(".")[0] for inp in (name.split(".")[1],)]
+        return max(1, min([MAX_GRAIN, *delays]))
 
     def _rt_status(self, node_name: str) -> dict[str, str]:
         """The ``rt.*`` /diagnostics values of ``node_name`` (its links; the clock on the master's plant)."""
@@ -308,7 +322,7 @@ class CompiledHost(Host):
     def wake_deadline(self) -> float | None:
         d = super().wake_deadline()
         if self.clock is not None and not self.runner.done:
-            due = self.clock.due(self.runner.tick)
+            due = self.clock.wake(self.runner.tick)
             d = due if d is None else min(d, due)
         return d
 
@@ -318,10 +332,18 @@ class CompiledHost(Host):
             self.pump()
 
     def close(self) -> None:
-        """The batched messages (best effort: after SIGINT the context is down); real time: the process's
-        deadline statistics to ``realtime_stats_dir``/<process>.json."""
-        if self._batch and self.nodes[0].context.ok():
-            self.flush_batch()
+        """Real time: the process's deadline statistics to ``realtime_stats_dir``/<process>.json; then
+        the batched messages, best effort (after SIGINT the context is down, and a reader may be gone)."""
+        try:
+            self._write_realtime_stats()
+        finally:
+            if self._batch and self.nodes[0].context.ok():
+                try:
+                    self.flush_batch()
+                except Exception as exc:  # noqa: BLE001 - the process is closing: say so, lose only these
+                    self.nodes[0].get_logger().warning(f"{len(self._batch)} batched messages not published: {exc}")
+
+    def _write_realtime_stats(self) -> None:
         d = self.nodes[0].p["realtime_stats_dir"]
         if not self.realtime or not d:
             return
@@ -340,6 +362,8 @@ class CompiledHost(Host):
         rec = cr.rec
         nbytes, n, _ = (int(x) for x in rec.io)
         if not n:
+            if self._batch and cr.done:   # the last tick ran in an earlier run
+                self.flush_batch()
             return
         off, cid = rec.off[:n].tolist(), rec.cid[:n].tolist()
         ends = off[1:] + [nbytes]
@@ -386,9 +410,11 @@ class CompiledHost(Host):
                 pub[c](data)
 
     def on_idle(self) -> None:
-        """A quiet wake (nothing came for the wake period): what is batched goes out, so the recorder
-        (and the launcher's stall diagnosis from it) sees every tick run so far."""
-        self.flush_batch()
+        """A quiet wake in lockstep (nothing came for the wake period): what is batched goes out, so the
+        recorder (and the launcher's stall diagnosis from it) sees every tick run so far. (A real-time
+        master's clock wakes are quiet by design: its batches go out by size and at its last tick.)"""
+        if self.clock is None:
+            self.flush_batch()
 
     def _emit_status(self, event: int) -> None:
         tick, node, status = self.runner.status(event)

@@ -132,17 +132,25 @@ class DeadlineBook:
 class WallClock:
     """The time master's schedule: tick k is due at ``t0 + k * tick_s / rtf`` (monotonic s).
 
-    :meth:`until` says which ticks are due now; :meth:`ran` records that ticks [first, last) ran at
-    ``now``: one that ran more than one period after its due time is an overrun (the master fell
-    behind its own clock; it catches up, never stretches time).
+    The ticks run in groups of ``grain`` that end on multiples of it (tick 0 alone): a group runs
+    when its last tick is due, so the master wakes once a group, not once a tick. With ``grain`` no
+    larger than the delay of any remote command it reads, every command still has its full slack
+    (docs/ros.md "Real time"): the measurements of a group go out when its last tick is due, and the
+    command they lead to is first needed by a group that runs ``grain`` ticks later or more.
+    :meth:`until` says which ticks may run now; :meth:`ran` records that ticks [first, last) ran at
+    ``now``: one that ran more than one period after its group was due is an overrun (the master
+    fell behind its own clock; it catches up, never stretches time).
     """
 
-    def __init__(self, t0: float, tick_s: float, rtf: float) -> None:
+    def __init__(self, t0: float, tick_s: float, rtf: float, grain: int = 1) -> None:
         if not (math.isfinite(rtf) and rtf > 0):
             raise ValueError(f"rtf must be a finite number > 0, got {rtf}")
+        if grain < 1:
+            raise ValueError(f"grain must be >= 1 tick, got {grain}")
         self.t0 = t0
         self.tick_s = tick_s
         self.rtf = rtf
+        self.grain = int(grain)
         self.period_s = tick_s / rtf
         self.overruns = 0
         self.worst_overrun_s = 0.0
@@ -152,9 +160,18 @@ class WallClock:
     def due(self, k: int) -> float:
         return self.t0 + k * self.period_s
 
+    def group_end(self, k: int) -> int:
+        """The last tick of the group of tick ``k`` (the multiple of ``grain`` at or above it)."""
+        return -(-k // self.grain) * self.grain
+
+    def wake(self, k: int) -> float:
+        """When the group of tick ``k`` is due (monotonic s)."""
+        return self.due(self.group_end(k))
+
     def until(self, now: float) -> int:
-        """The first tick not yet due at ``now`` (ticks below it may run)."""
-        return max(0, math.floor((now - self.t0) / self.period_s) + 1)
+        """The first tick whose group is not yet due at ``now`` (ticks below it may run)."""
+        last_due = math.floor((now - self.t0) / self.period_s)
+        return max(0, last_due // self.grain * self.grain + 1)
 
     def ran(self, first: int, last: int, now: float) -> None:
         if last <= first:
@@ -162,10 +179,11 @@ class WallClock:
         if self.first is None:
             self.first = (first, now)
         self.last = (last - 1, now)
-        behind = now - self.due(first)
+        behind = now - self.wake(first)
         if behind > self.period_s:
-            # ticks k in [first, last) with now - due(k) > period
-            n = min(last, math.ceil((now - self.t0) / self.period_s - 1.0)) - first
+            # ticks k in [first, last) whose group was due more than one period before now
+            newest = math.ceil((now - self.t0) / self.period_s - 1.0) - 1   # the last group end overrun
+            n = min(last, newest // self.grain * self.grain + 1) - first
             self.overruns += max(1, n)
             self.worst_overrun_s = max(self.worst_overrun_s, behind - self.period_s)
 
