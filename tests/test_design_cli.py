@@ -26,21 +26,12 @@ from scara_engine.inprocess import run_inprocess
 from scara_main.job import load_job
 from scara_main.planner import Plan
 from scara_record.bag import BagWriter
+from testkit import TINY_JOB
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ROOT / "scripts"
 FIG8 = ROOT / "ros2_ws" / "src" / "scara_main" / "scara_main" / "jobs" / "fig8.yaml"
 TICK_S = TICK_NS * 1e-9
-TINY_JOB = """\
-job: tiny
-points:
-  p0: {joints: [0.0, 30.0, 10.0, 0.0]}
-  p1: {joints: [2.0, 30.0, 10.0, 0.0]}
-start: p0
-motions:
-  - {type: ptp, to: p1, speed: 100, accel: 100, payload: 0.0}
-settle: 0.06
-"""
 
 
 def _script(name: str, *args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:

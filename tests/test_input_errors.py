@@ -26,18 +26,9 @@ from scara_engine.compiled import run_compiled
 from scara_main import teach
 from scara_main.job import JobError, load_job
 from scara_main.planner import Plan
+from testkit import TINY_JOB
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY_JOB = """\
-job: tiny
-points:
-  p0: {joints: [0.0, 30.0, 10.0, 0.0]}
-  p1: {joints: [2.0, 30.0, 10.0, 0.0]}
-start: p0
-motions:
-  - {type: ptp, to: p1, speed: 100, accel: 100, payload: 0.0}
-settle: 0.06
-"""
 # error: FILE[:LINE]: FIELD: REASON  (FILE may be absent for a pure option error)
 ERROR_LINE = re.compile(r"^error: (?:(?P<file>(?!--).+?)(?::(?P<line>\d+))?: )?"
                         r'(?P<field>(?:[^:\s"]|"(?:[^"\\]|\\.)*")(?:[^:"]|"(?:[^"\\]|\\.)*")*): (?P<reason>\S.*)$')

@@ -23,6 +23,7 @@ from scara_bringup.launcher import PIDS_FILE, run_ros, stalled_node
 from scara_common import records as c
 from scara_common.timebase import TICK_NS
 from scara_engine.inprocess import run_inprocess
+from testkit import wait_tick
 
 ROOT = Path(__file__).resolve().parents[1]
 SIMULATE = ROOT / "scripts" / "simulate"
@@ -77,20 +78,7 @@ def _simulate(spawned, job: Path, out: Path, engine: str, *extra: str) -> subpro
     return p
 
 
-def _wait_tick(p: subprocess.Popen, out: Path, tick: int, timeout_s: float = 90.0) -> dict[str, int]:
-    """Poll the recorder's progress file until /clock passed ``tick``; returns the run's PIDs."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        try:
-            prog = json.loads((out / "recorder_progress.json").read_text())
-            if prog["clock_tick"] >= tick and (out / PIDS_FILE).exists():
-                return json.loads((out / PIDS_FILE).read_text())
-        except (OSError, ValueError, KeyError):
-            pass
-        if p.poll() is not None:
-            pytest.fail(f"simulate ended early ({p.returncode}): {p.communicate()[1]}")
-        time.sleep(0.05)
-    pytest.fail(f"no /clock tick {tick} within {timeout_s} s")
+
 
 
 def _stamps(bag: Path) -> dict[str, list[int]]:
@@ -133,7 +121,7 @@ def _gone(pids: dict[str, int]) -> None:
 def test_killed_node_stops_the_run_names_it_and_leaves_a_readable_bag(spawned, long_job, tmp_path, victim):
     out = tmp_path / "run"
     p = _simulate(spawned, long_job, out, "ros")
-    pids = _wait_tick(p, out, 300)
+    pids = wait_tick(p, out, 300, 90.0, PIDS_FILE)
     spawned[1].extend(pids.values())
     os.kill(pids[victim], signal.SIGKILL)
     _, err = p.communicate(timeout=30)
@@ -160,7 +148,7 @@ def test_signal_stops_cleanly_and_marks_the_summary(spawned, long_job, tmp_path,
     out = tmp_path / "run"
     p = _simulate(spawned, long_job, out, engine)
     if engine == "ros":
-        pids = _wait_tick(p, out, 200)
+        pids = wait_tick(p, out, 200, 90.0, PIDS_FILE)
         spawned[1].extend(pids.values())
     else:   # the bag directory exists once the engine runs (its signal handlers are installed)
         deadline = time.monotonic() + 60
@@ -189,7 +177,7 @@ def test_signal_stops_cleanly_and_marks_the_summary(spawned, long_job, tmp_path,
 def test_stalled_node_is_detected_named_and_cleaned_up(spawned, long_job, tmp_path):
     out = tmp_path / "run"
     p = _simulate(spawned, long_job, out, "ros", "--stall-timeout", "1.5")
-    pids = _wait_tick(p, out, 200)
+    pids = wait_tick(p, out, 200, 90.0, PIDS_FILE)
     spawned[1].extend(pids.values())
     os.kill(pids["servo"], signal.SIGSTOP)
     _, err = p.communicate(timeout=40)

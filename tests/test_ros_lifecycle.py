@@ -28,23 +28,13 @@ from scara_common import records as c
 from scara_record import cdr
 from scara_ros.qos import CONTROL
 from scara_ros.rclpy_msgs import cdr_stamp_tick, topic_class
+from testkit import alive as _alive
 
 pytestmark = pytest.mark.ros
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ROOT / "tests/data/ros_short.yaml"
 NODES = ["scara_main", "scara_axis", "scara_servo", "scara_plant"]
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
 
 
 @pytest.fixture

@@ -22,6 +22,8 @@ from pathlib import Path
 import pytest
 from rosbags.rosbag2 import Reader
 from scara_bringup.launcher import PIDS_FILE, STALL_TIMEOUT_S
+from testkit import alive as _alive
+from testkit import wait_tick
 
 ROOT = Path(__file__).resolve().parents[1]
 SIMULATE = ROOT / "scripts" / "simulate"
@@ -32,17 +34,6 @@ PROCESSES = ("main", "axis", "servo", "plant", "recorder")
 # process (SIGCONT, SIGINT, 1.5 s grace per stage, SIGKILL). Measured 6-12 s; the bound leaves room
 # for a loaded 2-core machine.
 BOUND_S = STALL_TIMEOUT_S + 25.0
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
 
 
 @pytest.fixture
@@ -60,19 +51,7 @@ def spawned():
             p.wait(timeout=10)
 
 
-def _wait_progress(p: subprocess.Popen, out: Path, tick: int, timeout_s: float = 120.0) -> dict[str, int]:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        try:
-            prog = json.loads((out / "recorder_progress.json").read_text())
-            if prog["clock_tick"] >= tick and (out / PIDS_FILE).exists():
-                return json.loads((out / PIDS_FILE).read_text())
-        except (OSError, ValueError, KeyError):
-            pass
-        if p.poll() is not None:
-            pytest.fail(f"simulate ended early ({p.returncode}): {p.communicate()[1]}")
-        time.sleep(0.05)
-    pytest.fail(f"no /clock tick {tick} within {timeout_s} s")
+
 
 
 @pytest.mark.ros
@@ -87,7 +66,7 @@ def test_stopped_process_is_named_and_the_bag_readable(spawned, tmp_path, name):
                           "--no-progress"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)
     spawned[0].append(p)
-    pids = _wait_progress(p, out, 200)
+    pids = wait_tick(p, out, 200, 120.0, PIDS_FILE)
     spawned[1].extend(pids.values())
     t_stop = time.monotonic()
     os.kill(pids[name], signal.SIGSTOP)

@@ -20,17 +20,7 @@ from scara_main import jobs_dir
 from scara_main.controller import MainController
 from scara_main.job import load_job
 from scara_main.planner import Plan
-
-TINY_JOB = """\
-job: tiny
-points:
-  p0: {joints: [0.0, 30.0, 10.0, 0.0]}
-  p1: {joints: [2.0, 30.0, 10.0, 0.0]}
-start: p0
-motions:
-  - {type: ptp, to: p1, speed: 100, accel: 100, payload: 0.0}
-settle: 0.06
-"""
+from testkit import TINY_JOB
 
 
 @pytest.fixture(scope="module")
