@@ -104,10 +104,11 @@ class CompiledHost(Host):
                             schedules={n.block: n.schedule for n in self.nodes})
         cr.warm_up()   # at configure: the first tick (every process waits for it) is not a load
         self._local = set(blocks)
-        self._batch: list[tuple[int, bytes]] = []   # lockstep: (record channel, CDR) not yet published
+        self._batch: list[tuple[int, bytes]] = []   # (record channel, CDR) not yet published
         self.late: dict[str, int] = {}   # per topic: samples that came after the ticks reading them had run
         p = self.nodes[0].p
         self.realtime = bool(p["realtime"])
+        self._batch_max = REALTIME_BATCH_MESSAGES if self.realtime else BATCH_MESSAGES
         self.master = self.realtime and "plant" in blocks
         self.clock: WallClock | None = None          # set when the master starts ticking
         self.book: DeadlineBook | None = None
@@ -304,8 +305,11 @@ class CompiledHost(Host):
         commands it reads from other processes (the PWM, the speed command), at most one axis period
         (:data:`MAX_GRAIN`), at least one tick; a group per wake instead of a tick per wake cuts the
         master's per-wake cost (the wait, the loop, the publishing) by the group's size."""
-        delays = [n.schedule.input(inp).delay for name in TRIPPING if name in self.book.links
-                  for n in self.nodes if n.block == name.split(".")[0] for inp in (name.split(".")[1],)]
+        delays = []
+        for name in TRIPPING:
+            if name in self.book.links:
+                block, inp = name.split(".")
+                delays += [n.schedule.input(inp).delay for n in self.nodes if n.block == block]
         return max(1, min([MAX_GRAIN, *delays]))
 
     def _rt_status(self, node_name: str) -> dict[str, str]:
@@ -378,16 +382,16 @@ class CompiledHost(Host):
         buf = memoryview(rec.buf)
         if self.stats is None:
             pub = self._pub_of_cid
-            batch = self._batch
+            batch, prompt = self._batch, self._prompt_cids
             for r in order:
                 c = cid[r]
                 if c >= loop.DIAG_CID:
                     self._emit_status(diag_at[r])
-                elif batch is not None and c not in critical and c != _CLOCK_CID:
-                    batch.append((c, bytes(buf[off[r] + REC_HEADER:ends[r]])))
-                else:
+                elif c in prompt:
                     pub[c](bytes(buf[off[r] + REC_HEADER:ends[r]]))
-            if batch and (len(batch) >= (REALTIME_BATCH_MESSAGES if self.realtime else BATCH_MESSAGES) or cr.done):
+                else:
+                    batch.append((c, bytes(buf[off[r] + REC_HEADER:ends[r]])))
+            if batch and (len(batch) >= self._batch_max or cr.done):
                 self.flush_batch()
             return
         ts = rec.ts[:n].tolist()
@@ -401,7 +405,7 @@ class CompiledHost(Host):
                               bytes(buf[off[r] + REC_HEADER:ends[r]]))
 
     def flush_batch(self) -> None:
-        """Publish the batched messages (lockstep; module docstring), in their order."""
+        """Publish the batched messages (module docstring), in their order."""
         batch = self._batch
         if batch:
             pub = self._pub_of_cid
@@ -421,6 +425,14 @@ class CompiledHost(Host):
         if self.book is not None:
             status = {**status, **self._rt_status(node)}
         self._emit(TOPIC_DIAGNOSTICS, tick, Diagnostics(tick, node, status))
+
+    @property
+    def _prompt_cids(self) -> set[int]:
+        """Record channels published at once, never batched: what another process waits for, /clock."""
+        p = getattr(self, "_prompt", None)
+        if p is None:
+            p = self._prompt = self._critical_cids | {_CLOCK_CID}
+        return p
 
     @property
     def _critical_cids(self) -> set[int]:
