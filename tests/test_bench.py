@@ -167,3 +167,26 @@ def test_composed_floors_are_the_cpu_and_latency_bounds_of_the_measured_costs() 
     assert drive["busiest"] == "recorder" and drive["process_rtf"] == pytest.approx(200 / 120)
     assert f["composed_drive"]["latency_rtf"] == pytest.approx(1600.0 / (2 * 150.0 + 8 * 100.0))
     assert f["composed_all"]["process_rtf"] == pytest.approx(2.5) and "latency_rtf" not in f["composed_all"]
+
+
+def test_composed_layouts_report_the_median_run_of_interleaved_repeats(monkeypatch, tmp_path) -> None:
+    """Each composed layout runs REPEATS times, the layouts taking turns; the run of median RTF is
+    reported with every run's RTF; failed runs are left out of the median, all failed gives a reason."""
+    order: list[str] = []
+    rtfs = {"composed_drive": iter([1.5, None, 1.2]), "composed_all": iter([3.1, 2.2, 2.9])}
+
+    def fake(job, out, stop_tick, compose):
+        name = next(n for n, c in bench.LAYOUTS.items() if c == compose)
+        order.append(name)
+        r = next(rtfs[name])
+        return {"rtf": r, "reason": "run failed: x"} if r is None else {"rtf": r, "cpu_us_per_tick": {"p": r}}
+
+    monkeypatch.setattr(bench, "_ros_layout", fake)
+    res = bench._composed_layouts(tmp_path, 3, None)
+    assert order == ["composed_drive", "composed_all"] * 3
+    assert res["ros_composed_all_rtf"] == 2.9 and res["ros_composed_all"]["runs"] == [3.1, 2.2, 2.9]
+    assert res["ros_composed_all"]["cpu_us_per_tick"] == {"p": 2.9}         # the median run's costs
+    assert res["ros_composed_drive_rtf"] == 1.2 and res["ros_composed_drive"]["runs"] == [1.5, None, 1.2]
+    rtfs["composed_drive"], rtfs["composed_all"] = iter([None]), iter([None])
+    res = bench._composed_layouts(tmp_path, 1, None)
+    assert res["ros_composed_drive_rtf"] is None and res["ros_composed_drive_rtf_reason"] == "run failed: x"

@@ -7,10 +7,15 @@ import os
 import subprocess
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
-__all__ = ["TINY_JOB", "alive", "wait_tick"]
+ROOT = Path(__file__).resolve().parents[1]
+#: the short job of the ROS tests (tests/data)
+ROS_SHORT_JOB = ROOT / "tests/data/ros_short.yaml"
+
+__all__ = ["TINY_JOB", "alive", "wait_tick", "compiled_runner", "run_records"]
 
 #: a 2 deg move of A with a short settle: the smallest job that plans, runs and summarizes
 TINY_JOB = """\
@@ -52,3 +57,32 @@ def wait_tick(p: subprocess.Popen, out: Path, tick: int, timeout_s: float, pids_
             pytest.fail(f"simulate ended early ({p.returncode}): {p.communicate()[1]}")
         time.sleep(0.05)
     pytest.fail(f"no /clock tick {tick} within {timeout_s} s")
+
+
+def compiled_runner(blocks: tuple[str, ...] = ("main", "axis", "servo", "plant"), end_tick: int = 400,
+                    block_ticks: int = 256) -> Any:
+    """A compiled runner (scara_engine.compiled.CompiledRunner) of ``blocks`` on the short ROS job;
+    ``block_ticks`` as a compiled host makes it."""
+    from scara_common.params import load_robot
+    from scara_engine.compiled import CompiledRunner
+    from scara_engine.graph import build_cores
+    from scara_main.controller import from_job_file
+
+    params = load_robot()
+    _, plan, _ = from_job_file(ROS_SHORT_JOB, params)
+    cores = build_cores(params, plan)
+    return CompiledRunner(params, {b: getattr(cores, b) for b in blocks}, end_tick=end_tick,
+                          block_ticks=block_ticks, schedules={b: cores.schedules[b] for b in blocks})
+
+
+def run_records(cr: Any) -> list[tuple[int, bytes]]:
+    """(record channel, CDR) of the runner's last run in its order, /diagnostics placeholders left out."""
+    from scara_record.blockwriter import REC_HEADER, T
+
+    rec = cr.rec
+    nbytes, n, _ = (int(x) for x in rec.io)
+    off, cid = rec.off[:n].tolist(), rec.cid[:n].tolist()
+    ends = off[1:] + [nbytes]
+    buf = bytes(rec.buf[:nbytes])
+    channels = set(T.values())
+    return [(c, buf[o + REC_HEADER:e]) for o, e, c in zip(off, ends, cid, strict=True) if c in channels]

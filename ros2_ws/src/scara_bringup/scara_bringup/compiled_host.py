@@ -82,6 +82,9 @@ OVERLOAD_S = 5.0
 BATCH_MESSAGES = 512
 #: real time: the same, in smaller batches (a burst delays the master's next ticks by ~15 us a message)
 REALTIME_BATCH_MESSAGES = 32
+#: ticks of one run of the runner at most (its record buffer): a burst holds up to BATCH_MESSAGES - 1 +
+#: one run's records (tests/test_transport_profile.py checks the Fast DDS profile takes it)
+BLOCK_TICKS = 256
 _CLOCK_CID = T[TOPIC_CLOCK]
 #: the links whose misses trip the receiving node after ``miss_budget`` in a row (the command links of
 #: the drive: bridges off); a late setpoint or payload is held and counted only (the axis stops at
@@ -100,7 +103,7 @@ class CompiledHost(Host):
     def make_runner(self) -> CompiledRunner:
         blocks = {n.block: n.core for n in self.nodes}
         params = self.nodes[0].robot
-        cr = CompiledRunner(params, blocks, end_tick=self.last, block_ticks=256,
+        cr = CompiledRunner(params, blocks, end_tick=self.last, block_ticks=BLOCK_TICKS,
                             schedules={n.block: n.schedule for n in self.nodes})
         cr.warm_up()   # at configure: the first tick (every process waits for it) is not a load
         self._local = set(blocks)

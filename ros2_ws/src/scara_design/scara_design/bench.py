@@ -17,7 +17,8 @@ numbers in docs/performance.md). RTF = simulated s / wall s.
                                             per tick, ``inprocess_switched.kernel_us_per_tick``): what two hops per
                                             tick allow; ``ros_floor_ratio`` = ``ros_switched_rtf`` / it
 ``ros_composed_drive_rtf``                  the ROS graph with servo and plant in one process (main, axis separate)
-``ros_composed_all_rtf``                    all four nodes in one process (the recorder separate)
+``ros_composed_all_rtf``                    all four nodes in one process (the recorder separate); both the
+                                            median of REPEATS runs, the layouts taking turns (``ros_composed_*.runs``)
 ``ros_cpu_us_per_tick``                     CPU time (user + system, from the reaped children) per tick per process
 ``ros_startup_s``                           wall of the stop_tick 0 run: recorder and nodes up, tick 0 recorded
 ``ros_hop_latency_us``                      {median, p99}: half the round trip of a 4-axis JointState between two
@@ -318,6 +319,31 @@ def _ros_layout(job: Path, out: Path, stop_tick: int | None, compose: tuple) -> 
             "ticking_cpu_s": r.get("ticking_cpu_s"), "cpu_us_per_tick": _cpu_us_per_tick(r), "rss_mb": r["rss_mb"]}
 
 
+def _composed_layouts(tmp: Path, repeats: int, stop_tick: int | None) -> dict[str, Any]:
+    """``ros_composed_*_rtf``: each composed layout ``repeats`` times, the layouts taking turns (a slow
+    spell of the machine hits both), the run of median RTF reported with every run's RTF in ``runs``
+    (single runs on the shared 2-core VM scatter by +-30 %)."""
+    names = [n for n in LAYOUTS if n != "separate"]   # the separate graph: _ros, with start-up and memory
+    runs: dict[str, list[dict[str, Any]]] = {n: [] for n in names}
+    for r in range(repeats):
+        for name in names:
+            try:
+                runs[name].append(_ros_layout(DEFAULT_JOB, tmp / f"ros_{name}_{r}", stop_tick, LAYOUTS[name]))
+            except Exception as exc:
+                runs[name].append({"rtf": None, "reason": f"{type(exc).__name__}: {exc}"})
+    res: dict[str, Any] = {}
+    for name in names:
+        key = f"ros_{name}_rtf"
+        ok = sorted((x for x in runs[name] if x["rtf"] is not None), key=lambda x: x["rtf"])
+        if not ok:
+            res[key], res[f"{key}_reason"] = None, runs[name][0].get("reason", "")
+            continue
+        lr = dict(ok[(len(ok) - 1) // 2])
+        lr["runs"] = [x["rtf"] for x in runs[name]]
+        res[key], res[f"ros_{name}"] = lr.pop("rtf"), lr
+    return res
+
+
 def _ros(job: Path, out: Path, stop_tick: int | None, profile: bool = False) -> dict[str, Any]:
     try:
         short = _graph_run(job, out / "startup", 0)
@@ -595,17 +621,7 @@ def run_bench(out: Path, *, quick: bool = False, ros: bool = True, profile: bool
                 res["ros_hop_latency_us"] = _hop_latency(200 if quick else 2000, tmp)
             except Exception as exc:
                 res["ros_hop_latency_us_reason"] = f"{type(exc).__name__}: {exc}"
-            for name, compose in LAYOUTS.items():
-                if name == "separate":
-                    continue   # measured below with its start-up and memory
-                key = f"ros_{name}_rtf"
-                try:
-                    lr = _ros_layout(DEFAULT_JOB, tmp / f"ros_{name}", 100 if quick else None, compose)
-                    res[key], res[f"ros_{name}"] = lr.pop("rtf"), lr
-                    if res[key] is None:
-                        res[f"{key}_reason"] = lr.get("reason", "")
-                except Exception as exc:
-                    res[key], res[f"{key}_reason"] = None, f"{type(exc).__name__}: {exc}"
+            res.update(_composed_layouts(tmp, 1 if quick else REPEATS, 100 if quick else None))
             try:
                 rr = _ros(DEFAULT_JOB, tmp / "ros", 100 if quick else None, profile=profile)
                 res["ros_switched_rtf"] = rr.pop("rtf")

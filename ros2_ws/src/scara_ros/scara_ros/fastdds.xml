@@ -17,8 +17,42 @@
   grow the pools while the run ticks: the first ~1000 ticks of a composed run were half as fast as
   the rest. Measured, fig8 all four composed, 6 runs each, alternating: RTF median 3.0 -> 4.0
   (the spread on this shared VM is wide: 2.3-3.9 and 2.6-5.8); ~20 MB more per process.
+
+  Transports: the same two Fast DDS uses by default (shared memory for processes on this host,
+  UDPv4 for the others and for discovery; the discovery range is rmw's, ROS_AUTOMATIC_DISCOVERY_RANGE),
+  with a larger shared-memory segment and port queue. Fast DDS's defaults, a 512 KB segment per
+  participant and 512 descriptors per reader port, are smaller than one batch of a composed process
+  (512 messages per topic, ~0.5 MB): when a reader's port is full or the writer's segment has no
+  free buffer, the synchronous send fails, the sample goes to Fast DDS's asynchronous thread and
+  the reliable protocol (heartbeat, NACK, resend). 8 MB and 4096 take the largest burst
+  (tests/test_transport_profile.py). Measured on a slow spell of this VM (docs/performance.md):
+  composed drive, 4 interleaved rounds, RTF 0.62-0.71 -> 0.72-0.92, CPU per tick lower in every
+  process; the recorder's receive thread in an all-composed run 50-53 -> 17-35 us per tick. Fast
+  DDS's asynchronous thread stays busy (~7 us per tick of a composed process): other resends, cause
+  not found. The segment is shared memory, touched only as it fills.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>scara_shm</transport_id>
+      <type>SHM</type>
+      <segment_size>8388608</segment_size>
+      <port_queue_capacity>4096</port_queue_capacity>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>scara_udp</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="scara_participant" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>scara_shm</transport_id>
+        <transport_id>scara_udp</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
   <data_writer profile_name="scara_default_writer" is_default_profile="true">
     <topic>
       <resourceLimitsQos>
