@@ -120,7 +120,7 @@ class RecorderNode(Node):
             Param("progress_file", "", "JSON progress file (empty: none)"),
             Param("progress_period_s", 0.1, "write progress (and checkpoint the bag) at most this often "
                   "(wall s) while /clock advances", lambda v: None if 0 < v <= 10 else "must be in (0, 10] s"),
-            Param("batch_s", 0.0005, "after a wake that took messages, wait this long (s) so the next wake takes "
+            Param("batch_s", 0.002, "after a wake that took messages, wait this long (s) so the next wake takes "
                   "those that came meanwhile in one go (scara_ros.node_base.WaitSetLoop.spin; 0: none)",
                   lambda v: None if 0 <= v <= 0.01 else "must be in [0, 0.01] s"),
         ])
