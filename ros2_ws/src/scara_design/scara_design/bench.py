@@ -668,9 +668,11 @@ def _composed_floors(res: dict[str, Any]) -> None:
     """``ros_composed_floor``: what the composed layouts' measured costs allow (RTF), two bounds each.
 
     CPU: the processes' CPU per tick (every thread, /proc) against the cores: RTF <= cores x 0.2 ms /
-    sum of CPU per tick; one process is single-threaded where it matters: RTF <= 0.2 ms / its CPU
-    per tick (the largest of them). Latency (composed drive, lockstep): every 8 ticks the servo waits
-    for the axis, two hops: RTF <= 1.6 ms / (2 hops + 8 x the drive process's CPU per tick).
+    sum of CPU per tick; ``process_rtf``: 0.2 ms / the largest process's CPU per tick, an estimate
+    only (its Fast DDS threads run beside its Python thread on the other core, and its CPU after the
+    last tick, the bag's close, is counted: the recorder of an all-composed fig8 run exceeds it).
+    Latency (composed drive, lockstep): every 8 ticks the servo waits for the axis, two hops:
+    RTF <= 1.6 ms / (2 hops + 8 x the drive process's CPU per tick).
     """
     hop = (res.get("ros_hop_latency_us") or {}).get("median")
     cores = os.cpu_count() or 1
