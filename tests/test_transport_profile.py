@@ -16,6 +16,7 @@ import pytest
 from scara_bringup.compiled_host import BATCH_MESSAGES, BLOCK_TICKS
 from scara_bringup.launcher import DomainLock, ros_env
 from scara_ros.qos import FASTDDS_PROFILE
+from scara_ros.shm import remove_stale_segments
 from testkit import compiled_runner, run_records
 
 NS = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
@@ -45,9 +46,10 @@ def test_shared_memory_takes_the_largest_burst():
     assert cr.tick >= BLOCK_TICKS and len(run) > BLOCK_TICKS                      # a full block, several topics a tick
     burst = BATCH_MESSAGES - 1 + len(run)
     biggest = max(len(d) for _, d in run)
+    nbytes = (BATCH_MESSAGES - 1) * (biggest + RTPS_OVERHEAD) + sum(len(d) + RTPS_OVERHEAD for _, d in run)
     segment, queue = _shm()
     assert queue >= burst, f"port_queue_capacity {queue} < a burst of {burst} messages"
-    assert segment >= burst * (biggest + RTPS_OVERHEAD), f"segment_size {segment} < a burst of {burst} samples"
+    assert segment >= nbytes, f"segment_size {segment} < a burst of {burst} samples, {nbytes} B"
 
 
 CHILD = """
@@ -66,7 +68,8 @@ time.sleep(60)
 
 @pytest.mark.ros
 def test_nodes_use_the_profiles_shared_memory_segment():
-    """A node process maps a Fast DDS segment of the profile's size (Fast DDS's default is 512 KB)."""
+    """A node process maps a Fast DDS segment of the profile's size (Fast DDS's default is 512 KB), and
+    the removal of dead processes' segments leaves it alone."""
     segment, _ = _shm()
     lock = DomainLock()
     env = ros_env(lock.id)
@@ -85,6 +88,8 @@ def test_nodes_use_the_profiles_shared_memory_segment():
             time.sleep(0.1)
         assert p.poll() is None, p.communicate(timeout=10)[1][-2000:]
         assert any(s >= segment for s in sizes), f"segments mapped: {sizes} B, the profile asks {segment} B"
+        remove_stale_segments()                  # a live node's segments are not stale (scara_ros.shm)
+        assert all(Path(f).exists() for f in files)
     finally:
         lock.release()
         if p.poll() is None:

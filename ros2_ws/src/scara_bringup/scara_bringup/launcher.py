@@ -46,6 +46,7 @@ from scara_engine.progress import Progress
 from scara_main.controller import from_job_file
 from scara_main.job import load_job_params
 from scara_record.bag import recover_bag
+from scara_ros.shm import remove_stale_segments
 
 from scara_bringup import lifecycle
 from scara_bringup.boundary import BOUNDARY_FILE, boundary_info
@@ -387,6 +388,14 @@ def _recover(bag: Path) -> bool:
     return True
 
 
+def _remove_stale_segments(when: str) -> None:
+    """The Fast DDS segments dead processes left in /dev/shm (a killed node's; scara_ros.shm), said on stderr."""
+    n, freed = remove_stale_segments()
+    if n:
+        print(f"[run_ros] {when}: removed {n} Fast DDS shared-memory segments of dead processes "
+              f"({freed / 2**20:.0f} MB)", file=sys.stderr, flush=True)
+
+
 def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | Path, pwm_mode: str = "switched",
             external_plant: bool = False, progress: bool = True, timeout_s: float | None = None, *,
             stop_tick: int | None = None, domain_id: int | None = None, summarize: bool = True,
@@ -445,6 +454,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
     rt = {"realtime": True, "rtf": float(rtf), "realtime_stats_dir": str(run.realtime_dir.resolve()),
           "realtime_priority": int(realtime_priority)} if realtime else None
     run.prepare(_node_parameters(job_path, robot_path, stop, pwm_mode, node_params, link_delays(delays), rt))
+    _remove_stale_segments("before the run")
     bar = Progress(tick_s(stop), label="ros", enabled=progress)
     sched = _launcher_priority(int(realtime_priority) + 1 if realtime and realtime_priority else 0)
     try:
@@ -455,6 +465,7 @@ def run_ros(job_path: str | Path, robot_path: str | Path | None, out_dir: str | 
         run.stop()
         _launcher_priority(0, sched)
         bar.close(tick_s(max(run.last_tick, 0)))
+        _remove_stale_segments("after the run")
     result = run.result(stop)
     if realtime:
         result.realtime = realtime_summary(run.realtime_dir, rtf, result)

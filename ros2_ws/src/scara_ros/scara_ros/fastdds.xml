@@ -21,22 +21,22 @@
   Transports: the same two Fast DDS uses by default (shared memory for processes on this host,
   UDPv4 for the others and for discovery; the discovery range is rmw's, ROS_AUTOMATIC_DISCOVERY_RANGE),
   with a larger shared-memory segment and port queue. Fast DDS's defaults, a 512 KB segment per
-  participant and 512 descriptors per reader port, are smaller than one batch of a composed process
-  (512 messages per topic, ~0.5 MB): when a reader's port is full or the writer's segment has no
-  free buffer, the synchronous send fails, the sample goes to Fast DDS's asynchronous thread and
-  the reliable protocol (heartbeat, NACK, resend). 8 MB and 4096 take the largest burst
-  (tests/test_transport_profile.py). Measured on a slow spell of this VM (docs/performance.md):
-  composed drive, 4 interleaved rounds, RTF 0.62-0.71 -> 0.72-0.92, CPU per tick lower in every
-  process; the recorder's receive thread in an all-composed run 50-53 -> 17-35 us per tick. Fast
-  DDS's asynchronous thread stays busy (~7 us per tick of a composed process): other resends, cause
-  not found. The segment is shared memory, touched only as it fills.
+  participant and 512 descriptors per reader port, are smaller than one burst of a composed process
+  (up to 512 batched messages + one run of the runner: ~1300 messages, ~0.9 MB): when a reader's port
+  is full or the writer's segment has no free buffer, the synchronous send fails, the sample goes to
+  Fast DDS's asynchronous thread and the reliable protocol (heartbeat, NACK, resend). 2 MB and 4096
+  take the largest burst (tests/test_transport_profile.py). Measured (docs/performance.md), all four
+  composed, steady state: the recorder's receive thread 41-53 -> 14-23 us per tick, the composed
+  process's asynchronous (resend) thread 7.5-8.6 -> 0.3-1.6; 8 MB measured alike. Fast DDS writes
+  the whole segment when it creates it, and a killed process leaves it in /dev/shm: the launcher
+  removes those (scara_ros.shm), so the size is kept to what a burst needs.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
       <transport_id>scara_shm</transport_id>
       <type>SHM</type>
-      <segment_size>8388608</segment_size>
+      <segment_size>2097152</segment_size>
       <port_queue_capacity>4096</port_queue_capacity>
     </transport_descriptor>
     <transport_descriptor>
