@@ -22,7 +22,7 @@ import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from scara_common import timebase
+from scara_common import inputfile, timebase
 from scara_common.kinematics import check_joint_limits, forward_kinematics
 from scara_common.params import (
     DEFAULT_PATH,
@@ -132,6 +132,12 @@ def _numbers(obj, where: str = "params"):
         yield where, obj
 
 
+def _as_loaded(path: Path):
+    """The file's data as the loaders read it (scara_common.inputfile: ``0E0`` or ``1e3`` are numbers,
+    where PyYAML alone reads strings)."""
+    return inputfile.parse(path, path.read_text()).data
+
+
 def _close(a: float, b: float) -> bool:
     return math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-300)
 
@@ -184,7 +190,7 @@ def _wrap(a: float) -> float:
 
 def _check_accepted_job(path: Path, job: Job, params: RobotParams) -> None:
     """What an accepted job guarantees; plus its round trip through the file format (SI -> file -> SI)."""
-    raw = yaml.safe_load(path.read_text())
+    raw = _as_loaded(path)
     assert job.start in job.points and set(job.points) == {str(k) for k in raw["points"]}
     for name, pt in job.points.items():
         q = np.array(pt.q)
@@ -325,7 +331,7 @@ def _check_robot_outcome(path: Path) -> RobotParams | None:
         assert str(path) in str(exc) and exc.key and exc.reason
         return None
     assert isinstance(p, RobotParams) and p.protection is not None
-    _check_accepted_robot(p, yaml.safe_load(path.read_text()))
+    _check_accepted_robot(p, _as_loaded(path))
     return p
 
 
@@ -421,3 +427,14 @@ def test_every_number_of_the_robot_file_alone(tmp_path, value):
         _check_accepted_robot(p, d)
     if math.isnan(value):
         assert refused == len(LEAVES)      # nothing non-finite is ever accepted
+
+
+def test_a_robot_file_number_in_exponent_form_is_checked_as_the_loader_reads_it(tmp_path):
+    """Found by the fuzzer: ``0E0`` is a number to the loaders (scara_common.inputfile), a string to
+    PyYAML alone; the accepted file's checks read it as the loaders do."""
+    d = copy.deepcopy(DEFAULT_ROBOT)
+    d["table1_specification"]["joint_limits"]["A_deg"][0] = "0E0"
+    text = _dump(d)
+    assert "0E0" in text and yaml.safe_load(text)["table1_specification"]["joint_limits"]["A_deg"][0] == "0E0"
+    p = _check_robot_outcome(_write(tmp_path, text, "robot.yaml"))
+    assert p is not None and p.joints[0].lower == 0.0
