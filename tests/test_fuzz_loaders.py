@@ -135,7 +135,7 @@ def _numbers(obj, where: str = "params"):
 def _as_loaded(path: Path):
     """The file's data as the loaders read it (scara_common.inputfile: ``0E0`` or ``1e3`` are numbers,
     where PyYAML alone reads strings)."""
-    return inputfile.parse(path, path.read_text()).data
+    return inputfile.load(path).data
 
 
 def _close(a: float, b: float) -> bool:
